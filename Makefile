@@ -1,0 +1,64 @@
+# Quick start: `make demo` (main job on the simulator) and `make test` (lint, types, tests).
+# Both bootstrap everything on first use: a .venv from pinned requirements and the colcon
+# workspace in ros2_ws/. Nobody sources anything: bin/klsac-run sets the environment.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+# The torch wheel on local disk is for CPython 3.11; prefer it, fall back to python3.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+VPY := $(VENV)/bin/python
+VENV_STAMP := $(VENV)/.installed-stamp
+WS := ros2_ws
+BUILD_STAMP := $(WS)/install/.build-stamp
+PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' \
+	-o -name '*.yaml' -o -name '*.msg' -o -name '*.srv' -o -name 'CMakeLists.txt' -o -path '*/assets/*' \
+	-o -path '*/resource/*' \) 2>/dev/null)
+MYPY_PATH := src/klsac_core:src/klsac_ros:src/ur5_sim_bridge:src/perception
+ENV_PATHS := PATH="$(abspath $(VENV))/bin:$$PATH" AMENT_PREFIX_PATH="$(abspath $(VENV))"
+
+.PHONY: help venv build test lint typecheck pytest demo bench lock clean
+
+help:
+	@echo "make demo   - train (if needed) and run the KLSAC pipeline on the simulated UR5"
+	@echo "make test   - ruff + mypy + the test suite (bootstraps .venv and ros2_ws)"
+	@echo "make bench  - run the benchmarks, writing benchmarks/results/"
+	@echo "make build  - colcon build of src/ into ros2_ws/install"
+
+venv: $(VENV_STAMP)
+$(VENV_STAMP): requirements.txt requirements.lock
+	@test -x "$(PYTHON)" || { echo "error: need Python 3.10-3.13 (set PYTHON=...)"; exit 1; }
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt -c requirements.lock
+	touch $@
+
+build: $(BUILD_STAMP)
+$(BUILD_STAMP): $(VENV_STAMP) $(PKG_SOURCES)
+	cd $(WS) && $(ENV_PATHS) $(abspath $(VENV))/bin/colcon --log-base log build \
+		--base-paths ../src --build-base build --install-base install \
+		--event-handlers console_cohesion- console_stderr- status- summary+
+	touch $@
+
+lint: $(VENV_STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks bin
+
+typecheck: $(VENV_STAMP)
+	MYPYPATH=$(MYPY_PATH) $(VENV)/bin/mypy -p klsac_core -p klsac_ros -p ur5_sim_bridge -p perception
+
+pytest: $(BUILD_STAMP)
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+test: lint typecheck pytest
+
+demo: $(BUILD_STAMP)
+	bin/klsac-run klsac_ros demo $(DEMO_ARGS)
+
+bench: $(BUILD_STAMP)
+	$(VPY) benchmarks/run_all.py
+
+# Regenerate the full constraint set after changing requirements.txt.
+lock: $(VENV_STAMP)
+	$(VPY) -m pip freeze --exclude-editable > requirements.lock
+
+clean:
+	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -1,0 +1,1 @@
+"""KLSAC learning core: ALD kernel features, LS2BR critic, SAC actor (pure numpy/torch, no ROS)."""

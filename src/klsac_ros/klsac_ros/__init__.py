@@ -1,0 +1,1 @@
+"""KLSAC ROS 2 nodes: policy node, trainer node, bring-up."""

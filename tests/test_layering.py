@@ -1,0 +1,50 @@
+"""The learning core stays free of ROS: no rclpy or message-package imports (static and at run time)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "src" / "klsac_core" / "klsac_core"
+BANNED = {
+    "rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "builtin_interfaces",
+    "diagnostic_msgs", "visualization_msgs", "std_srvs", "rosgraph_msgs", "klsac_interfaces",
+    "rosidl_runtime_py", "klsac_ros", "rosbags",
+}
+
+
+def _imported_roots(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    roots: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            roots.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            roots.add(node.module.split(".")[0])
+    return roots
+
+
+def test_core_sources_import_no_ros_package() -> None:
+    files = sorted(CORE.rglob("*.py"))
+    assert files, "klsac_core has no sources"
+    offenders = {str(f.relative_to(ROOT)): sorted(_imported_roots(f) & BANNED) for f in files}
+    offenders = {k: v for k, v in offenders.items() if v}
+    assert offenders == {}, f"klsac_core imports ROS packages: {offenders}"
+
+
+def test_importing_core_loads_no_ros_module() -> None:
+    code = (
+        "import sys, pkgutil, importlib, klsac_core\n"
+        "for m in pkgutil.walk_packages(klsac_core.__path__, 'klsac_core.'):\n"
+        "    importlib.import_module(m.name)\n"
+        f"bad = sorted(n for n in sys.modules if n.split('.')[0] in {sorted(BANNED)!r})\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True,
+        env={"PYTHONPATH": str(ROOT / "src" / "klsac_core"), "PATH": "/usr/bin:/bin"},
+    )
+    assert out.stdout.strip() == "", f"importing klsac_core loaded: {out.stdout.strip()}"
