@@ -14,6 +14,12 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>klsac_core</exec_depend>
+  <exec_depend>klsac_interfaces</exec_depend>
+  <exec_depend>ur5_sim_bridge</exec_depend>
+  <exec_depend>perception</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -1,10 +1,19 @@
 """ament_python build of klsac_ros (colcon builds it into ros2_ws/install)."""
 
+import os
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "klsac_ros"
+
+# The node graph and node parameter files live in the repository's top-level config/
+# (shared with bin/klsac-run and the tests); install them with the package so the launch
+# files find them in share/klsac_ros/config on a real ROS install.
+_REPO_CONFIG = Path(__file__).resolve().parent.parent.parent / "config"
+_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "perception.yaml")
+_SHARED = [os.path.relpath(_REPO_CONFIG / n) for n in _NODE_CONFIGS if (_REPO_CONFIG / n).is_file()]
 
 setup(
     name=PACKAGE,
@@ -15,7 +24,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
-        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + _SHARED),
         ("share/" + PACKAGE + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -24,5 +33,12 @@ setup(
     maintainer_email="dev@klsac.invalid",
     description="KLSAC ROS 2 nodes: policy node, trainer node, bring-up.",
     license="BSD-3-Clause",
-    entry_points={"console_scripts": ["policy_node = klsac_ros.policy_node:main", "trainer_node = klsac_ros.trainer_node:main", "bringup = klsac_ros.bringup:main"]},
+    entry_points={
+        "console_scripts": [
+            "policy_node = klsac_ros.policy_node:main",
+            "trainer_node = klsac_ros.trainer_node:main",
+            "bringup = klsac_ros.bringup:main",
+            "demo = klsac_ros.demo:main",
+        ]
+    },
 )

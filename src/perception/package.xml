@@ -11,7 +11,13 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <!-- any OpenCV with the aruco module: Ubuntu 24.04's 4.6 (legacy API) or the 4.7+/5.x wheels -->
+  <exec_depend>python3-opencv</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

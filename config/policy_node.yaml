@@ -1,0 +1,34 @@
+# Parameters of `klsac_ros policy_node`, documented in src/klsac_ros/klsac_ros/params.py.
+/**:
+  ros__parameters:
+    checkpoint: ""                    # klsac_core checkpoint directory (required)
+    deterministic: true
+    seed: 0
+    torch_threads: 1
+    env_config: ""                    # must match the simulator's / the training env's
+    mode: realtime                    # realtime | lockstep
+    decision_period: 0.1              # realtime: seconds between decisions
+    input_timeout: 0.5                # watchdog [s]
+    object_max_lag: 0.5               # perception pose may lag the joint state this much [s]
+    object_wait: 0.0                  # wait for a pose of the state's own stamp first [s]
+    object_source: perception         # perception | ground_truth
+    gripper_source: fk                # fk | tcp_pose
+    use_status: false                 # real robot: there is no /klsac/task/status
+    joint_states_topic: /joint_states
+    tcp_pose_topic: /tcp_pose_broadcaster/pose
+    object_pose_topic: /klsac/object_pose
+    ground_truth_topic: /klsac/sim/object_pose
+    target_topic: /klsac/task/target_pose
+    obstacles_topic: /klsac/task/obstacles
+    status_topic: /klsac/task/status
+    command_interface: trajectory     # trajectory | forward_position | none
+    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory
+    forward_topic: /forward_position_controller/commands
+    command_topic: /klsac/policy/command
+    dry_run: false
+    velocity_limit: 3.141592653589793
+    velocity_scale: 1.0
+    min_trajectory_duration: 0.0
+    workspace_min: [-1.0, -1.0, -0.05]
+    workspace_max: [1.0, 1.0, 1.2]
+    log_throttle: 5.0

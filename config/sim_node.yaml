@@ -1,0 +1,19 @@
+# Parameters of `ur5_sim_bridge sim_node` (the simulated UR5 + RG2 + D435i).
+# Documented in src/ur5_sim_bridge/ur5_sim_bridge/sim_node.py (SIM_PARAMETERS).
+/**:
+  ros__parameters:
+    env_config: ""            # EnvConfig YAML of ur5_sim_bridge ("" = defaults)
+    obstacles: false          # true: obstacle task (21-D state)
+    seed: 0                   # seed of the start-up episode
+    lockstep: true            # one control step per command; false: real time
+    control_rate: 0.0         # real time [Hz] (0: 1 / env control period = 24 Hz)
+    republish_period: 0.5     # lock-step: re-send the idle state this often [s]
+    publish_clock: true
+    publish_camera: true
+    camera_period: 0.2        # real time: camera frame period [s]
+    camera_every: 1           # lock-step: camera frame every n steps
+    camera_width: 0           # 0: env config (640x480, like the D435i colour stream)
+    camera_height: 0
+    end_episodes: true        # ignore commands after terminated/truncated until a reset
+    auto_reset: false
+    log_throttle: 5.0

@@ -1,0 +1,64 @@
+# Training over topics: `bin/klsac-run klsac_ros trainer_node --ros-args -p config_file:=config/trainer.yaml`
+#
+# klsac:   every hyper-parameter of Algorithm 2, the klsac_core.config.KLSACConfig dataclasses
+#          of in-process training (klsac_core.training.train); documented in
+#          src/klsac_core/klsac_core/config.py. Unknown keys are errors.
+# trainer: the node's schedule, klsac_ros.training.config.TrainerConfig
+#          (src/klsac_ros/klsac_ros/training/config.py).
+#
+# ROS parameters of trainer_node only name files and resources (config_file, overrides,
+# checkpoint_dir, resume, workers, env_config, obstacles, torch_threads, blas_threads).
+klsac:
+  kernel:
+    sigma: 1.0            # Gaussian width on the normalised [-1, 1] (s, a) vector, Eq. (7)
+    mu: 0.3               # ALD threshold, Algorithm 1
+    max_size: 1000
+    jitter: 1.0e-8
+    dictionary: grow      # once (paper: build after warm-up, freeze) | grow
+    grow_interval: 200
+  critic:
+    gamma: 0.99           # Table 2
+    ridge: 1.0e-3
+    form: fixed_point     # Eq. (19) w* = A^-1 b
+    data: batch           # a fresh batch per solve (Algorithm 2, line 11)
+    batch_size: 256       # Table 2
+    n_action_samples: 1
+    tau: 0.05
+    reward_scale: 1.0
+    buffer_solve_interval: 10
+    chunk_size: 4096
+    actor_weights: target
+  actor:
+    hidden_sizes: [128, 256, 256]   # Table 1
+    lr: 3.0e-4
+    batch_size: 256
+    update_delay: 10      # Table 2: d
+    delay_unit: updates
+    gradient_steps: 1
+    alpha: 0.2
+    auto_alpha: true
+    target_entropy: null  # -|A|
+    alpha_lr: 3.0e-4
+    grad_clip: null
+    log_std_min: -5.0
+    log_std_max: 2.0
+  buffer:
+    capacity: 200000
+  agent:
+    warmup_steps: 1000    # Algorithm 2, line 1
+    warmup_policy: initial
+    update_every: 1
+    obs_bound_margin: 0.1
+
+trainer:
+  mode: async             # async | lockstep (one worker, bit-for-bit the in-process reference)
+  seed: 0                 # KLSAC(..., seed=)
+  max_backlog: 200        # async: above this queue length store without updating (null: never)
+  drain_batch: 1000
+  max_transitions: null   # stop updating after this many transitions (null: never)
+  checkpoint_interval: 30.0   # seconds; a restart loses at most this much (+ downtime)
+  checkpoint_keep: 2
+  weights_min_interval: 0.0   # seconds between weights messages (0: every new version)
+  diagnostics_period: 1.0
+  stats_window: 20        # episodes in the running return / success-rate means
+  progress_period: 0.5

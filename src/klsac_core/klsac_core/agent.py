@@ -1,0 +1,553 @@
+"""The KLSAC agent (Algorithm 2): ALD kernel dictionary, twin LS²BR critics, SAC actor."""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from safetensors.numpy import load as np_load
+from safetensors.numpy import save as np_save
+
+from . import __version__
+from .actor import SquashedGaussianActor
+from .buffer import ReplayBuffer
+from .checkpoint import read_checkpoint, write_checkpoint
+from .config import KLSACConfig, config_from_dict, config_to_dict
+from .critic import (
+    LS2BRAccumulator,
+    SolveInfo,
+    ema_update,
+    fixed_point_terms,
+    soft_bellman_residual,
+    solve_ridge_system,
+    target_terms,
+)
+from .errors import CheckpointError
+from .kernel import ALDDictionary
+from .normalization import BoxNormalizer
+from .policy import POLICY_FILE, ActorPolicy, policy_state_bytes
+from .validation import as_float_array
+
+__all__ = ["KLSAC", "UpdateStats"]
+
+_STATE_FILE = "agent.json"
+_ARRAYS_FILE = "arrays.safetensors"
+_BUFFER_FILE = "buffer.safetensors"
+_TORCH_FILE = "optim.pt"
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    """Result of one scheduled update (returned by :meth:`KLSAC.observe`).
+
+    Attributes:
+        env_steps: environment steps seen so far.
+        critic_updates: critic solves so far (per twin).
+        critic_solved: whether this update solved the critics (buffer mode solves every
+            ``buffer_solve_interval`` updates).
+        critic_residual: RMS soft Bellman residual (Eq. 12) of the last solve, averaged
+            over the twins, in scaled-reward units.
+        critic_method: solver used (``dual``/``primal``/``lstsq``).
+        q_mean: mean ``Q1`` on the critic batch (scaled-reward units).
+        dictionary_size: number of kernel atoms ``d``.
+        atoms_added: atoms added by ALD during this call (build or growth).
+        actor_updated: whether the actor took gradient steps.
+        actor_loss: ``J_pi`` (Eq. 20) of the last actor step, NaN if not updated.
+        alpha_loss: temperature loss of the last step, NaN if not updated or fixed alpha.
+        alpha: current entropy temperature.
+        entropy: ``-mean log pi`` on the actor batch, NaN if not updated.
+        seconds: wall time of the update.
+    """
+
+    env_steps: int
+    critic_updates: int
+    critic_solved: bool
+    critic_residual: float
+    critic_method: str
+    q_mean: float
+    dictionary_size: int
+    atoms_added: int
+    actor_updated: bool
+    actor_loss: float
+    alpha_loss: float
+    alpha: float
+    entropy: float
+    seconds: float
+
+
+def _box(space: Any, name: str) -> gym.spaces.Box:
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        raise ValueError(f"{name}: must be a 1-D gymnasium.spaces.Box, got {space!r}")
+    return space
+
+
+class KLSAC:
+    """Kernel-based Least-Squares Soft Bellman residual Actor-Critic (Algorithm 2).
+
+    The agent works in the normalised action space ``[-1, 1]^|A|``: :meth:`predict` returns
+    such actions and :meth:`observe` expects them (use :meth:`to_env_action` to map to the
+    environment's bounds; :func:`klsac_core.training.train` does it).
+
+    Args:
+        observation_space: 1-D Box; its bounds normalise states (infinite bounds are fitted
+            from warm-up data).
+        action_space: 1-D Box with finite bounds.
+        config: hyper-parameters (default: :class:`KLSACConfig`).
+        seed: seeds every generator of the agent (numpy for sampling, torch for the actor).
+    """
+
+    def __init__(self, observation_space: Any, action_space: Any,
+                 config: KLSACConfig | None = None, seed: int = 0) -> None:
+        self.observation_space = _box(observation_space, "observation_space")
+        self.action_space = _box(action_space, "action_space")
+        if not (np.all(np.isfinite(self.action_space.low)) and np.all(np.isfinite(self.action_space.high))):
+            raise ValueError("action_space: bounds must be finite")
+        self.config = config if config is not None else KLSACConfig()
+        if not isinstance(self.config, KLSACConfig):
+            raise ValueError(f"config: must be a KLSACConfig, got {type(config).__name__}")
+        if not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.obs_dim = int(self.observation_space.shape[0])
+        self.act_dim = int(self.action_space.shape[0])
+        cfg = self.config
+
+        seeds = np.random.SeedSequence(self.seed).generate_state(3, dtype=np.uint64)
+        self.rng = np.random.default_rng(int(seeds[0]))
+        self.torch_generator = torch.Generator().manual_seed(int(seeds[1]))
+        init_gen = torch.Generator().manual_seed(int(seeds[2]))
+
+        self.obs_normalizer = BoxNormalizer(self.observation_space.low, self.observation_space.high, "obs")
+        self.act_normalizer = BoxNormalizer(self.action_space.low, self.action_space.high, "action")
+        self.actor = SquashedGaussianActor(self.obs_dim, self.act_dim, cfg.actor.hidden_sizes,
+                                           cfg.actor.log_std_min, cfg.actor.log_std_max, init_gen)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor.lr)
+        self.log_alpha = torch.tensor(float(np.log(cfg.actor.alpha)), requires_grad=cfg.actor.auto_alpha)
+        self.alpha_optimizer = (
+            torch.optim.Adam([self.log_alpha], lr=cfg.actor.alpha_lr) if cfg.actor.auto_alpha else None
+        )
+        self.target_entropy = (
+            float(cfg.actor.target_entropy) if cfg.actor.target_entropy is not None else -float(self.act_dim)
+        )
+        self.dictionary = ALDDictionary(self.obs_dim + self.act_dim, cfg.kernel.sigma, cfg.kernel.mu,
+                                        cfg.kernel.max_size, cfg.kernel.jitter)
+        self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg.buffer.capacity)
+        self.w = [np.zeros(0), np.zeros(0)]
+        self.w_bar = [np.zeros(0), np.zeros(0)]
+        self.env_steps = 0
+        self.episodes = 0
+        self.critic_updates = 0
+        self.actor_updates = 0
+        self._ald_mark = 0  # buffer.total_added at the last ALD pass
+        self._last_grow_step = 0
+        self._force_solve = False
+        self._last_solve: tuple[float, str, float] = (float("nan"), "none", float("nan"))
+        self._torch_w: dict[str, torch.Tensor] = {}
+        self._sync_predict_cache()
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def alpha(self) -> float:
+        return float(torch.exp(self.log_alpha.detach()))
+
+    @property
+    def warmed_up(self) -> bool:
+        return len(self.dictionary) > 0
+
+    def _sync_predict_cache(self) -> None:
+        if self.obs_normalizer.is_fitted:
+            self._obs_center = self.obs_normalizer.center.astype(np.float32)
+            self._obs_inv_half = (1.0 / self.obs_normalizer.half_range).astype(np.float32)
+
+    def to_env_action(self, action: np.ndarray) -> np.ndarray:
+        """Map an action in ``[-1, 1]`` to the action space bounds (float, clipped)."""
+        return self.act_normalizer.denormalize(np.clip(action, -1.0, 1.0))
+
+    def from_env_action(self, action: np.ndarray) -> np.ndarray:
+        """Map an action in the action space bounds to ``[-1, 1]``."""
+        return self.act_normalizer.normalize(action)
+
+    def _check_obs(self, obs: Any, name: str = "obs") -> np.ndarray:
+        return as_float_array(obs, name, trailing=(self.obs_dim,), ndim=(1, 2))
+
+    def _norm_obs(self, obs: np.ndarray) -> np.ndarray:
+        return self.obs_normalizer.normalize(obs)
+
+    def _sa(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """``c = concat(normalised s, a)`` (Section 3.1); actions are already in [-1, 1]."""
+        return np.concatenate([self._norm_obs(obs), np.clip(action, -1.0, 1.0)], axis=-1)
+
+    # ------------------------------------------------------------------ acting
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Action(s) in ``[-1, 1]`` for ``obs`` of shape ``(obs_dim,)`` or ``(B, obs_dim)``.
+
+        During warm-up with ``agent.warmup_policy: uniform`` stochastic calls return uniform
+        random actions. Stochastic samples draw from the agent's torch generator.
+
+        Raises:
+            ValueError: wrong shape or NaN/inf in ``obs``.
+        """
+        x = np.asarray(obs, dtype=np.float64)
+        if x.ndim not in (1, 2) or x.shape[-1] != self.obs_dim:
+            raise ValueError(f"obs: expected shape ({self.obs_dim},) or (B, {self.obs_dim}), got {x.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError("obs: contains NaN or inf")
+        if not deterministic and not self.warmed_up and self.config.agent.warmup_policy == "uniform":
+            shape = (self.act_dim,) if x.ndim == 1 else (x.shape[0], self.act_dim)
+            return self.rng.uniform(-1.0, 1.0, size=shape)
+        if not self.obs_normalizer.is_fitted:
+            # infinite declared bounds before the warm-up fit: centre 0, unit scale
+            xn = np.clip(x, -1.0, 1.0).astype(np.float32)
+        else:
+            xn = np.clip((x.astype(np.float32) - self._obs_center) * self._obs_inv_half, -1.0, 1.0)
+        with torch.inference_mode():
+            t = torch.from_numpy(np.ascontiguousarray(xn))
+            if x.ndim == 1:
+                t = t.unsqueeze(0)
+            a, _ = self.actor.sample(t, self.torch_generator, deterministic=deterministic)
+        out = a.numpy().astype(np.float64)
+        return out[0] if x.ndim == 1 else out
+
+    def policy(self) -> ActorPolicy:
+        """Inference-only snapshot of the current actor (independent copy)."""
+        if not self.obs_normalizer.is_fitted:
+            raise ValueError("obs: observation bounds are not fitted yet (warm-up not finished)")
+        return ActorPolicy.from_state_bytes(self._policy_bytes())
+
+    def _policy_bytes(self) -> bytes:
+        low = self.obs_normalizer.low if self.obs_normalizer.is_fitted else np.full(self.obs_dim, -1.0)
+        high = self.obs_normalizer.high if self.obs_normalizer.is_fitted else np.full(self.obs_dim, 1.0)
+        return policy_state_bytes(self.actor, low, high, self.actor_updates)
+
+    # ------------------------------------------------------------------ learning
+    def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+                terminated: bool, truncated: bool) -> UpdateStats | None:
+        """Store a transition and run whatever Algorithm 2 schedules at this step.
+
+        Args:
+            obs, next_obs: ``(obs_dim,)`` observations.
+            action: ``(act_dim,)`` action in ``[-1, 1]`` (as returned by :meth:`predict`).
+            reward: raw environment reward (``critic.reward_scale`` is applied internally).
+            terminated: true terminal state (no bootstrap).
+            truncated: time-limit cut (bootstraps; not a termination).
+
+        Returns:
+            :class:`UpdateStats` when an update ran, else ``None``.
+
+        Raises:
+            ValueError: wrong shapes, NaN/inf, or an action outside ``[-1, 1]``.
+        """
+        a = as_float_array(action, "action", trailing=(self.act_dim,), ndim=(1,))
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError("action: must lie in [-1, 1] (the agent's normalised action space)")
+        self.buffer.add(obs, a, reward, next_obs, terminated, truncated)
+        self.env_steps += 1
+        if terminated or truncated:
+            self.episodes += 1
+        if self.env_steps < self.config.agent.warmup_steps:
+            return None
+        t0 = time.perf_counter()
+        added = 0
+        if not self.warmed_up:
+            added = self.build_dictionary()
+        elif (self.config.kernel.dictionary == "grow"
+              and self.env_steps - self._last_grow_step >= self.config.kernel.grow_interval):
+            added = self.grow_dictionary()
+        if (self.env_steps - self.config.agent.warmup_steps) % self.config.agent.update_every != 0:
+            return None
+        return self.update(atoms_added=added, t0=t0)
+
+    def build_dictionary(self) -> int:
+        """Algorithm 2 lines 1-2: fit infinite observation bounds on the warm-up data, then
+        build the dictionary with Algorithm 1 over every stored ``(s, a)``.
+
+        Returns:
+            Number of atoms added.
+        """
+        if len(self.buffer) == 0:
+            raise ValueError("buffer: is empty; collect warm-up transitions before building the dictionary")
+        idx = self.buffer.ordered_indices()
+        if not self.obs_normalizer.is_fitted:
+            self.obs_normalizer.fit(np.concatenate([self.buffer.obs[idx], self.buffer.next_obs[idx]]),
+                                    self.config.agent.obs_bound_margin)
+            self._sync_predict_cache()
+        stats = self.dictionary.update(self._sa(self.buffer.obs[idx], self.buffer.action[idx]))
+        self._ald_mark = self.buffer.total_added
+        self._last_grow_step = self.env_steps
+        self._resize_weights()
+        return stats.added
+
+    def grow_dictionary(self) -> int:
+        """Run Algorithm 1 on transitions stored since the last pass (``kernel.dictionary:
+        grow``); critic weights of new atoms are padded with zeros and re-solved at the
+        next critic update.
+
+        Returns:
+            Number of atoms added.
+        """
+        if not self.warmed_up:
+            raise ValueError("dictionary: is empty; build it before growing it")
+        idx = self.buffer.indices_since(self._ald_mark)
+        added = 0
+        if idx.size:
+            added = self.dictionary.update(self._sa(self.buffer.obs[idx], self.buffer.action[idx])).added
+        self._ald_mark = self.buffer.total_added
+        self._last_grow_step = self.env_steps
+        if added:
+            self._resize_weights()
+            self._force_solve = True
+        return added
+
+    def _resize_weights(self) -> None:
+        d = len(self.dictionary)
+        for lst in (self.w, self.w_bar):
+            for i in range(2):
+                old = lst[i]
+                if old.shape[0] != d:
+                    new = np.zeros(d)
+                    new[: old.shape[0]] = old
+                    lst[i] = new
+        self._torch_w.clear()
+
+    def _next_action_terms(self, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """K samples ``a' ~ pi(.|s')``: averaged ``phi(c')`` and ``log pi(a'|s')``."""
+        k = self.config.critic.n_action_samples
+        n = next_obs.shape[0]
+        s_norm = self._norm_obs(next_obs)
+        with torch.no_grad():
+            t = torch.as_tensor(np.repeat(s_norm, k, axis=0), dtype=torch.float32)
+            a, logp = self.actor.sample(t, self.torch_generator)
+        a_np = a.numpy().astype(np.float64)
+        c_next = np.concatenate([np.repeat(s_norm, k, axis=0), a_np], axis=1)
+        phi_next = self.dictionary.features(c_next).reshape(n, k, -1).mean(axis=1)
+        logp_mean = logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
+        return phi_next, logp_mean
+
+    def _critic_terms(self, idx: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cfg = self.config.critic
+        b = self.buffer.get(idx)
+        phi = self.dictionary.features(self._sa(b.obs, b.action))
+        phi_next, logp = self._next_action_terms(b.next_obs)
+        discount = cfg.gamma * (1.0 - b.terminated.astype(np.float64))  # truncation bootstraps
+        reward = cfg.reward_scale * b.reward
+        if cfg.form == "fixed_point":
+            m, y = fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
+        else:
+            m, y = target_terms(phi, phi_next, reward, discount, logp, self.alpha, self.w_bar[i])
+        return phi, m, y
+
+    def _solve_critic(self, i: int) -> tuple[np.ndarray, SolveInfo, float, float]:
+        """Eq. (19) for twin ``i``: batch mode on an independent batch, buffer mode over
+        every stored transition (chunked accumulation of Eqs. (17)-(18))."""
+        cfg = self.config.critic
+        if cfg.data == "batch":
+            idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
+            phi, m, y = self._critic_terms(idx, i)
+            w, info = solve_ridge_system(phi, m, y, cfg.ridge)
+            return w, info, soft_bellman_residual(m, y, w), float(np.mean(phi @ w))
+        acc = LS2BRAccumulator(len(self.dictionary))
+        chunks = []
+        all_idx = self.buffer.ordered_indices()
+        for start in range(0, all_idx.size, cfg.chunk_size):
+            phi, m, y = self._critic_terms(all_idx[start : start + cfg.chunk_size], i)
+            acc.add(phi, m, y)
+            chunks.append((phi[:256], m[:256], y[:256]))
+        w, info = acc.solve(cfg.ridge)
+        phi, m, y = chunks[0]
+        return w, info, soft_bellman_residual(m, y, w), float(np.mean(phi @ w))
+
+    def update(self, atoms_added: int = 0, t0: float | None = None) -> UpdateStats:
+        """One scheduled update: twin critic solves (Eq. 19) with EMA targets, then the
+        delayed actor / temperature update (Eqs. 20-22).
+
+        Raises:
+            ValueError: no dictionary yet (warm-up not finished).
+        """
+        if not self.warmed_up:
+            raise ValueError("dictionary: is empty; cannot solve the critic before the dictionary is built")
+        t0 = time.perf_counter() if t0 is None else t0
+        cfg = self.config
+        solve = cfg.critic.data == "batch" or self._force_solve or (
+            self.critic_updates % cfg.critic.buffer_solve_interval == 0)
+        if solve:
+            residuals, methods, q_mean = [], [], float("nan")
+            for i in range(2):
+                w, info, res, qm = self._solve_critic(i)
+                first = not np.any(self.w_bar[i])
+                self.w[i] = w
+                if cfg.critic.form == "fixed_point" and first:
+                    self.w_bar[i] = w.copy()
+                else:
+                    self.w_bar[i] = ema_update(self.w_bar[i], w, cfg.critic.tau)
+                residuals.append(res)
+                methods.append(info.method)
+                if i == 0:
+                    q_mean = qm
+            self._torch_w.clear()
+            self._force_solve = False
+            method = methods[0] if methods[0] == methods[1] else "+".join(methods)
+            self._last_solve = (float(np.mean(residuals)), method, q_mean)
+        self.critic_updates += 1
+
+        actor_loss = alpha_loss = entropy = float("nan")
+        actor_updated = False
+        if cfg.actor.delay_unit == "updates":
+            due = self.critic_updates % cfg.actor.update_delay == 0
+        else:
+            due = self.episodes % cfg.actor.update_delay == 0
+        if due:
+            for _ in range(cfg.actor.gradient_steps):
+                actor_loss, alpha_loss, entropy = self._actor_step()
+            actor_updated = True
+        residual, method, q_mean = self._last_solve
+        return UpdateStats(
+            env_steps=self.env_steps, critic_updates=self.critic_updates, critic_solved=solve,
+            critic_residual=residual, critic_method=method, q_mean=q_mean,
+            dictionary_size=len(self.dictionary), atoms_added=atoms_added,
+            actor_updated=actor_updated, actor_loss=actor_loss, alpha_loss=alpha_loss,
+            alpha=self.alpha, entropy=entropy, seconds=time.perf_counter() - t0,
+        )
+
+    def _critic_weights_torch(self, which: str) -> list[torch.Tensor]:
+        cached = self._torch_w.get(which)
+        if cached is None:
+            src = self.w if which == "online" else self.w_bar
+            cached = torch.as_tensor(np.stack(src), dtype=torch.float32)
+            self._torch_w[which] = cached
+        return [cached[0], cached[1]]
+
+    def q_values_torch(self, obs_norm: torch.Tensor, action: torch.Tensor,
+                       which: str = "online") -> tuple[torch.Tensor, torch.Tensor]:
+        """Twin ``Q_i(s, a) = w_i^T phi(c)`` (Eq. (11)) in torch, differentiable in ``action``."""
+        phi = self.dictionary.features_torch(torch.cat([obs_norm, action], dim=-1))
+        w1, w2 = self._critic_weights_torch(which)
+        return phi @ w1, phi @ w2
+
+    def _actor_step(self) -> tuple[float, float, float]:
+        """Reparameterised actor step on ``J_pi`` (Eq. 20; gradient Eq. 21; Adam in place of
+        the plain SGD of Eq. 22) against ``min(Q1, Q2)``, plus the temperature step."""
+        cfg = self.config.actor
+        idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
+        obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
+        action, logp = self.actor.sample(obs, self.torch_generator)
+        q1, q2 = self.q_values_torch(obs, action, self.config.critic.actor_weights)
+        alpha = self.log_alpha.detach().exp()
+        loss = (alpha * logp - torch.minimum(q1, q2)).mean()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
+        self.actor_optimizer.step()
+        self.actor_updates += 1
+        alpha_loss = float("nan")
+        if self.alpha_optimizer is not None:
+            a_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            a_loss.backward()
+            self.alpha_optimizer.step()
+            alpha_loss = float(a_loss.detach())
+        return float(loss.detach()), alpha_loss, float(-logp.detach().mean())
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, directory: str | Path) -> Path:
+        """Atomically write a complete, pickle-free checkpoint to ``directory``."""
+        arrays: dict[str, np.ndarray] = {
+            "atoms": self.dictionary.atoms.copy(),
+            "kernel_inverse": self.dictionary.kernel_inverse.copy(),
+            "obs_space_low": np.asarray(self.observation_space.low, dtype=np.float64),
+            "obs_space_high": np.asarray(self.observation_space.high, dtype=np.float64),
+            "act_space_low": np.asarray(self.action_space.low, dtype=np.float64),
+            "act_space_high": np.asarray(self.action_space.high, dtype=np.float64),
+            "obs_norm_low": self.obs_normalizer.low.copy(),
+            "obs_norm_high": self.obs_normalizer.high.copy(),
+        }
+        for i in range(2):
+            arrays[f"w{i}"] = self.w[i].copy()
+            arrays[f"w_bar{i}"] = self.w_bar[i].copy()
+        state = {
+            "klsac_core_version": __version__,
+            "config": config_to_dict(self.config),
+            "seed": self.seed,
+            "obs_dtype": str(self.observation_space.dtype),
+            "act_dtype": str(self.action_space.dtype),
+            "counters": {
+                "env_steps": self.env_steps, "episodes": self.episodes,
+                "critic_updates": self.critic_updates, "actor_updates": self.actor_updates,
+                "ald_mark": self._ald_mark, "last_grow_step": self._last_grow_step,
+                "dictionary_version": self.dictionary.version,
+            },
+            "force_solve": self._force_solve,
+            "last_solve": list(self._last_solve),
+            "numpy_rng": self.rng.bit_generator.state,
+        }
+        torch_state = {
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "alpha_optimizer": None if self.alpha_optimizer is None else self.alpha_optimizer.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "torch_generator": self.torch_generator.get_state(),
+        }
+        bio = io.BytesIO()
+        torch.save(torch_state, bio)
+        files = {
+            _STATE_FILE: json.dumps(state, indent=1, allow_nan=True).encode("utf-8"),
+            _ARRAYS_FILE: np_save(arrays),
+            _BUFFER_FILE: np_save(self.buffer.state_arrays()),
+            POLICY_FILE: self._policy_bytes(),
+            _TORCH_FILE: bio.getvalue(),
+        }
+        return write_checkpoint(directory, files)
+
+    @classmethod
+    def load(cls, directory: str | Path) -> KLSAC:
+        """Restore an agent written by :meth:`save`; it resumes exactly where it stopped.
+
+        Raises:
+            CheckpointError: missing, corrupted or inconsistent checkpoint.
+        """
+        files = read_checkpoint(directory, [_STATE_FILE, _ARRAYS_FILE, _BUFFER_FILE, POLICY_FILE, _TORCH_FILE])
+        try:
+            state = json.loads(files[_STATE_FILE].decode("utf-8"))
+            arrays = np_load(files[_ARRAYS_FILE])
+            buffer_arrays = np_load(files[_BUFFER_FILE])
+            torch_state = torch.load(io.BytesIO(files[_TORCH_FILE]), weights_only=True)
+            policy = ActorPolicy.from_state_bytes(files[POLICY_FILE])
+            config = config_from_dict(state["config"])
+            obs_space = gym.spaces.Box(arrays["obs_space_low"], arrays["obs_space_high"],
+                                       dtype=np.dtype(state["obs_dtype"]))
+            act_space = gym.spaces.Box(arrays["act_space_low"], arrays["act_space_high"],
+                                       dtype=np.dtype(state["act_dtype"]))
+            agent = cls(obs_space, act_space, config, seed=int(state["seed"]))
+            agent.obs_normalizer = BoxNormalizer(arrays["obs_norm_low"], arrays["obs_norm_high"], "obs")
+            agent._sync_predict_cache()
+            agent.dictionary.load_state_arrays(arrays["atoms"], arrays["kernel_inverse"])
+            agent.w = [arrays["w0"].copy(), arrays["w1"].copy()]
+            agent.w_bar = [arrays["w_bar0"].copy(), arrays["w_bar1"].copy()]
+            agent.buffer.load_state_arrays(buffer_arrays)
+            agent.actor.load_state_dict(policy.actor.state_dict())
+            agent.actor_optimizer.load_state_dict(torch_state["actor_optimizer"])
+            if agent.alpha_optimizer is not None:
+                agent.alpha_optimizer.load_state_dict(torch_state["alpha_optimizer"])
+            with torch.no_grad():
+                agent.log_alpha.copy_(torch_state["log_alpha"])
+            agent.torch_generator.set_state(torch_state["torch_generator"])
+            agent.rng.bit_generator.state = state["numpy_rng"]
+            c = state["counters"]
+            agent.env_steps, agent.episodes = int(c["env_steps"]), int(c["episodes"])
+            agent.critic_updates, agent.actor_updates = int(c["critic_updates"]), int(c["actor_updates"])
+            agent._ald_mark, agent._last_grow_step = int(c["ald_mark"]), int(c["last_grow_step"])
+            agent.dictionary.version = int(c["dictionary_version"])
+            agent._force_solve = bool(state["force_solve"])
+            r, m, q = state["last_solve"]
+            agent._last_solve = (float(r), str(m), float(q))
+        except CheckpointError:
+            raise
+        except (KeyError, ValueError, TypeError, RuntimeError, json.JSONDecodeError) as err:
+            raise CheckpointError(f"checkpoint {directory}: inconsistent content ({err})") from err
+        return agent

@@ -1,0 +1,121 @@
+"""KLSAC (ours): :class:`klsac_core.agent.KLSAC` trained by :func:`klsac_core.training.train`.
+
+Hyperparameters: ``KLSACConfig`` defaults (Table 2 of the paper where legible), optionally
+a ``config_file`` (YAML with a top-level ``klsac`` key, e.g. ``config/klsac.yaml``), then
+the remaining ``AlgoSpec.kwargs`` merged section by section (``{agent: {warmup_steps: 40}}``).
+
+The episode loop is the library's own ``training.train``; a thin wrapper records the last
+``info`` and any collision of each episode so that the log has exactly the same fields and
+definitions as the SB3 runs (final-step ``success`` and distances). The agent's atomic
+checkpoint (``KLSAC.save``) goes into ``<ckpt>/agent``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from klsac_core.agent import KLSAC
+from klsac_core.bench.adapters import Adapter, EnvFactory, EpisodicPolicy, StatelessPolicy
+from klsac_core.bench.config import AlgoSpec
+from klsac_core.bench.context import RunContext
+from klsac_core.config import KLSACConfig, config_from_dict, config_to_dict, load_config
+from klsac_core.training import EpisodeStats, scale_action, train
+
+__all__ = ["KLSACAdapter", "klsac_config_from_kwargs"]
+
+
+def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def klsac_config_from_kwargs(kwargs: Mapping[str, Any]) -> KLSACConfig:
+    """``KLSACConfig`` from an ``AlgoSpec.kwargs`` mapping (see module docstring).
+
+    Raises:
+        ValueError: unknown section/key or bad value (message names the dotted field).
+    """
+    kw = dict(kwargs)
+    path = kw.pop("config_file", None)
+    base = load_config(path) if path else KLSACConfig()
+    return config_from_dict(_deep_merge(config_to_dict(base), kw))
+
+
+class _EpisodeInfo(gym.Wrapper):
+    """Keeps the last step's ``info`` and whether a collision happened this episode."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.last_info: dict[str, Any] = {}
+        self.collision = False
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.last_info, self.collision = dict(info), False
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, r, term, trunc, info = self.env.step(action)
+        self.last_info = dict(info)
+        self.collision = self.collision or bool(info.get("collision", False))
+        return obs, r, term, trunc, info
+
+
+class KLSACAdapter(Adapter):
+    """KLSAC on one env instance."""
+
+    def __init__(self, spec: AlgoSpec, make_env: EnvFactory, seed: int, max_steps: int) -> None:
+        super().__init__(spec, make_env, seed, max_steps)
+        self.config = klsac_config_from_kwargs(spec.kwargs)
+        self.env = _EpisodeInfo(make_env())
+        self.agent = KLSAC(self.env.observation_space, self.env.action_space, self.config,
+                           seed=seed)
+
+    def learn(self, ctx: RunContext) -> None:
+        if ctx.finished:
+            return
+
+        def on_episode(st: EpisodeStats) -> bool:
+            ctx.episode_done(st.episode_return, st.length, self.env.last_info,
+                             truncated=st.truncated and not st.terminated,
+                             collision_seen=self.env.collision)
+            if ctx.checkpoint_due():
+                ctx.commit(self.save)
+            return not ctx.finished
+
+        train(self.env, self.agent, ctx.remaining, callback=on_episode,
+              seed=ctx.first_reset_seed())
+
+    def save(self, directory: Path) -> None:
+        self.agent.save(directory / "agent")
+
+    def load(self, directory: Path, ctx: RunContext) -> None:
+        self.agent = KLSAC.load(directory / "agent")
+
+    def policy(self, env: gym.Env, deterministic: bool = True) -> EpisodicPolicy:
+        agent = self.agent
+        space = env.action_space
+        assert isinstance(space, gym.spaces.Box)
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            return scale_action(agent.predict(obs, deterministic=deterministic), space)
+
+        return StatelessPolicy(act)
+
+    def describe(self) -> dict[str, Any]:
+        import klsac_core
+
+        return {"kind": "klsac", "hyperparameters": config_to_dict(self.config),
+                "overrides": self.spec.kwargs,
+                "klsac_core": getattr(klsac_core, "__version__", "unknown")}
+
+    def close(self) -> None:
+        self.env.close()

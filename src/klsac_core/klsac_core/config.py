@@ -1,0 +1,374 @@
+"""Typed configuration for KLSAC, loaded from YAML (top-level key ``klsac``).
+
+Every section is a frozen dataclass validated in ``__post_init__``; any bad value raises
+:class:`ValueError` whose message starts with the dotted field name (``critic.gamma``).
+Unknown keys are rejected the same way, so a typo in ``config/klsac.yaml`` cannot be
+silently ignored.
+
+Defaults follow Table 2 of Lan et al. (2023) where it is legible (gamma 0.99, batch 256,
+actor update delay 10); the rest are documented choices (see ``src/klsac_core/README.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+__all__ = [
+    "ActorConfig",
+    "AgentConfig",
+    "BufferConfig",
+    "CriticConfig",
+    "KLSACConfig",
+    "KernelConfig",
+    "config_from_dict",
+    "config_to_dict",
+    "load_config",
+]
+
+
+def _fail(name: str, message: str) -> None:
+    raise ValueError(f"{name}: {message}")
+
+
+def _check_finite(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        _fail(name, f"must be a finite number, got {value!r}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    _check_finite(name, value)
+    if value <= 0:
+        _fail(name, f"must be > 0, got {value!r}")
+
+
+def _check_int(name: str, value: int, minimum: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool):
+        _fail(name, f"must be an integer, got {value!r}")
+    if value < minimum:
+        _fail(name, f"must be >= {minimum}, got {value!r}")
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        _fail(name, f"must be one of {choices}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class KernelConfig:
+    """ALD kernel dictionary (Algorithm 1, Eqs. 1-7).
+
+    Attributes:
+        sigma: Gaussian kernel width on the normalised ``[-1, 1]`` state-action vector.
+        mu: ALD threshold in (0, 1); a candidate joins when ``psi > mu``.
+        max_size: hard cap on the number of atoms (``None`` = unbounded).
+        jitter: diagonal added to the kernel matrix for numerical safety.
+        dictionary: ``"once"`` (paper: build after warm-up, then freeze) or ``"grow"``
+            (keep running ALD on new transitions every ``grow_interval`` env steps).
+        grow_interval: env steps between growth passes in ``"grow"`` mode.
+    """
+
+    sigma: float = 1.0
+    mu: float = 0.3
+    max_size: int | None = 1000
+    jitter: float = 1e-8
+    dictionary: Literal["once", "grow"] = "grow"
+    grow_interval: int = 200
+
+    def __post_init__(self) -> None:
+        _check_positive("kernel.sigma", self.sigma)
+        _check_finite("kernel.mu", self.mu)
+        if not 0.0 < self.mu < 1.0:
+            _fail("kernel.mu", f"must lie in the open interval (0, 1), got {self.mu!r}")
+        if self.max_size is not None:
+            _check_int("kernel.max_size", self.max_size, 1)
+        _check_finite("kernel.jitter", self.jitter)
+        if self.jitter < 0 or self.jitter >= 1e-2:
+            _fail("kernel.jitter", f"must be in [0, 1e-2), got {self.jitter!r}")
+        _check_choice("kernel.dictionary", self.dictionary, ("once", "grow"))
+        _check_int("kernel.grow_interval", self.grow_interval, 1)
+
+
+@dataclass(frozen=True)
+class CriticConfig:
+    """LS²BR critic (Eqs. 11-19).
+
+    Attributes:
+        gamma: discount factor (Table 2: 0.99).
+        ridge: lambda added to ``A`` (``A + lambda I``).
+        form: ``"fixed_point"`` solves the paper's Eq. (19) ``w* = A^-1 b`` (the TD fixed
+            point, self-referential in ``w``); ``"target"`` regresses onto
+            ``r + gamma V(s', w_bar)`` (Eqs. 13-14 with the EMA target ``w_bar``).
+        data: ``"batch"`` solves on a fresh batch per update (Algorithm 2, line 11);
+            ``"buffer"`` accumulates ``A`` and ``b`` over the whole replay buffer.
+        batch_size: transitions per critic solve in ``"batch"`` mode (Table 2: 256).
+        n_action_samples: K samples ``a' ~ pi(.|s')`` averaged per next state.
+        tau: EMA rate of the target weights ``w_bar <- (1 - tau) w_bar + tau w*``.
+        reward_scale: rewards are multiplied by this before entering ``b``.
+        buffer_solve_interval: critic updates between full-buffer solves (``"buffer"``).
+        chunk_size: rows per chunk when accumulating over the buffer.
+        actor_weights: which weights the actor differentiates, ``"online"`` (``w*``) or
+            ``"target"`` (``w_bar``).
+    """
+
+    gamma: float = 0.99
+    ridge: float = 1e-3
+    form: Literal["fixed_point", "target"] = "fixed_point"
+    data: Literal["batch", "buffer"] = "batch"
+    batch_size: int = 256
+    n_action_samples: int = 1
+    tau: float = 0.05
+    reward_scale: float = 1.0
+    buffer_solve_interval: int = 10
+    chunk_size: int = 4096
+    actor_weights: Literal["online", "target"] = "target"
+
+    def __post_init__(self) -> None:
+        _check_finite("critic.gamma", self.gamma)
+        if not 0.0 <= self.gamma < 1.0:
+            _fail("critic.gamma", f"must be in [0, 1), got {self.gamma!r}")
+        _check_positive("critic.ridge", self.ridge)
+        _check_choice("critic.form", self.form, ("fixed_point", "target"))
+        _check_choice("critic.data", self.data, ("batch", "buffer"))
+        _check_int("critic.batch_size", self.batch_size, 1)
+        _check_int("critic.n_action_samples", self.n_action_samples, 1)
+        _check_finite("critic.tau", self.tau)
+        if not 0.0 < self.tau <= 1.0:
+            _fail("critic.tau", f"must be in (0, 1], got {self.tau!r}")
+        _check_positive("critic.reward_scale", self.reward_scale)
+        _check_int("critic.buffer_solve_interval", self.buffer_solve_interval, 1)
+        _check_int("critic.chunk_size", self.chunk_size, 1)
+        _check_choice("critic.actor_weights", self.actor_weights, ("online", "target"))
+
+
+@dataclass(frozen=True)
+class ActorConfig:
+    """Tanh-squashed Gaussian actor (Table 1, Eqs. 20-23).
+
+    Attributes:
+        hidden_sizes: ReLU layer widths (Table 1: 128-256-256).
+        lr: Adam learning rate beta_pi (Eq. 22).
+        batch_size: states per actor step.
+        update_delay: actor update delay d (Table 2: 10).
+        delay_unit: ``"updates"`` (one actor step per ``d`` critic updates, TD3-style) or
+            ``"episodes"`` (Algorithm 2 read literally: actor steps during every ``d``-th
+            episode).
+        gradient_steps: actor gradient steps each time the actor is updated.
+        alpha: initial / fixed entropy temperature.
+        auto_alpha: tune alpha towards ``target_entropy`` (SAC automatic tuning).
+        target_entropy: ``None`` means ``-|A|``.
+        alpha_lr: Adam learning rate of ``log alpha``.
+        grad_clip: max gradient norm for the actor (``None`` disables clipping).
+        log_std_min / log_std_max: clamp of the Gaussian log standard deviation.
+    """
+
+    hidden_sizes: tuple[int, ...] = (128, 256, 256)
+    lr: float = 3e-4
+    batch_size: int = 256
+    update_delay: int = 10
+    delay_unit: Literal["updates", "episodes"] = "updates"
+    gradient_steps: int = 1
+    alpha: float = 0.2
+    auto_alpha: bool = True
+    target_entropy: float | None = None
+    alpha_lr: float = 3e-4
+    grad_clip: float | None = None
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.hidden_sizes, list):
+            object.__setattr__(self, "hidden_sizes", tuple(self.hidden_sizes))
+        if not isinstance(self.hidden_sizes, tuple) or not self.hidden_sizes:
+            _fail("actor.hidden_sizes", f"must be a non-empty list of ints, got {self.hidden_sizes!r}")
+        for i, h in enumerate(self.hidden_sizes):
+            _check_int(f"actor.hidden_sizes[{i}]", h, 1)
+        _check_positive("actor.lr", self.lr)
+        _check_int("actor.batch_size", self.batch_size, 1)
+        _check_int("actor.update_delay", self.update_delay, 1)
+        _check_choice("actor.delay_unit", self.delay_unit, ("updates", "episodes"))
+        _check_int("actor.gradient_steps", self.gradient_steps, 1)
+        _check_positive("actor.alpha", self.alpha)
+        if not isinstance(self.auto_alpha, bool):
+            _fail("actor.auto_alpha", f"must be a bool, got {self.auto_alpha!r}")
+        if self.target_entropy is not None:
+            _check_finite("actor.target_entropy", self.target_entropy)
+        _check_positive("actor.alpha_lr", self.alpha_lr)
+        if self.grad_clip is not None:
+            _check_positive("actor.grad_clip", self.grad_clip)
+        _check_finite("actor.log_std_min", self.log_std_min)
+        _check_finite("actor.log_std_max", self.log_std_max)
+        if self.log_std_min >= self.log_std_max:
+            _fail("actor.log_std_min", f"must be < actor.log_std_max, got {self.log_std_min!r}")
+
+
+@dataclass(frozen=True)
+class BufferConfig:
+    """Replay buffer.
+
+    Attributes:
+        capacity: maximum number of stored transitions (FIFO beyond that).
+    """
+
+    capacity: int = 200_000
+
+    def __post_init__(self) -> None:
+        _check_int("buffer.capacity", self.capacity, 1)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Schedule of Algorithm 2.
+
+    Attributes:
+        warmup_steps: env steps collected before the dictionary is built (line 1-2).
+        warmup_policy: ``"initial"`` (the untrained actor, as in Algorithm 2) or
+            ``"uniform"`` (uniform random actions).
+        update_every: env steps between critic updates once warm-up is over.
+        obs_bound_margin: relative margin added to data-fitted bounds when the
+            observation space has infinite bounds.
+    """
+
+    warmup_steps: int = 1000
+    warmup_policy: Literal["initial", "uniform"] = "initial"
+    update_every: int = 1
+    obs_bound_margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        _check_int("agent.warmup_steps", self.warmup_steps, 1)
+        _check_choice("agent.warmup_policy", self.warmup_policy, ("initial", "uniform"))
+        _check_int("agent.update_every", self.update_every, 1)
+        _check_finite("agent.obs_bound_margin", self.obs_bound_margin)
+        if self.obs_bound_margin < 0:
+            _fail("agent.obs_bound_margin", f"must be >= 0, got {self.obs_bound_margin!r}")
+
+
+@dataclass(frozen=True)
+class KLSACConfig:
+    """All KLSAC hyper-parameters."""
+
+    kernel: KernelConfig = field(default_factory=KernelConfig)
+    critic: CriticConfig = field(default_factory=CriticConfig)
+    actor: ActorConfig = field(default_factory=ActorConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+
+    def __post_init__(self) -> None:
+        for name, cls in (
+            ("kernel", KernelConfig),
+            ("critic", CriticConfig),
+            ("actor", ActorConfig),
+            ("buffer", BufferConfig),
+            ("agent", AgentConfig),
+        ):
+            if not isinstance(getattr(self, name), cls):
+                _fail(name, f"must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        if self.critic.batch_size > self.buffer.capacity:
+            _fail("critic.batch_size", "must not exceed buffer.capacity")
+        if self.agent.warmup_steps > self.buffer.capacity:
+            _fail("agent.warmup_steps", "must not exceed buffer.capacity")
+
+
+_SECTIONS: dict[str, type] = {
+    "kernel": KernelConfig,
+    "critic": CriticConfig,
+    "actor": ActorConfig,
+    "buffer": BufferConfig,
+    "agent": AgentConfig,
+}
+
+
+def _coerce(name: str, value: Any, annotation: Any) -> Any:
+    """Light type coercion from YAML scalars (int -> float; list -> tuple)."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            if type(None) in args:
+                return None
+            _fail(name, "must not be null")
+        non_none = [a for a in args if a is not type(None)]
+        return _coerce(name, value, non_none[0])
+    if value is None:
+        _fail(name, "must not be null")
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _fail(name, f"must be a number, got {value!r}")
+        return float(value)
+    if annotation is int:
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            _fail(name, f"must be a list, got {value!r}")
+        return tuple(value)
+    return value
+
+
+def _section_from_dict(section: str, cls: type, data: Any) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        _fail(section, f"must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in known:
+            _fail(f"{section}.{key}", f"unknown key (known: {sorted(known)})")
+    kwargs = {k: _coerce(f"{section}.{k}", v, hints[k]) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def config_from_dict(data: Mapping[str, Any]) -> KLSACConfig:
+    """Build a validated :class:`KLSACConfig` from a plain mapping (the ``klsac`` section).
+
+    Raises:
+        ValueError: unknown key or bad value; the message names the dotted field.
+    """
+    if not isinstance(data, Mapping):
+        _fail("klsac", f"must be a mapping, got {type(data).__name__}")
+    for key in data:
+        if key not in _SECTIONS:
+            _fail(f"klsac.{key}", f"unknown section (known: {sorted(_SECTIONS)})")
+    sections = {name: _section_from_dict(name, cls, data.get(name)) for name, cls in _SECTIONS.items()}
+    return KLSACConfig(**sections)
+
+
+def config_to_dict(config: KLSACConfig) -> dict[str, Any]:
+    """Plain-JSON/YAML representation (inverse of :func:`config_from_dict`)."""
+    out: dict[str, Any] = {}
+    for name in _SECTIONS:
+        section = dataclasses.asdict(getattr(config, name))
+        out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+    return out
+
+
+def load_config(path: str | Path) -> KLSACConfig:
+    """Load ``path`` (YAML with top-level key ``klsac``) into a validated config.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: malformed YAML, missing ``klsac`` key, unknown key or bad value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"config file not found: {path}") from err
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: invalid YAML: {err}") from err
+    if not isinstance(doc, Mapping) or "klsac" not in doc:
+        raise ValueError(f"klsac: {path} must have a top-level 'klsac' mapping")
+    # Other top-level keys belong to other components sharing the file; they are ignored.
+    return config_from_dict(doc["klsac"] or {})

@@ -1,0 +1,176 @@
+"""Episode loop for any gymnasium environment with a Box action space.
+
+Stats are returned as :class:`EpisodeStats`; nothing here prints (the CLI shows progress).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from .agent import KLSAC, UpdateStats
+
+__all__ = ["EpisodeStats", "evaluate", "scale_action", "train"]
+
+
+class _Predictor(Protocol):
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """One episode.
+
+    Attributes:
+        episode: 0-based index within the call.
+        episode_return: undiscounted sum of raw rewards.
+        length: steps in the episode.
+        terminated / truncated: how it ended.
+        success: ``info['success']`` seen true at any step; ``None`` if the env never reports it.
+        final_distances: scalar ``info`` entries whose key starts with ``dist`` at the last step.
+        env_steps: cumulative environment steps of the agent (or of the evaluation).
+        wall_time: seconds spent in the episode.
+        updates: agent updates run during the episode.
+        critic_residual: mean RMS soft Bellman residual of those updates (NaN if none).
+        dictionary_size: kernel atoms at the end (0 for evaluation of a bare policy).
+        alpha: entropy temperature at the end (NaN for a bare policy).
+    """
+
+    episode: int
+    episode_return: float
+    length: int
+    terminated: bool
+    truncated: bool
+    success: bool | None
+    final_distances: dict[str, float] = field(default_factory=dict)
+    env_steps: int = 0
+    wall_time: float = 0.0
+    updates: int = 0
+    critic_residual: float = math.nan
+    dictionary_size: int = 0
+    alpha: float = math.nan
+
+
+def scale_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
+    """Map ``action`` in ``[-1, 1]`` linearly onto ``space``'s bounds (clipped), in its dtype."""
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    return (low + 0.5 * (a + 1.0) * (high - low)).astype(space.dtype)
+
+
+def _distances(info: dict[str, Any]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, v in info.items():
+        if isinstance(k, str) and k.startswith("dist") and np.ndim(v) == 0:
+            try:
+                out[k] = float(v)
+            except (TypeError, ValueError):
+                continue
+    return out
+
+
+def _check_env(env: gym.Env) -> gym.spaces.Box:
+    space = env.action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise ValueError(f"env.action_space: must be a gymnasium Box, got {space!r}")
+    return space
+
+
+def _run_episode(
+    env: gym.Env, act: Callable[[np.ndarray], np.ndarray], space: gym.spaces.Box,
+    reset_seed: int | None, on_step: Callable[[np.ndarray, np.ndarray, float, np.ndarray, bool, bool], Any],
+) -> tuple[float, int, bool, bool, bool | None, dict[str, Any]]:
+    obs, info = env.reset(seed=reset_seed)
+    ret, length, success = 0.0, 0, None
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = act(np.asarray(obs))
+        next_obs, reward, terminated, truncated, info = env.step(scale_action(action, space))
+        ret += float(reward)
+        length += 1
+        if "success" in info:
+            success = bool(success) or bool(info["success"])
+        on_step(np.asarray(obs), action, float(reward), np.asarray(next_obs), bool(terminated), bool(truncated))
+        obs = next_obs
+    return ret, length, bool(terminated), bool(truncated), success, info
+
+
+def train(
+    env: gym.Env,
+    agent: KLSAC,
+    episodes: int,
+    callback: Callable[[EpisodeStats], Any] | None = None,
+    seed: int | None = None,
+) -> list[EpisodeStats]:
+    """Run ``episodes`` training episodes of Algorithm 2.
+
+    Args:
+        env: gymnasium env with a Box action space (actions are scaled from ``[-1, 1]``).
+        agent: the learner; ``agent.observe`` is called on every transition.
+        episodes: number of episodes.
+        callback: called with each :class:`EpisodeStats`; returning ``False`` stops early.
+        seed: seed of the first ``env.reset`` (default: ``agent.seed``); later resets
+            continue the env's own RNG.
+
+    Returns:
+        Stats of every episode run.
+    """
+    if episodes < 0:
+        raise ValueError(f"episodes: must be >= 0, got {episodes}")
+    space = _check_env(env)
+    stats: list[EpisodeStats] = []
+    first_seed = agent.seed if seed is None else seed
+    for ep in range(episodes):
+        t0 = time.perf_counter()
+        residuals: list[float] = []
+
+        def on_step(o: np.ndarray, a: np.ndarray, r: float, o2: np.ndarray, te: bool, tr: bool) -> None:
+            up: UpdateStats | None = agent.observe(o, a, r, o2, te, tr)
+            if up is not None:
+                residuals.append(up.critic_residual)
+
+        ret, length, te, tr, success, info = _run_episode(
+            env, lambda o: agent.predict(o, deterministic=False), space,
+            first_seed if ep == 0 else None, on_step)
+        st = EpisodeStats(
+            episode=ep, episode_return=ret, length=length, terminated=te, truncated=tr,
+            success=success, final_distances=_distances(info), env_steps=agent.env_steps,
+            wall_time=time.perf_counter() - t0, updates=len(residuals),
+            critic_residual=float(np.nanmean(residuals)) if residuals and not np.all(np.isnan(residuals)) else math.nan,
+            dictionary_size=len(agent.dictionary), alpha=agent.alpha,
+        )
+        stats.append(st)
+        if callback is not None and callback(st) is False:
+            break
+    return stats
+
+
+def evaluate(env: gym.Env, policy: _Predictor, episodes: int, seed: int = 0,
+             deterministic: bool = True) -> list[EpisodeStats]:
+    """Roll out ``policy`` (a :class:`KLSAC` or :class:`~klsac_core.policy.ActorPolicy`)
+    without learning; episode ``i`` is reset with ``seed + i``."""
+    if episodes < 0:
+        raise ValueError(f"episodes: must be >= 0, got {episodes}")
+    space = _check_env(env)
+    out: list[EpisodeStats] = []
+    steps = 0
+    for ep in range(episodes):
+        t0 = time.perf_counter()
+        ret, length, te, tr, success, info = _run_episode(
+            env, lambda o: policy.predict(o, deterministic=deterministic), space, seed + ep,
+            lambda *args: None)
+        steps += length
+        out.append(EpisodeStats(
+            episode=ep, episode_return=ret, length=length, terminated=te, truncated=tr,
+            success=success, final_distances=_distances(info), env_steps=steps,
+            wall_time=time.perf_counter() - t0,
+            dictionary_size=len(policy.dictionary) if isinstance(policy, KLSAC) else 0,
+            alpha=policy.alpha if isinstance(policy, KLSAC) else math.nan,
+        ))
+    return out

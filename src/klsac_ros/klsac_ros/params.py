@@ -1,0 +1,77 @@
+"""Parameter table of the policy node (declared with descriptors).
+
+Kept apart from the nodes so that the defaults, the ranges and ``config/*.yaml`` can be
+checked without a running graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ur5_sim_bridge.conversions import ParamSpec
+
+__all__ = ["POLICY_PARAMETERS"]
+
+
+POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
+    # policy
+    ParamSpec("checkpoint", "", "klsac_core checkpoint directory (ActorPolicy.from_checkpoint)"),
+    ParamSpec("deterministic", True, "use the mean action (tanh(mu)) instead of sampling"),
+    ParamSpec("seed", 0, "seed of the action sampler when deterministic is false", (0, 2**31 - 1)),
+    ParamSpec("torch_threads", 1, "torch intra-op threads of the actor (1: lowest latency)", (1, 64)),
+    ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML ('' = defaults): step size, bounds"),
+    # timing
+    ParamSpec(
+        "mode",
+        "realtime",
+        "realtime: decide every decision_period on the newest inputs; lockstep: decide once per "
+        "new /joint_states stamp, with every sim input carrying that stamp",
+        choices=("realtime", "lockstep"),
+    ),
+    ParamSpec("decision_period", 0.1, "realtime: seconds between decisions", (0.0, 60.0)),
+    ParamSpec(
+        "input_timeout",
+        0.5,
+        "watchdog [s]: realtime, maximum age of every input; lockstep, how long to wait for "
+        "inputs with the state's stamp",
+        (0.001, 3600.0),
+    ),
+    ParamSpec("object_max_lag", 0.5, "perception: maximum (state stamp - object stamp) [s]", (0.0, 3600.0)),
+    ParamSpec(
+        "object_wait",
+        0.0,
+        "perception: wait this long [s] for an object pose with the state's own stamp first",
+        (0.0, 10.0),
+    ),
+    # inputs
+    ParamSpec("object_source", "perception", "object pose from", choices=("perception", "ground_truth")),
+    ParamSpec("gripper_source", "fk", "gripper centre from", choices=("fk", "tcp_pose")),
+    ParamSpec("tcp_offset", math.nan, "tcp_pose: flange -> gripper centre along tool z [m] (NaN: URDF)"),
+    ParamSpec("use_status", True, "wait for /klsac/task/status and send nothing once an episode ended"),
+    ParamSpec("joint_states_topic", "/joint_states", "sensor_msgs/JointState input"),
+    ParamSpec("tcp_pose_topic", "/tcp_pose_broadcaster/pose", "geometry_msgs/PoseStamped input"),
+    ParamSpec("object_pose_topic", "/klsac/object_pose", "perception object pose input"),
+    ParamSpec("ground_truth_topic", "/klsac/sim/object_pose", "simulator ground-truth object pose"),
+    ParamSpec("target_topic", "/klsac/task/target_pose", "geometry_msgs/PoseStamped target input"),
+    ParamSpec("obstacles_topic", "/klsac/task/obstacles", "geometry_msgs/PoseArray obstacles input"),
+    ParamSpec("status_topic", "/klsac/task/status", "klsac_interfaces/TaskStatus input"),
+    # outputs
+    ParamSpec(
+        "command_interface",
+        "trajectory",
+        "UR controller topic the absolute targets go to",
+        choices=("trajectory", "forward_position", "none"),
+    ),
+    ParamSpec("trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "JointTrajectory out"),
+    ParamSpec("forward_topic", "/forward_position_controller/commands", "Float64MultiArray out"),
+    ParamSpec("command_topic", "/klsac/policy/command", "klsac_interfaces/JointIncrement out"),
+    ParamSpec("dry_run", False, "compute and log, send nothing to the robot", read_only=False),
+    # safety
+    ParamSpec("max_joint_step", math.nan, "rad per action unit and per-step clamp (NaN: env config)"),
+    ParamSpec("velocity_limit", math.pi, "joint velocity limit [rad/s] for time_from_start", (1e-3, 10.0)),
+    ParamSpec("velocity_scale", 1.0, "fraction of velocity_limit a trajectory may use", (0.01, 1.0)),
+    ParamSpec("min_trajectory_duration", 0.0, "lower bound of time_from_start [s]", (0.0, 60.0)),
+    ParamSpec("workspace_min", [-1.0, -1.0, -0.05], "gripper-centre box lower corner in base_link [m]"),
+    ParamSpec("workspace_max", [1.0, 1.0, 1.2], "gripper-centre box upper corner in base_link [m]"),
+    ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
+)

@@ -1,0 +1,409 @@
+"""``ros2 run klsac_ros policy_node``: the KLSAC actor driving a UR5 over ROS topics.
+
+Inputs (latest value each, parsed and checked on arrival; see :mod:`klsac_ros.state`):
+
+==============================  ================================  ========================
+input                           topic (parameter)                 used for
+==============================  ================================  ========================
+joints ``theta``                ``/joint_states`` (by name)       state, trigger
+gripper centre ``g``            FK of theta, or                   state
+                                ``/tcp_pose_broadcaster/pose``
+object ``b``                    ``/klsac/object_pose`` (perception) state
+                                or ``/klsac/sim/object_pose``
+target ``y``                    ``/klsac/task/target_pose``       state
+obstacles ``o1, o2``            ``/klsac/task/obstacles``         state (21-D task)
+task status                     ``/klsac/task/status``            stop at episode end
+==============================  ================================  ========================
+
+A ``/joint_states`` message triggers a decision (``mode=realtime``: at most every
+``decision_period``; ``mode=lockstep``: once per new stamp, with every simulator input
+carrying the same stamp). The state ``s = [theta, g, b, y(, o1, o2)]`` is built with
+``ur5_sim_bridge.envs.task.build_observation`` (the env's own code and bounds), the actor
+gives ``a in [-1, 1]^6``, the increment ``a * max_joint_step`` passes the safety clamp
+(:mod:`klsac_ros.safety`) and the absolute targets go to the UR controller topic chosen by
+``command_interface``: ``/scaled_joint_trajectory_controller/joint_trajectory`` (one point,
+``time_from_start`` within the velocity limit; default) or
+``/forward_position_controller/commands``. Every decision is also published as a
+``klsac_interfaces/JointIncrement`` on ``/klsac/policy/command``.
+
+No command is sent when an input is missing, stale (watchdog ``input_timeout``), NaN, in an
+unknown frame, when the episode is over, or with ``dry_run``. Malformed messages are logged
+(throttled) and dropped. Everything in the callbacks is fast (the actor forward pass is a
+small MLP on one thread); nothing waits on I/O or services.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, PoseStamped
+from klsac_core.training import scale_action
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+from ur5_sim_bridge.conversions import (
+    JOINT_NAMES,
+    declare_parameters,
+    joint_positions_by_name,
+    ns_to_time,
+    stamp_to_ns,
+)
+from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
+from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
+
+from klsac_interfaces.msg import JointIncrement, TaskStatus
+from klsac_ros.conversions import (
+    forward_command_msg,
+    joint_increment_msg,
+    obstacles_from_msg,
+    position_from_pose_msg,
+    status_to_array,
+    tool_pose_to_gripper,
+    trajectory_msg,
+)
+from klsac_ros.params import POLICY_PARAMETERS
+from klsac_ros.safety import SafetyLimits, clamp_increment, trajectory_duration
+from klsac_ros.state import InputCache, InputRule, Pairing, pair_inputs
+
+__all__ = ["PolicyNode", "load_policy", "main"]
+
+_INPUTS = ("joints", "gripper", "object", "target", "obstacles", "status")
+
+
+def load_policy(checkpoint: str, seed: int = 0) -> Any:
+    """Load the KLSAC actor (``klsac_core.policy.ActorPolicy``) from a checkpoint directory."""
+    from klsac_core.policy import ActorPolicy
+
+    return ActorPolicy.from_checkpoint(checkpoint, seed=seed)
+
+
+def _policy_obs_dim(policy: Any) -> int | None:
+    for attr in ("obs_dim", "observation_dim"):
+        value = getattr(policy, attr, None)
+        if isinstance(value, int):
+            return value
+    return None
+
+
+class PolicyNode(Node):
+    """KLSAC policy over the UR driver's topics (see the module docstring).
+
+    Args:
+        policy: an object with ``predict(obs, deterministic=...) -> action``; None loads
+            the ``checkpoint`` parameter.
+    """
+
+    def __init__(self, policy: Any | None = None, **kwargs: Any) -> None:
+        super().__init__("policy_node", **kwargs)
+        p = declare_parameters(self, POLICY_PARAMETERS)
+        self._p = p
+        self._log = self.get_logger()
+        self._throttle = float(p["log_throttle"])
+        self._dry_run = bool(p["dry_run"])
+        cfg = load_env_config(p["env_config"]) if p["env_config"] else EnvConfig()
+        self.cfg = cfg
+
+        import torch
+
+        torch.set_num_threads(int(p["torch_threads"]))
+        if policy is None:
+            if not p["checkpoint"]:
+                raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
+            policy = load_policy(str(p["checkpoint"]), int(p["seed"]))
+        self.policy = policy
+        obs_dim = _policy_obs_dim(policy)
+        self._obstacles = obs_dim == OBS_DIM_OBSTACLES
+        self._n_obstacles = 2 if self._obstacles else 0
+        self._obs_low, self._obs_high = observation_bounds(cfg, self._obstacles)
+        step = float(p["max_joint_step"])
+        self._max_step = cfg.max_joint_step if math.isnan(step) else step
+        self._tcp_offset = TCP_OFFSET if math.isnan(float(p["tcp_offset"])) else float(p["tcp_offset"])
+        self._limits = SafetyLimits(
+            max_delta=np.full(6, self._max_step),
+            lower=JOINT_LOWER,
+            upper=JOINT_UPPER,
+            workspace_min=np.asarray(p["workspace_min"], dtype=np.float64),
+            workspace_max=np.asarray(p["workspace_max"], dtype=np.float64),
+        )
+        self._action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)  # the env's
+        self._lockstep = p["mode"] == "lockstep"
+        self._rules = self._make_rules(p)
+        self._cache = InputCache(_INPUTS)
+        self._pending: tuple[int, int] | None = None  # (stamp_ns, received_ns) of the trigger
+        self._last_decided_stamp = -1
+        self._last_decision_ns = 0
+        self._episode = -1
+        self.latencies_ms: deque[float] = deque(maxlen=100_000)
+        self.decisions = 0
+        self.sent = 0
+        self.blocked: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._cmd_pub = self.create_publisher(JointIncrement, str(p["command_topic"]), reliable)
+        self._traj_pub = self._fwd_pub = None
+        if p["command_interface"] == "trajectory":
+            self._traj_pub = self.create_publisher(JointTrajectory, str(p["trajectory_topic"]), reliable)
+        elif p["command_interface"] == "forward_position":
+            self._fwd_pub = self.create_publisher(Float64MultiArray, str(p["forward_topic"]), reliable)
+        self.create_subscription(JointState, str(p["joint_states_topic"]), self._on_joint_state, reliable)
+        if p["gripper_source"] == "tcp_pose":
+            self.create_subscription(PoseStamped, str(p["tcp_pose_topic"]), self._on_tcp_pose, reliable)
+        object_topic = p["object_pose_topic"] if p["object_source"] == "perception" else p["ground_truth_topic"]
+        self.create_subscription(PoseStamped, str(object_topic), self._on_object, reliable)
+        self.create_subscription(PoseStamped, str(p["target_topic"]), self._on_target, reliable)
+        if self._obstacles:
+            self.create_subscription(PoseArray, str(p["obstacles_topic"]), self._on_obstacles, reliable)
+        if p["use_status"]:
+            self.create_subscription(TaskStatus, str(p["status_topic"]), self._on_status, reliable)
+        self.create_timer(0.02, self._on_watchdog)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._log.info(
+            f"policy_node: {p['mode']}, {'21-D obstacle' if self._obstacles else '15-D grasp'} task, "
+            f"object from {object_topic}, gripper from {p['gripper_source']}, commands -> "
+            f"{p['command_interface']}{' (DRY RUN)' if self._dry_run else ''}, "
+            f"max step {self._max_step:.3f} rad"
+        )
+
+    # -- configuration ---------------------------------------------------------------------
+    def _make_rules(self, p: dict[str, Any]) -> dict[str, InputRule]:
+        timeout_ns = int(float(p["input_timeout"]) * 1e9)
+        exact = self._lockstep
+        rules: dict[str, InputRule] = {}
+        if p["gripper_source"] == "tcp_pose":
+            rules["gripper"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        if p["object_source"] == "perception":
+            rules["object"] = InputRule(
+                exact=False,
+                timeout_ns=timeout_ns,
+                max_lag_ns=int(float(p["object_max_lag"]) * 1e9),
+                prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
+            )
+        else:
+            rules["object"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        rules["target"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        if self._obstacles:
+            rules["obstacles"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        if p["use_status"]:
+            rules["status"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        return rules
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name == "dry_run":
+                self._dry_run = bool(param.value)
+                self._log.info(f"dry_run = {self._dry_run}")
+        return SetParametersResult(successful=True)
+
+    # -- input callbacks -------------------------------------------------------------------
+    def _drop(self, what: str, err: object) -> None:
+        self.dropped[what] = self.dropped.get(what, 0) + 1
+        self._log.warning(f"dropped {what} message: {err}", throttle_duration_sec=self._throttle)
+
+    def _store(self, name: str, value: Any, stamp_ns: int, now_ns: int) -> bool:
+        try:
+            self._cache.update(name, value, stamp_ns, now_ns)
+        except ValueError as err:
+            self._drop(name, err)
+            return False
+        return True
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            q = joint_positions_by_name(msg.name, msg.position, JOINT_NAMES)
+        except Exception as err:  # noqa: BLE001 - JointNameError, bad types: drop, keep running
+            self._drop("joint_states", err)
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if not self._store("joints", q, stamp_ns, now_ns):
+            self._pending = None
+            return
+        if self._lockstep:
+            if stamp_ns == self._last_decided_stamp:
+                return  # the simulator re-sent a state we already answered
+            self._pending = (stamp_ns, now_ns)
+        else:
+            period_ns = int(float(self._p["decision_period"]) * 1e9)
+            if self._pending is None and now_ns - self._last_decision_ns >= period_ns:
+                self._pending = (stamp_ns, now_ns)
+            elif self._pending is not None:
+                self._pending = (stamp_ns, self._pending[1])
+        self._try_decide(now_ns)
+
+    def _on_tcp_pose(self, msg: PoseStamped) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            g, stamp_ns = tool_pose_to_gripper(msg, self._tcp_offset)
+        except Exception as err:  # noqa: BLE001
+            self._drop("tcp_pose", err)
+            return
+        if self._store("gripper", g, stamp_ns, now_ns):
+            self._maybe_retry(now_ns)
+
+    def _on_object(self, msg: PoseStamped) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            b, stamp_ns = position_from_pose_msg(msg)
+        except Exception as err:  # noqa: BLE001
+            self._drop("object_pose", err)
+            return
+        if self._store("object", b, stamp_ns, now_ns):
+            self._maybe_retry(now_ns)
+
+    def _on_target(self, msg: PoseStamped) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            y, stamp_ns = position_from_pose_msg(msg)
+        except Exception as err:  # noqa: BLE001
+            self._drop("target_pose", err)
+            return
+        if self._store("target", y, stamp_ns, now_ns):
+            self._maybe_retry(now_ns)
+
+    def _on_obstacles(self, msg: PoseArray) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            o, stamp_ns = obstacles_from_msg(msg, self._n_obstacles)
+        except Exception as err:  # noqa: BLE001
+            self._drop("obstacles", err)
+            return
+        if self._store("obstacles", o, stamp_ns, now_ns):
+            self._maybe_retry(now_ns)
+
+    def _on_status(self, msg: TaskStatus) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            value, stamp_ns = status_to_array(msg), stamp_to_ns(msg.header.stamp)
+        except Exception as err:  # noqa: BLE001
+            self._drop("status", err)
+            return
+        if self._store("status", value, stamp_ns, now_ns):
+            if msg.step == 0 and msg.episode != self._episode:
+                # A new episode: an object pose seen before it belongs to the old layout.
+                self._episode = int(msg.episode)
+                self._cache.forget_older("object", stamp_ns)
+            self._maybe_retry(now_ns)
+
+    def _maybe_retry(self, now_ns: int) -> None:
+        if self._pending is not None:
+            self._try_decide(now_ns)
+
+    def _on_watchdog(self) -> None:
+        if self._pending is not None:
+            self._try_decide(time.perf_counter_ns())
+
+    # -- decision --------------------------------------------------------------------------
+    def _block(self, reason: str) -> None:
+        key = reason.split(":")[0] if reason else "unknown"
+        self.blocked[key] = self.blocked.get(key, 0) + 1
+        self._log.warning(f"no command: {reason}", throttle_duration_sec=self._throttle)
+
+    def _try_decide(self, now_ns: int) -> None:
+        pending = self._pending
+        if pending is None:
+            return
+        stamp_ns, received_ns = pending
+        joints = self._cache.get("joints")
+        if joints is None or joints.stamp_ns != stamp_ns:
+            self._pending = None
+            return
+        result = pair_inputs(self._cache, self._rules, stamp_ns, received_ns, now_ns)
+        if result.verdict is Pairing.WAIT:
+            return
+        self._pending = None
+        self._last_decision_ns = received_ns
+        if result.verdict is Pairing.STALE:
+            self._block(result.reason)  # a re-sent state with this stamp is tried again
+            return
+        self._last_decided_stamp = stamp_ns
+        assert result.values is not None
+        values = result.values
+        status = values.get("status")
+        if status is not None and (status[0] > 0 or status[1] > 0):
+            self.blocked["episode_over"] = self.blocked.get("episode_over", 0) + 1
+            return
+        self._decide(joints.value, values, stamp_ns, received_ns)
+
+    def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
+        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        obstacles = values.get("obstacles") if self._obstacles else None
+        try:
+            obs = build_observation(
+                q, g, values["object"], values["target"], obstacles, low=self._obs_low, high=self._obs_high
+            )
+            action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
+            action = action.reshape(6)
+            if not np.all(np.isfinite(action)):
+                raise ValueError(f"actor returned non-finite action {action.tolist()}")
+            # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
+            action = np.clip(scale_action(action, self._action_space).astype(np.float64), -1.0, 1.0)
+            result = clamp_increment(q, action * self._max_step, self._limits, gripper_centre)
+        except Exception as err:  # noqa: BLE001 - never die on one bad state
+            self._block(f"error:{err}")
+            return
+        self.decisions += 1
+        stamp = ns_to_time(stamp_ns)
+        reason = "dry_run" if self._dry_run else ""
+        if not self._dry_run:
+            if self._traj_pub is not None:
+                duration = trajectory_duration(
+                    result.delta,
+                    float(self._p["velocity_limit"]),
+                    float(self._p["velocity_scale"]),
+                    float(self._p["min_trajectory_duration"]),
+                )
+                # lock-step: the stamp names the state answered (the sim drops older ones);
+                # real time: zero stamp = "start now" for the joint trajectory controller.
+                self._traj_pub.publish(trajectory_msg(result.target, duration, stamp if self._lockstep else None))
+            elif self._fwd_pub is not None:
+                self._fwd_pub.publish(forward_command_msg(result.target))
+            else:
+                reason = "command_interface:none"
+        sent = reason == ""
+        latency_ms = (time.perf_counter_ns() - received_ns) * 1e-6
+        self.latencies_ms.append(latency_ms)
+        if sent:
+            self.sent += 1
+        else:
+            self._log.info(
+                f"{reason}: would send {np.round(result.target, 4).tolist()}", throttle_duration_sec=self._throttle
+            )
+        if result.clamped:
+            self._log.info(f"increment clamped by {', '.join(result.clamped)}", throttle_duration_sec=self._throttle)
+        self._cmd_pub.publish(
+            joint_increment_msg(
+                JointIncrement, stamp, obs, action, result.delta, result.target, sent, reason, latency_ms
+            )
+        )
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``policy_node``."""
+    rclpy.init(args=args)
+    node: PolicyNode | None = None
+    try:
+        node = PolicyNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""Safety clamp of the policy's joint increments (pure numpy, no ROS).
+
+The UR driver's ``/forward_position_controller`` moves "as fast as possible, with no
+command limits", so every command the policy node sends passes through
+:func:`clamp_increment` first:
+
+1. per-joint increment ``|delta_i| <= max_delta_i`` (the env's per-step maximum),
+2. joint position limits ``lower <= q + delta <= upper``,
+3. a workspace box for the gripper centre (UR5 forward kinematics): the increment is
+   shortened along its own direction until the gripper stays in the box (or, if it is
+   already outside, until it gets no further out).
+
+:func:`trajectory_duration` gives the ``time_from_start`` of a trajectory point so the
+fastest joint stays under the velocity limit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ClampResult", "SafetyLimits", "box_violation", "clamp_increment", "trajectory_duration"]
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits applied to every command.
+
+    Attributes:
+        max_delta: per-joint maximum increment per control step [rad], shape (6,).
+        lower: joint lower limits [rad], shape (6,).
+        upper: joint upper limits [rad], shape (6,).
+        workspace_min: lower corner of the gripper-centre box in base_link [m], shape (3,).
+        workspace_max: upper corner of the box [m], shape (3,).
+        bisection_steps: iterations of the workspace line search (precision 2**-n).
+    """
+
+    max_delta: NDArray[np.float64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    workspace_min: NDArray[np.float64] = field(default_factory=lambda: np.full(3, -np.inf))
+    workspace_max: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.inf))
+    bisection_steps: int = 20
+
+    def __post_init__(self) -> None:
+        for name in ("max_delta", "lower", "upper", "workspace_min", "workspace_max"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64).ravel())
+        if self.max_delta.shape != self.lower.shape or self.lower.shape != self.upper.shape:
+            raise ValueError("max_delta, lower and upper must have the same shape")
+        if np.any(self.max_delta < 0) or np.any(self.lower > self.upper):
+            raise ValueError("max_delta must be >= 0 and lower <= upper")
+        if self.workspace_min.shape != (3,) or self.workspace_max.shape != (3,):
+            raise ValueError("workspace_min/max must have 3 elements")
+        if np.any(self.workspace_min > self.workspace_max):
+            raise ValueError("workspace_min must be <= workspace_max")
+
+
+@dataclass(frozen=True)
+class ClampResult:
+    """Outcome of :func:`clamp_increment`.
+
+    Attributes:
+        delta: safe increment [rad].
+        target: ``q + delta`` [rad].
+        clamped: names of the limits that changed the increment
+            (subset of ``("step", "joint_limits", "workspace")``).
+    """
+
+    delta: NDArray[np.float64]
+    target: NDArray[np.float64]
+    clamped: tuple[str, ...]
+
+
+def box_violation(x: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> float:
+    """Euclidean distance from point ``x`` to the axis-aligned box ``[lo, hi]`` (0 inside)."""
+    xa = np.asarray(x, dtype=np.float64)
+    below = np.maximum(np.asarray(lo) - xa, 0.0)
+    above = np.maximum(xa - np.asarray(hi), 0.0)
+    return float(np.linalg.norm(below + above))
+
+
+def clamp_increment(
+    q: ArrayLike,
+    delta: ArrayLike,
+    limits: SafetyLimits,
+    fk: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+) -> ClampResult:
+    """Clamp a joint increment to the step, joint and workspace limits.
+
+    Args:
+        q: current joint positions [rad].
+        delta: requested increment [rad].
+        limits: the limits.
+        fk: gripper-centre forward kinematics ``q -> (3,)``; None skips the workspace box.
+
+    Returns:
+        The safe increment and target, and which limits were active.
+
+    Raises:
+        ValueError: ``q`` or ``delta`` has the wrong shape or is not finite.
+    """
+    qa = np.asarray(q, dtype=np.float64).ravel()
+    da = np.asarray(delta, dtype=np.float64).ravel()
+    if qa.shape != limits.lower.shape or da.shape != qa.shape:
+        raise ValueError(f"q {qa.shape} and delta {da.shape} must match limits {limits.lower.shape}")
+    if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(da))):
+        raise ValueError("q and delta must be finite")
+    clamped: list[str] = []
+    d = np.clip(da, -limits.max_delta, limits.max_delta)
+    if np.any(d != da):
+        clamped.append("step")
+    # target = q + d exactly as the env computes it (no round trip through target - q).
+    target = np.clip(qa + d, limits.lower, limits.upper)
+    if np.any(target != qa + d):
+        clamped.append("joint_limits")
+    if fk is not None and (np.isfinite(limits.workspace_min).any() or np.isfinite(limits.workspace_max).any()):
+        lo, hi = limits.workspace_min, limits.workspace_max
+        v0 = box_violation(fk(qa), lo, hi)
+        step = target - qa
+
+        def ok(s: float) -> bool:
+            return box_violation(fk(qa + s * step), lo, hi) <= v0 + 1e-12
+
+        if not ok(1.0):
+            s_ok, s_bad = 0.0, 1.0
+            for _ in range(limits.bisection_steps):
+                mid = 0.5 * (s_ok + s_bad)
+                if ok(mid):
+                    s_ok = mid
+                else:
+                    s_bad = mid
+            target = qa + s_ok * step
+            clamped.append("workspace")
+    return ClampResult(delta=target - qa, target=target, clamped=tuple(clamped))
+
+
+def trajectory_duration(
+    delta: ArrayLike, velocity_limit: float, velocity_scale: float = 1.0, min_duration: float = 0.0
+) -> float:
+    """``time_from_start`` [s] so that the largest joint move respects the velocity limit.
+
+    ``t = max(min_duration, max_i |delta_i| / (velocity_limit * velocity_scale))``.
+    """
+    if velocity_limit <= 0 or not 0 < velocity_scale <= 1:
+        raise ValueError("velocity_limit must be > 0 and velocity_scale in (0, 1]")
+    peak = float(np.max(np.abs(np.asarray(delta, dtype=np.float64)))) if np.size(delta) else 0.0
+    return max(float(min_duration), peak / (velocity_limit * velocity_scale))

@@ -1,0 +1,236 @@
+"""The acting side of training over topics (pure, no ROS): used by ``policy_node`` in
+training mode, by the in-process reference run and by the tests' acting loops.
+
+* :class:`PolicyHolder` -- the acting policy; new weights are *offered* whenever they
+  arrive (deserialised right away) and *swapped in* only at a control-step boundary, in
+  place, so the sampler's random stream continues and no step is skipped;
+* :class:`TransitionAssembler` -- pairs the decision at step ``t`` (``s_t``, ``a_t``) with
+  the outcome the simulator reports for it (``r_t``, ``s_t+1``, end flags) into a
+  :class:`~klsac_ros.training.conversions.TransitionRecord` with the worker's ``seq``;
+* :class:`LockstepGate` -- lock-step training: may the next control step start, i.e. has
+  the trainer processed every transition sent and is its newest policy in use;
+* :func:`reset_seed` -- the seed of each episode's reset, as ``klsac_core.training.train``
+  does it (the first reset is seeded, later ones continue the env's own stream).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+from klsac_core.policy import ActorPolicy
+from numpy.typing import ArrayLike
+
+from .conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
+
+__all__ = ["LockstepGate", "PolicyHolder", "TransitionAssembler", "reset_seed"]
+
+
+def reset_seed(episode_index: int, first_seed: int) -> int:
+    """Seed for the reset of episode ``episode_index`` (0-based): ``first_seed`` for the
+    first, ``-1`` ("continue the env's random stream", ``ResetEpisode`` semantics) after."""
+    return int(first_seed) if episode_index == 0 else -1
+
+
+class PolicyHolder:
+    """Current acting policy with hot-swap between control steps (thread-safe ``offer``).
+
+    Args:
+        seed: seed of the action sampler (kept across swaps).
+        policy: initial policy (None: wait for the first weights).
+    """
+
+    def __init__(self, seed: int = 0, policy: ActorPolicy | None = None) -> None:
+        self.seed = int(seed)
+        self.policy: ActorPolicy | None = policy
+        self.run_id = ""
+        self._pending: tuple[WeightsInfo, ActorPolicy] | None = None
+        self._lock = threading.Lock()
+        self.swaps = 0
+        self.rejected = 0
+
+    @property
+    def version(self) -> int:
+        """Version in use (-1: no policy yet)."""
+        return -1 if self.policy is None else int(self.policy.version)
+
+    @property
+    def pending_version(self) -> int | None:
+        with self._lock:
+            return None if self._pending is None else self._pending[0].version
+
+    def offer(self, info: WeightsInfo) -> None:
+        """New weights arrived: deserialise now, swap at the next :meth:`swap`.
+
+        Raises:
+            ValueError: unknown format or bytes that are not a KLSAC policy (nothing changes).
+        """
+        if info.format != WEIGHTS_FORMAT:
+            self.rejected += 1
+            raise ValueError(f"weights format {info.format!r}, expected {WEIGHTS_FORMAT!r}")
+        try:
+            new = ActorPolicy.from_state_bytes(info.data, seed=self.seed)
+        except ValueError:
+            self.rejected += 1
+            raise
+        with self._lock:
+            self._pending = (info, new)
+
+    def swap(self) -> bool:
+        """Adopt the newest offered weights (call between control steps); True if swapped.
+
+        Weights are copied into the current actor in place when the architecture and the
+        observation bounds match, so the sampler's generator keeps its stream.
+        """
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is None:
+            return False
+        info, new = pending
+        cur = self.policy
+        same = (
+            cur is not None
+            and cur.actor.config_dict() == new.actor.config_dict()
+            and np.array_equal(cur.normalizer.low, new.normalizer.low)
+            and np.array_equal(cur.normalizer.high, new.normalizer.high)
+        )
+        if same and cur is not None:
+            cur.actor.load_state_dict(new.actor.state_dict())
+            cur.version = new.version
+        else:
+            self.policy = new
+        self.run_id = info.run_id
+        self.swaps += 1
+        return True
+
+    def predict(self, obs: ArrayLike, deterministic: bool = False) -> np.ndarray:
+        """Action in ``[-1, 1]`` from the policy in use.
+
+        Raises:
+            RuntimeError: no weights received yet.
+        """
+        if self.policy is None:
+            raise RuntimeError("no policy weights received yet")
+        return self.policy.predict(np.asarray(obs), deterministic=deterministic)
+
+
+@dataclass
+class _Decision:
+    obs: np.ndarray
+    action: np.ndarray
+    version: int
+    episode: int
+    step: int
+    seed: int
+
+
+class TransitionAssembler:
+    """Builds the worker's transitions, numbering them ``seq = 0, 1, 2, ...``.
+
+    Args:
+        worker_id: the worker's id.
+        first_seq: the first ``seq``.
+    """
+
+    def __init__(self, worker_id: str, first_seq: int = 0) -> None:
+        self.worker_id = worker_id
+        self.next_seq = int(first_seq)
+        self._decision: _Decision | None = None
+
+    @property
+    def pending(self) -> bool:
+        """A decision waits for its outcome."""
+        return self._decision is not None
+
+    @property
+    def pending_step(self) -> int | None:
+        return None if self._decision is None else self._decision.step
+
+    def decide(self, obs: ArrayLike, action: ArrayLike, version: int, episode: int, step: int, seed: int) -> None:
+        """Remember the decision taken at ``step`` (replaces an unanswered one)."""
+        self._decision = _Decision(
+            np.array(obs, dtype=np.float64), np.array(action, dtype=np.float64), int(version), int(episode),
+            int(step), int(seed),
+        )
+
+    def discard(self) -> None:
+        """Forget an unanswered decision (the episode was reset under it)."""
+        self._decision = None
+
+    def outcome(
+        self,
+        next_obs: ArrayLike,
+        reward: float,
+        terminated: bool,
+        truncated: bool,
+        success: bool,
+        stamp_ns: int = 0,
+    ) -> TransitionRecord:
+        """Close the pending decision with what the step produced.
+
+        Raises:
+            RuntimeError: no pending decision.
+        """
+        d = self._decision
+        if d is None:
+            raise RuntimeError("outcome() without a pending decision")
+        self._decision = None
+        rec = TransitionRecord(
+            worker_id=self.worker_id,
+            seq=self.next_seq,
+            policy_version=d.version,
+            episode=d.episode,
+            step=d.step,
+            episode_seed=d.seed,
+            obs=d.obs,
+            action=d.action,
+            reward=float(reward),
+            next_obs=np.array(next_obs, dtype=np.float64),
+            terminated=bool(terminated),
+            truncated=bool(truncated),
+            success=bool(success),
+            stamp_ns=int(stamp_ns),
+        )
+        self.next_seq += 1
+        return rec
+
+
+class LockstepGate:
+    """Lock-step training: the next control step waits for the trainer.
+
+    Ready when the latest ``TrainerProgress`` lists every transition this worker sent as
+    processed and the policy in use is at least the version that progress names (the
+    weights and the progress travel on different topics, in either order).
+    """
+
+    def __init__(self, worker_id: str) -> None:
+        self.worker_id = worker_id
+        self._progress: ProgressInfo | None = None
+        self._lock = threading.Lock()
+
+    def update(self, info: ProgressInfo) -> None:
+        with self._lock:
+            self._progress = info
+
+    @property
+    def progress(self) -> ProgressInfo | None:
+        with self._lock:
+            return self._progress
+
+    def processed(self) -> int:
+        """Transitions of this worker the trainer has processed (per its latest progress)."""
+        p = self.progress
+        return 0 if p is None else int(p.worker_next_seq.get(self.worker_id, 0))
+
+    def ready(self, sent: int, holder: PolicyHolder) -> bool:
+        """May the next step start, after ``sent`` transitions and with ``holder``'s policy?
+
+        ``holder.swap()`` is expected right before this check (a pending version counts).
+        """
+        if sent == 0:
+            return holder.policy is not None
+        p = self.progress
+        if p is None or self.processed() < sent:
+            return False
+        return holder.version >= p.version

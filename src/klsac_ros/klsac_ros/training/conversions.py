@@ -1,0 +1,249 @@
+"""``klsac_interfaces`` training messages <-> numpy / plain Python (pure, no running graph).
+
+Message classes are passed in (``msg_type``) where a message is built, so this module can
+be imported and most of it tested without the generated interfaces. Float arrays go in as
+``array.array('d')`` and come out through ``numpy.frombuffer`` (both ~100x faster than
+element-wise conversion, see ``platform.md``); the weights blob goes in as ``bytes``.
+"""
+
+from __future__ import annotations
+
+import array
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "WEIGHTS_FORMAT",
+    "ProgressInfo",
+    "TransitionRecord",
+    "WeightsInfo",
+    "diagnostics_msg",
+    "progress_from_msg",
+    "progress_msg",
+    "record_from_msg",
+    "transition_msg",
+    "weights_from_msg",
+    "weights_msg",
+]
+
+#: ``PolicyWeights.format`` of a ``klsac_core.policy.ActorPolicy.state_bytes()`` blob.
+WEIGHTS_FORMAT = "klsac_core.ActorPolicy.state_bytes"
+
+
+def _f64(values: ArrayLike) -> array.array:
+    arr = np.ascontiguousarray(values, dtype=np.float64).ravel()
+    return array.array("d", arr.tobytes())
+
+
+def _from_f64(field: Any) -> NDArray[np.float64]:
+    """A ``float64[]`` field (``array.array('d')``, list or ndarray) as a float64 copy."""
+    if isinstance(field, array.array) and field.typecode == "d":
+        return np.frombuffer(field, dtype=np.float64).copy()
+    return np.array(field, dtype=np.float64).ravel()
+
+
+@dataclass(frozen=True)
+class TransitionRecord:
+    """One transition as the trainer sees it (the content of a ``Transition`` message).
+
+    Attributes:
+        worker_id: acting worker's id (``"w0"``).
+        seq: per-worker transition counter (0, 1, 2, ...).
+        policy_version: actor weights version that chose the action.
+        episode: per-worker episode counter (first = 1).
+        step: control step in the episode (0-based; ``obs`` was observed at this step).
+        episode_seed: seed of the episode's reset (-1: unseeded).
+        obs / action / next_obs: float64 vectors.
+        reward: the task reward of the step.
+        terminated / truncated: the end flags (only ``terminated`` stops the bootstrap).
+        success: the task's success test after the step.
+        stamp_ns: header stamp [ns] (sim time of ``next_obs`` in lock-step).
+    """
+
+    worker_id: str
+    seq: int
+    policy_version: int
+    episode: int
+    step: int
+    episode_seed: int
+    obs: NDArray[np.float64]
+    action: NDArray[np.float64]
+    reward: float
+    next_obs: NDArray[np.float64]
+    terminated: bool
+    truncated: bool
+    success: bool = False
+    stamp_ns: int = 0
+
+    @property
+    def done(self) -> bool:
+        """The episode ended with this transition."""
+        return self.terminated or self.truncated
+
+
+def transition_msg(msg_type: Any, rec: TransitionRecord, stamp: Any | None = None) -> Any:
+    """Fill a ``klsac_interfaces/Transition`` from a record (``stamp``: header stamp)."""
+    msg = msg_type()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = "base_link"
+    msg.worker_id = rec.worker_id
+    msg.seq = int(rec.seq)
+    msg.policy_version = int(rec.policy_version)
+    msg.episode = int(rec.episode)
+    msg.step = int(rec.step)
+    msg.episode_seed = int(rec.episode_seed)
+    msg.observation = _f64(rec.obs)
+    msg.action = _f64(rec.action)
+    msg.reward = float(rec.reward)
+    msg.next_observation = _f64(rec.next_obs)
+    msg.terminated = bool(rec.terminated)
+    msg.truncated = bool(rec.truncated)
+    msg.success = bool(rec.success)
+    return msg
+
+
+def record_from_msg(msg: Any) -> TransitionRecord:
+    """Read a ``Transition`` message into a record (no validation; see ``ingest``)."""
+    stamp = msg.header.stamp
+    return TransitionRecord(
+        worker_id=str(msg.worker_id),
+        seq=int(msg.seq),
+        policy_version=int(msg.policy_version),
+        episode=int(msg.episode),
+        step=int(msg.step),
+        episode_seed=int(msg.episode_seed),
+        obs=_from_f64(msg.observation),
+        action=_from_f64(msg.action),
+        reward=float(msg.reward),
+        next_obs=_from_f64(msg.next_observation),
+        terminated=bool(msg.terminated),
+        truncated=bool(msg.truncated),
+        success=bool(msg.success),
+        stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+    )
+
+
+@dataclass(frozen=True)
+class WeightsInfo:
+    """Content of a ``PolicyWeights`` message."""
+
+    run_id: str
+    version: int
+    format: str
+    data: bytes
+    transitions: int
+    critic_updates: int
+    actor_updates: int
+
+
+def weights_msg(msg_type: Any, info: WeightsInfo, stamp: Any | None = None) -> Any:
+    """Fill a ``klsac_interfaces/PolicyWeights``."""
+    msg = msg_type()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.run_id = info.run_id
+    msg.version = int(info.version)
+    msg.format = info.format
+    msg.data = bytes(info.data)
+    msg.transitions = int(info.transitions)
+    msg.critic_updates = int(info.critic_updates)
+    msg.actor_updates = int(info.actor_updates)
+    return msg
+
+
+def weights_from_msg(msg: Any) -> WeightsInfo:
+    """Read a ``PolicyWeights`` message."""
+    data = msg.data
+    blob = data.tobytes() if isinstance(data, array.array) else bytes(data)
+    return WeightsInfo(
+        run_id=str(msg.run_id),
+        version=int(msg.version),
+        format=str(msg.format),
+        data=blob,
+        transitions=int(msg.transitions),
+        critic_updates=int(msg.critic_updates),
+        actor_updates=int(msg.actor_updates),
+    )
+
+
+@dataclass(frozen=True)
+class ProgressInfo:
+    """Content of a ``TrainerProgress`` message."""
+
+    run_id: str
+    phase: str
+    transitions: int
+    version: int
+    critic_updates: int
+    actor_updates: int
+    worker_next_seq: Mapping[str, int]
+
+
+def progress_msg(msg_type: Any, info: ProgressInfo, stamp: Any | None = None) -> Any:
+    """Fill a ``klsac_interfaces/TrainerProgress``."""
+    msg = msg_type()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.run_id = info.run_id
+    msg.phase = info.phase
+    msg.transitions = int(info.transitions)
+    msg.version = int(info.version)
+    msg.critic_updates = int(info.critic_updates)
+    msg.actor_updates = int(info.actor_updates)
+    msg.worker_ids = [str(k) for k in info.worker_next_seq]
+    msg.worker_next_seq = [int(v) for v in info.worker_next_seq.values()]
+    return msg
+
+
+def progress_from_msg(msg: Any) -> ProgressInfo:
+    """Read a ``TrainerProgress`` message."""
+    return ProgressInfo(
+        run_id=str(msg.run_id),
+        phase=str(msg.phase),
+        transitions=int(msg.transitions),
+        version=int(msg.version),
+        critic_updates=int(msg.critic_updates),
+        actor_updates=int(msg.actor_updates),
+        worker_next_seq=dict(zip((str(w) for w in msg.worker_ids), (int(s) for s in msg.worker_next_seq))),
+    )
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def diagnostics_msg(
+    array_type: Any,
+    status_type: Any,
+    key_value_type: Any,
+    name: str,
+    hardware_id: str,
+    values: Mapping[str, Any],
+    level: int = 0,
+    message: str = "",
+    stamp: Any | None = None,
+) -> Any:
+    """One ``diagnostic_msgs/DiagnosticArray`` holding one status with ``values`` as key/values.
+
+    ``level`` is ``DiagnosticStatus.OK`` (0), ``WARN`` (1) or ``ERROR`` (2).
+    """
+    status = status_type()
+    status.level = bytes([int(level)])
+    status.name = name
+    status.hardware_id = hardware_id
+    status.message = message
+    status.values = [key_value_type(key=str(k), value=_fmt(v)) for k, v in values.items()]
+    out = array_type()
+    if stamp is not None:
+        out.header.stamp = stamp
+    out.status = [status]
+    return out

@@ -1,0 +1,162 @@
+"""Periodic atomic checkpoints of a training run over topics, and resuming from them.
+
+Layout of ``checkpoint_dir``::
+
+    LATEST                     one line: the name of the newest complete generation
+    gen-000042/agent/          KLSAC.save(): dictionary, critics, actor, optimisers,
+                               generators, counters and the replay buffer
+    gen-000042/trainer/        klsac_core.checkpoint: trainer.json (run id, per-worker
+                               sequence numbers, episode statistics, counters)
+
+A generation is written completely (each part atomically, with SHA-256 manifests and
+fsync) before ``LATEST`` is replaced atomically to name it; older generations are deleted
+afterwards. A crash -- including ``kill -9`` -- at any instant therefore leaves ``LATEST``
+naming a complete generation, and a restart resumes from it. What is lost is what the
+trainer received after that generation was written: at most one checkpoint interval (plus
+the time the trainer was down); the per-worker ``seq`` numbers make the loss exact (see
+:class:`klsac_ros.training.ingest.SequenceTracker`).
+
+``gen-*/agent`` is a plain ``klsac_core`` checkpoint: ``policy_node`` can deploy it
+(``checkpoint:=$(klsac_ros.training.resume.latest_agent_dir(...))``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from klsac_core.agent import KLSAC
+from klsac_core.checkpoint import read_checkpoint, write_checkpoint
+from klsac_core.errors import CheckpointError
+
+__all__ = [
+    "LATEST",
+    "TRAINER_FILE",
+    "Resumed",
+    "latest_agent_dir",
+    "latest_generation",
+    "load_latest",
+    "save_generation",
+]
+
+LATEST = "LATEST"
+TRAINER_FILE = "trainer.json"
+_GEN = re.compile(r"^gen-(\d{6,})$")
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _write_latest(root: Path, name: str) -> None:
+    tmp = root / f".{LATEST}.tmp-{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(name + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, root / LATEST)
+    _fsync_dir(root)
+
+
+def latest_generation(checkpoint_dir: str | Path) -> Path | None:
+    """The generation ``LATEST`` names, or None (no checkpoint yet).
+
+    Raises:
+        CheckpointError: ``LATEST`` exists but names no generation directory.
+    """
+    root = Path(checkpoint_dir)
+    try:
+        name = (root / LATEST).read_text(encoding="utf-8").strip()
+    except FileNotFoundError:
+        return None
+    if not _GEN.match(name) or not (root / name).is_dir():
+        raise CheckpointError(f"checkpoint {root}: {LATEST} names {name!r}, which is not a generation")
+    return root / name
+
+
+def latest_agent_dir(checkpoint_dir: str | Path) -> Path | None:
+    """``klsac_core`` agent checkpoint of the newest generation (for ``policy_node``)."""
+    gen = latest_generation(checkpoint_dir)
+    return None if gen is None else gen / "agent"
+
+
+def save_generation(
+    checkpoint_dir: str | Path, agent: KLSAC, trainer_state: Mapping[str, Any], keep: int = 2
+) -> Path:
+    """Write generation ``n + 1`` (agent + trainer state), point ``LATEST`` at it, prune.
+
+    Returns:
+        The new generation's directory.
+    """
+    root = Path(checkpoint_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    numbers = [int(m.group(1)) for p in root.iterdir() if (m := _GEN.match(p.name))]
+    gen = root / f"gen-{max(numbers, default=0) + 1:06d}"
+    if gen.exists():  # leftover of a crash before LATEST was updated
+        shutil.rmtree(gen)
+    gen.mkdir()
+    agent.save(gen / "agent")
+    state = dict(trainer_state)
+    state["saved_wall_time"] = time.time()
+    write_checkpoint(gen / "trainer", {TRAINER_FILE: json.dumps(state, indent=1, allow_nan=True).encode()})
+    _fsync_dir(gen)
+    _write_latest(root, gen.name)
+    for p in root.iterdir():
+        m = _GEN.match(p.name)
+        if m and int(m.group(1)) <= int(gen.name[4:]) - keep:
+            shutil.rmtree(p, ignore_errors=True)
+        elif m and int(m.group(1)) > int(gen.name[4:]):
+            shutil.rmtree(p, ignore_errors=True)  # never happens unless someone else writes here
+    return gen
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """A run restored from a checkpoint.
+
+    Attributes:
+        agent: the restored agent (replay buffer included).
+        state: the trainer state saved with it (``trainer.json``).
+        path: the generation directory.
+        age: seconds between the save and now (wall clock).
+    """
+
+    agent: KLSAC
+    state: dict[str, Any]
+    path: Path
+    age: float
+
+
+def load_latest(checkpoint_dir: str | Path) -> Resumed | None:
+    """Restore the newest generation, or None if there is none.
+
+    Raises:
+        CheckpointError: ``LATEST`` names a missing, truncated or corrupted generation.
+    """
+    gen = latest_generation(checkpoint_dir)
+    if gen is None:
+        return None
+    agent = KLSAC.load(gen / "agent")
+    raw = read_checkpoint(gen / "trainer", [TRAINER_FILE])[TRAINER_FILE]
+    try:
+        state = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"checkpoint {gen}: {TRAINER_FILE} is corrupted ({err})") from err
+    age = max(0.0, time.time() - float(state.get("saved_wall_time", time.time())))
+    return Resumed(agent, state, gen, age)

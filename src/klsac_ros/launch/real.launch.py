@@ -1,0 +1,97 @@
+"""Real-cell bring-up (``ros2 launch klsac_ros real.launch.py robot_ip:=... checkpoint:=...``).
+
+Starts the Universal Robots ROS 2 driver (``ur_robot_driver/ur_control.launch.py``, UR5,
+scaled joint trajectory controller active), the RealSense D435i driver
+(``realsense2_camera/rs_launch.py`` with depth aligned to colour) and the ``real`` profile
+of ``config/nodes.yaml`` (object_localizer + policy_node in real time). The topic names are
+the drivers' own (``/joint_states``,
+``/scaled_joint_trajectory_controller/joint_trajectory``,
+``/camera/camera/color/image_raw``, ``/camera/camera/aligned_depth_to_color/image_raw``,
+...), the same that ``ur5_sim_bridge sim_node`` publishes, so the policy and perception
+nodes run unchanged on the simulator and on the cell.
+
+Arguments:
+    robot_ip:=IP               UR controller address (required)
+    checkpoint:=DIR            klsac_core checkpoint for policy_node (required)
+    command_interface:=trajectory | forward_position
+    dry_run:=true|false        policy computes and logs but sends nothing (default true)
+    config:=PATH               nodes YAML (default: share/klsac_ros/config/nodes.yaml)
+    launch_drivers:=true|false start the UR and RealSense drivers here (default true)
+"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from klsac_ros.nodes_config import load_profile
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction, Shutdown
+from launch.conditions import IfCondition
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context, *args, **kwargs):
+    config = LaunchConfiguration("config").perform(context)
+    overrides = [
+        ("policy_node", "checkpoint", LaunchConfiguration("checkpoint").perform(context)),
+        ("policy_node", "command_interface", LaunchConfiguration("command_interface").perform(context)),
+        ("policy_node", "dry_run", LaunchConfiguration("dry_run").perform(context).lower() == "true"),
+    ]
+    prof = load_profile(config, "real", overrides)
+    return [
+        Node(
+            package=spec.package,
+            executable=spec.executable,
+            name=spec.name or None,
+            parameters=[*(str(f) for f in spec.params_files), dict(spec.parameters)],
+            remappings=list(spec.remappings.items()),
+            output="screen",
+            on_exit=Shutdown(reason=f"{spec.key} exited"),
+        )
+        for spec in prof.nodes
+    ]
+
+
+def generate_launch_description():
+    default_config = str(Path(get_package_share_directory("klsac_ros")) / "config" / "nodes.yaml")
+    drivers = LaunchConfiguration("launch_drivers")
+    ur = IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(
+            str(Path(get_package_share_directory("ur_robot_driver")) / "launch" / "ur_control.launch.py")
+        ),
+        launch_arguments={
+            "ur_type": "ur5",
+            "robot_ip": LaunchConfiguration("robot_ip"),
+            "initial_joint_controller": "scaled_joint_trajectory_controller",
+            "launch_rviz": "false",
+        }.items(),
+        condition=IfCondition(drivers),
+    )
+    camera = IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(
+            str(Path(get_package_share_directory("realsense2_camera")) / "launch" / "rs_launch.py")
+        ),
+        launch_arguments={
+            "camera_namespace": "camera",
+            "camera_name": "camera",
+            "align_depth.enable": "true",
+            "enable_color": "true",
+            "enable_depth": "true",
+            "pointcloud.enable": "false",
+        }.items(),
+        condition=IfCondition(drivers),
+    )
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument("robot_ip"),
+            DeclareLaunchArgument("checkpoint"),
+            DeclareLaunchArgument("command_interface", default_value="trajectory"),
+            DeclareLaunchArgument("dry_run", default_value="true"),
+            DeclareLaunchArgument("config", default_value=default_config),
+            DeclareLaunchArgument("launch_drivers", default_value="true"),
+            ur,
+            camera,
+            OpaqueFunction(function=_nodes),
+        ]
+    )

@@ -1,0 +1,317 @@
+"""Typed configuration of the UR5 grasping environments (``config/ur5_env.yaml``).
+
+All lengths in metres, angles in radians (``camera_fov_y_deg`` in degrees), positions in the
+UR5 ``base_link`` frame (robot base at the world origin, z up, table top at
+``table_top_z``). Every field is validated in ``__post_init__``; a bad value raises
+``ValueError`` naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY_LIMIT
+
+__all__ = ["EnvConfig", "load_env_config"]
+
+Region = tuple[tuple[float, float], tuple[float, float]]
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Parameters of ``UR5GraspEnv`` (both tasks of Section 4.2 of the paper)."""
+
+    # --- episode and control -------------------------------------------------------------
+    #: Episode length (Section 4.1: 20 steps); reaching it sets ``truncated``.
+    max_episode_steps: int = 20
+    #: Joint increment [rad] for an action component of +-1. 0.12 rad: the scripted expert
+    #: needs at most 16 steps for pick-and-place anywhere in the default regions (6-8 to
+    #: reach the cube), and 0.12 rad per 1/24 s control period is 2.9 rad/s, below the UR5
+    #: velocity limit of pi rad/s (validated against ``substeps * physics_time_step``).
+    max_joint_step: float = 0.12
+    #: Physics time step [s] (pybullet default 240 Hz).
+    physics_time_step: float = 1.0 / 240.0
+    #: Physics steps per control step: 10 -> 41.7 ms control period, >= 2k env steps/s.
+    substeps: int = 10
+    #: Joint torque limits = this x the UR5 URDF efforts (150/28 N m). At 1x the motors
+    #: saturate and end a full-scale step 20-80 % short (the arm lags the command); at 10x
+    #: they track the interpolated targets within 1e-3 rad, like the real controller does.
+    arm_torque_scale: float = 10.0
+    #: Fixed initial joint configuration (tool pointing down above the table).
+    home_q: tuple[float, ...] = tuple(float(v) for v in HOME_Q)
+    #: End the episode (``terminated``) on any arm/gripper contact with table or obstacle.
+    terminate_on_collision: bool = True
+    #: Also end it once the cube rests at the target (off by default: Eq. (26) keeps paying
+    #: for staying at the goal, as in the paper's 20-step episodes).
+    terminate_on_success: bool = False
+
+    # --- reward, Eq. (26)/(27) and Table 2 -------------------------------------------------
+    e1: float = 10.0
+    e2: float = 10.0
+    e3: float = 1000.0
+    #: Distances below this are truncated in Eq. (26) (finite reward at zero distance).
+    min_distance: float = 0.02
+
+    # --- gripper and grasp ----------------------------------------------------------------
+    #: The gripper closes when the gripper centre is within this distance of the cube centre.
+    grasp_radius: float = 0.02
+    #: Success (and automatic release of a held cube) when the cube centre is within this
+    #: distance of the target position (cube centre resting on the target).
+    success_tolerance: float = 0.03
+    #: Distance between the finger pads when open (RG2: up to 110 mm).
+    gripper_open_width: float = 0.085
+    #: Finger motor force [N] (RG2: 3-40 N).
+    gripper_force: float = 40.0
+    #: Finger speed [m/s] per finger.
+    gripper_speed: float = 0.3
+    #: Physics steps spent closing (arm held still) when the grasp triggers.
+    grasp_substeps: int = 24
+    #: Physics steps the arm is held still at the target before the gripper opens (a
+    #: cube released while moving would be thrown).
+    settle_substeps: int = 6
+    #: Physics steps spent opening at the target before success is evaluated.
+    release_substeps: int = 24
+    finger_friction: float = 1.5
+    object_friction: float = 1.0
+    #: Cube edge length and mass (4 cm cube).
+    object_size: float = 0.04
+    object_mass: float = 0.05
+
+    # --- scene ----------------------------------------------------------------------------
+    #: Height of the table top in base_link (robot base stands on the table).
+    table_top_z: float = 0.0
+    #: Half side of the (square) table top centred under the robot; covers the arm's reach.
+    table_half_extent: float = 1.3
+    #: Cube spawn region ((x_min, x_max), (y_min, y_max)).
+    object_region: Region = ((0.36, 0.58), (-0.04, 0.26))
+    #: Target spawn region.
+    target_region: Region = ((0.36, 0.58), (-0.04, 0.26))
+    #: Minimum cube-target distance (xy) in the task without obstacles.
+    min_object_target_distance: float = 0.12
+    #: Obstacle box size (x, y, z), static boxes standing on the table.
+    obstacle_size: Vec3 = (0.05, 0.05, 0.07)
+    #: Region of obstacle centres.
+    obstacle_region: Region = ((0.33, 0.62), (-0.08, 0.30))
+    #: Minimum xy distance from an obstacle centre to the cube and the target (room for the
+    #: open fingers) and between the two obstacles.
+    obstacle_clearance: float = 0.09
+    #: Minimum cube-target distance in the obstacle task (obstacle 1 stands between them).
+    obstacle_min_object_target_distance: float = 0.2
+    #: Obstacle 1 is placed on the cube-target segment (at a fraction 0.5 +- 0.05) shifted
+    #: sideways by up to this much.
+    obstacle_jitter: float = 0.02
+
+    # --- camera (simulated RealSense D435i colour + aligned depth) --------------------------
+    camera_width: int = 640
+    camera_height: int = 480
+    #: Vertical field of view: 42.5 deg gives fx = fy ~ 617 px at 640x480 like the D435i.
+    camera_fov_y_deg: float = 42.5
+    camera_eye: Vec3 = (0.86, 0.11, 0.55)
+    camera_target: Vec3 = (0.52, 0.11, 0.0)
+    camera_up: Vec3 = (0.0, 0.0, 1.0)
+    camera_near: float = 0.1
+    camera_far: float = 4.0
+    #: Render an RGB-D frame inside every step() (``info["rgbd"]``); off by default.
+    render_in_step: bool = False
+
+    # --- ArUco markers --------------------------------------------------------------------
+    aruco_dictionary: str = "DICT_4X4_50"
+    object_marker_id: int = 1
+    #: Black-square side of the marker on the cube's top face (inside a white margin).
+    object_marker_size: float = 0.032
+    calibration_marker_id: int = 0
+    calibration_marker_size: float = 0.08
+    #: Centre of the calibration marker's face (on the table top).
+    calibration_marker_position: Vec3 = (0.68, 0.11, 0.001)
+    #: Rotation of the calibration marker about z; marker x = base x at 0.
+    calibration_marker_yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        self._validate()
+
+    # ------------------------------------------------------------------------------------
+    @property
+    def control_period(self) -> float:
+        """Duration of one control step [s]."""
+        return self.substeps * self.physics_time_step
+
+    @property
+    def target_z(self) -> float:
+        """z of the cube centre resting on the table (target and spawn height)."""
+        return self.table_top_z + 0.5 * self.object_size
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """Copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python dict (lists instead of tuples), the YAML layout."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            out[f.name] = _to_plain(getattr(self, f.name))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EnvConfig:
+        """Build from a mapping of field names (unknown keys raise ValueError)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown EnvConfig field(s): {', '.join(unknown)}")
+        kwargs: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name in data:
+                kwargs[f.name] = _to_tuple(data[f.name])
+        return cls(**kwargs)
+
+    # ------------------------------------------------------------------------------------
+    def _validate(self) -> None:
+        def fail(name: str, msg: str) -> None:
+            raise ValueError(f"EnvConfig.{name}: {msg}")
+
+        for name in ("max_episode_steps", "substeps", "camera_width", "camera_height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+                fail(name, f"must be a positive integer, got {v!r}")
+        for name in ("grasp_substeps", "settle_substeps", "release_substeps", "object_marker_id", "calibration_marker_id"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                fail(name, f"must be a non-negative integer, got {v!r}")
+        positive = (
+            "max_joint_step", "physics_time_step", "arm_torque_scale", "min_distance", "grasp_radius",
+            "success_tolerance", "gripper_open_width", "gripper_force", "gripper_speed",
+            "finger_friction", "object_friction", "object_size", "object_mass",
+            "table_half_extent", "obstacle_clearance", "camera_fov_y_deg", "camera_near",
+            "camera_far", "object_marker_size", "calibration_marker_size",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v) or v <= 0:
+                fail(name, f"must be a finite positive number, got {v!r}")
+        non_negative = ("e1", "e2", "e3", "min_object_target_distance",
+                        "obstacle_min_object_target_distance", "obstacle_jitter")
+        for name in non_negative:
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v) or v < 0:
+                fail(name, f"must be a finite non-negative number, got {v!r}")
+        for name in ("table_top_z", "calibration_marker_yaw"):
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v):
+                fail(name, f"must be a finite number, got {v!r}")
+        for name in ("terminate_on_collision", "terminate_on_success", "render_in_step"):
+            if not isinstance(getattr(self, name), bool):
+                fail(name, f"must be a bool, got {getattr(self, name)!r}")
+
+        max_vel_step = JOINT_VELOCITY_LIMIT * self.control_period
+        if self.max_joint_step > max_vel_step + 1e-12:
+            fail(
+                "max_joint_step",
+                f"{self.max_joint_step} rad per {self.control_period:.4f} s control step exceeds "
+                f"the UR5 velocity limit (pi rad/s -> at most {max_vel_step:.4f} rad); "
+                "increase substeps or lower max_joint_step",
+            )
+        home = self.home_q
+        if len(home) != 6 or not all(_is_real(v) and math.isfinite(v) for v in home):
+            fail("home_q", f"must be 6 finite numbers, got {home!r}")
+        if any(v < lo or v > hi for v, lo, hi in zip(home, JOINT_LOWER, JOINT_UPPER)):
+            fail("home_q", "outside the joint limits")
+
+        for name in ("object_region", "target_region", "obstacle_region"):
+            _check_region(name, getattr(self, name), self.table_half_extent, fail)
+        for name in ("obstacle_size", "camera_eye", "camera_target", "camera_up",
+                     "calibration_marker_position"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(_is_real(x) and math.isfinite(x) for x in v):
+                fail(name, f"must be 3 finite numbers, got {v!r}")
+        if any(x <= 0 for x in self.obstacle_size):
+            fail("obstacle_size", "all sides must be positive")
+        if self.camera_fov_y_deg >= 180:
+            fail("camera_fov_y_deg", "must be below 180")
+        if self.camera_far <= self.camera_near:
+            fail("camera_far", "must exceed camera_near")
+        view = [e - t for e, t in zip(self.camera_eye, self.camera_target)]
+        if math.hypot(*view) < 1e-6:
+            fail("camera_target", "coincides with camera_eye")
+        cross = _cross(view, list(self.camera_up))
+        if math.hypot(*cross) < 1e-6:
+            fail("camera_up", "is parallel to the viewing direction")
+        if self.object_marker_size >= self.object_size:
+            fail("object_marker_size", "must be smaller than object_size (white margin)")
+        if self.gripper_open_width <= self.object_size:
+            fail("gripper_open_width", "must exceed object_size")
+        if self.gripper_open_width > 0.085 + 1e-9:
+            fail("gripper_open_width", "the finger joints allow at most 0.085 m")
+        if not self.aruco_dictionary.startswith("DICT_"):
+            fail("aruco_dictionary", f"not an OpenCV predefined dictionary name: {self.aruco_dictionary!r}")
+        if self.object_marker_id == self.calibration_marker_id:
+            fail("calibration_marker_id", "must differ from object_marker_id")
+        if self.calibration_marker_position[2] < self.table_top_z:
+            fail("calibration_marker_position", "z is below the table top")
+
+
+def _is_real(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _check_region(name: str, region: Any, half_extent: float, fail: Any) -> None:
+    try:
+        (x0, x1), (y0, y1) = region
+    except (TypeError, ValueError):
+        fail(name, f"must be ((x_min, x_max), (y_min, y_max)), got {region!r}")
+        return
+    vals = (x0, x1, y0, y1)
+    if not all(_is_real(v) and math.isfinite(v) for v in vals):
+        fail(name, f"must contain finite numbers, got {region!r}")
+    if not (x0 < x1 and y0 < y1):
+        fail(name, f"needs min < max on both axes, got {region!r}")
+    if max(abs(v) for v in vals) > half_extent:
+        fail(name, "lies outside the table")
+
+
+def _to_tuple(v: Any) -> Any:
+    if isinstance(v, list):
+        return tuple(_to_tuple(x) for x in v)
+    return v
+
+
+def _to_plain(v: Any) -> Any:
+    if isinstance(v, tuple):
+        return [_to_plain(x) for x in v]
+    return v
+
+
+def load_env_config(path: str | Path) -> EnvConfig:
+    """Load an ``EnvConfig`` from a YAML mapping of field names (missing keys: defaults).
+
+    The file may also nest the mapping under a top-level ``ur5_env:`` key.
+
+    Raises:
+        ValueError: unknown keys, a malformed file, or an invalid value (names the field).
+        FileNotFoundError: the file does not exist.
+    """
+    text = Path(path).read_text()
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML: {err}") from err
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of EnvConfig fields")
+    if set(data) == {"ur5_env"}:
+        data = data["ur5_env"] or {}
+    try:
+        return EnvConfig.from_dict(data)
+    except TypeError as err:
+        raise ValueError(f"{path}: {err}") from err

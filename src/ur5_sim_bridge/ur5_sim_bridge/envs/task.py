@@ -1,0 +1,240 @@
+"""Task definition shared by the simulator, the trainer and the ROS policy node (no pybullet).
+
+Section 4.2 of Lan et al. (2023):
+
+* state ``s = [theta (6), g (3), b (3), y (3)]`` (15-D), plus ``o1 (3), o2 (3)`` with
+  obstacles (21-D): joint angles, gripper centre, object, target, obstacle centres;
+* reward Eq. (26) ``e1 / d(b, g) + e2 / d(b, y)``, Eq. (27) the same ``- e3`` on collision,
+  distances truncated below at ``min_distance``.
+
+The functions take plain arrays and a parameter object with the named attributes (an
+``EnvConfig`` has them all), so the ROS side reuses exactly this code.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .kinematics import DH_A, DH_D, JOINT_LOWER, JOINT_UPPER, TCP_OFFSET
+
+__all__ = [
+    "OBS_DIM",
+    "OBS_DIM_OBSTACLES",
+    "REACH",
+    "BoundsParams",
+    "RewardParams",
+    "SuccessParams",
+    "build_observation",
+    "distances",
+    "is_success",
+    "observation_bounds",
+    "reward",
+    "reward_from_distances",
+    "success_from_distance",
+]
+
+#: Observation sizes of the two tasks.
+OBS_DIM = 15
+OBS_DIM_OBSTACLES = 21
+
+
+class RewardParams(Protocol):
+    """Attributes ``reward`` reads (satisfied by ``EnvConfig``)."""
+
+    @property
+    def e1(self) -> float: ...
+    @property
+    def e2(self) -> float: ...
+    @property
+    def e3(self) -> float: ...
+    @property
+    def min_distance(self) -> float: ...
+
+
+class SuccessParams(Protocol):
+    """Attributes ``is_success`` reads (satisfied by ``EnvConfig``)."""
+
+    @property
+    def success_tolerance(self) -> float: ...
+
+
+def _vec3(name: str, v: ArrayLike) -> NDArray[np.float64]:
+    arr = np.asarray(v, dtype=np.float64)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf: {arr}")
+    return arr
+
+
+def _norm3(v: NDArray[np.float64]) -> float:
+    return math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2)
+
+
+def distances(object_pos: ArrayLike, gripper_pos: ArrayLike, target_pos: ArrayLike) -> tuple[float, float]:
+    """Euclidean distances ``(d(b, g), d(b, y))`` (not truncated)."""
+    b = _vec3("object_pos", object_pos)
+    g = _vec3("gripper_pos", gripper_pos)
+    y = _vec3("target_pos", target_pos)
+    return _norm3(b - g), _norm3(b - y)
+
+
+def reward_from_distances(d_bg: float, d_by: float, collision: bool, cfg: RewardParams) -> float:
+    """Eq. (26)/(27) from the two distances (``reward`` = this after ``distances``)."""
+    r = cfg.e1 / max(d_bg, cfg.min_distance) + cfg.e2 / max(d_by, cfg.min_distance)
+    if collision:
+        r -= cfg.e3
+    return float(r)
+
+
+def reward(
+    object_pos: ArrayLike,
+    gripper_pos: ArrayLike,
+    target_pos: ArrayLike,
+    collision: bool,
+    cfg: RewardParams,
+) -> float:
+    """Reward of Eq. (26) ``e1/d(b,g) + e2/d(b,y)``, minus ``e3`` on collision (Eq. (27)).
+
+    Both distances are truncated below at ``cfg.min_distance`` (Section 4.2: "we truncated
+    the distance to a reasonable limit"). The collision penalty applies in both tasks (a
+    table contact also ends an episode without obstacles); set ``e3 = 0`` for pure Eq. (26).
+    """
+    d_bg, d_by = distances(object_pos, gripper_pos, target_pos)
+    return reward_from_distances(d_bg, d_by, collision, cfg)
+
+
+def success_from_distance(d_by: float, cfg: SuccessParams) -> bool:
+    """``is_success`` from the cube-target distance."""
+    return bool(d_by <= cfg.success_tolerance)
+
+
+def is_success(object_pos: ArrayLike, target_pos: ArrayLike, cfg: SuccessParams) -> bool:
+    """Success: the cube centre lies within ``cfg.success_tolerance`` of the target."""
+    b = _vec3("object_pos", object_pos)
+    y = _vec3("target_pos", target_pos)
+    return success_from_distance(_norm3(b - y), cfg)
+
+
+def build_observation(
+    joints: ArrayLike,
+    gripper: ArrayLike,
+    obj: ArrayLike,
+    target: ArrayLike,
+    obstacles: ArrayLike | None = None,
+    *,
+    low: ArrayLike | None = None,
+    high: ArrayLike | None = None,
+) -> NDArray[np.float32]:
+    """State vector of Section 4.2: ``[theta, g, b, y]`` or ``[theta, g, b, y, o1, o2]``.
+
+    Args:
+        joints: 6 joint angles [rad] in UR driver order (shoulder_pan ... wrist_3).
+        gripper: gripper centre in base_link (``kinematics.gripper_centre(joints)``).
+        obj: cube centre in base_link.
+        target: target position (cube centre at rest on the target) in base_link.
+        obstacles: None or an empty array for the 15-D task, else shape (2, 3) (or (6,)):
+            obstacle centres in base_link.
+        low, high: optional bounds (``observation_bounds``); the result is clipped to them.
+
+    Returns:
+        float32 array of shape (15,) or (21,).
+
+    Raises:
+        ValueError: wrong shapes or non-finite values (message names the argument).
+    """
+    q = np.asarray(joints, dtype=np.float64)
+    if q.shape != (6,):
+        raise ValueError(f"joints must have shape (6,), got {q.shape}")
+    if not np.isfinite(q).all():
+        raise ValueError(f"joints contains NaN or inf: {q}")
+    parts = [q, _vec3("gripper", gripper), _vec3("obj", obj), _vec3("target", target)]
+    if obstacles is not None:
+        o = np.asarray(obstacles, dtype=np.float64)
+        if o.size:
+            if o.size != 6:
+                raise ValueError(f"obstacles must hold 2 points of 3 coordinates, got shape {o.shape}")
+            if not np.isfinite(o).all():
+                raise ValueError(f"obstacles contains NaN or inf: {o}")
+            parts.append(o.reshape(6))
+    obs = np.concatenate(parts)
+    if low is not None or high is not None:
+        lo = -np.inf if low is None else np.asarray(low, dtype=np.float64)
+        hi = np.inf if high is None else np.asarray(high, dtype=np.float64)
+        obs = np.clip(obs, lo, hi)
+    return obs.astype(np.float32)
+
+
+class BoundsParams(Protocol):
+    """Attributes ``observation_bounds`` reads (satisfied by ``EnvConfig``)."""
+
+    @property
+    def home_q(self) -> tuple[float, ...]: ...
+    @property
+    def max_joint_step(self) -> float: ...
+    @property
+    def max_episode_steps(self) -> int: ...
+    @property
+    def table_top_z(self) -> float: ...
+    @property
+    def table_half_extent(self) -> float: ...
+    @property
+    def object_size(self) -> float: ...
+    @property
+    def target_region(self) -> tuple[tuple[float, float], tuple[float, float]]: ...
+    @property
+    def obstacle_region(self) -> tuple[tuple[float, float], tuple[float, float]]: ...
+    @property
+    def obstacle_size(self) -> tuple[float, float, float]: ...
+
+
+#: Upper bound of the distance from the shoulder centre to the gripper centre:
+#: |a2| + |a3| + sqrt(d5^2 + (d4 + d6 + tcp)^2) (triangle inequality over the wrist chain;
+#: the sampled maximum is 1.092 m).
+REACH = float(abs(DH_A[1]) + abs(DH_A[2]) + np.hypot(DH_D[4], DH_D[3] + DH_D[5] + TCP_OFFSET))
+#: Margin for the few millimetres the solver lets a link sink into the table.
+_PENETRATION = 0.05
+#: Half-width of the bounds of coordinates that are constant (target/obstacle z).
+_FLAT = 0.02
+
+
+def observation_bounds(cfg: BoundsParams, obstacles: bool) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Finite bounds ``(low, high)`` of the observation, as tight as the task allows.
+
+    * joints: ``home_q +- max_episode_steps * max_joint_step`` (all an episode can reach),
+      intersected with the joint limits;
+    * gripper: the arm's reach sphere around the shoulder (``REACH``) cut at the table top
+      (minus a small penetration margin);
+    * object: the same box (the cube lies on the table or in the gripper);
+    * target: the target region, z = resting height +- 2 cm;
+    * obstacles: the obstacle region, z = box-centre height +- 2 cm.
+
+    Out-of-box values (only a cube knocked off the table could produce them) are clipped by
+    ``build_observation(..., low=, high=)``.
+    """
+    home = np.asarray(cfg.home_q, dtype=np.float64)
+    span = cfg.max_episode_steps * cfg.max_joint_step
+    q_lo = np.maximum(home - span, JOINT_LOWER)
+    q_hi = np.minimum(home + span, JOINT_UPPER)
+    shoulder_z = float(DH_D[0])
+    reach_xy = min(REACH, cfg.table_half_extent)
+    pos_lo = np.array([-reach_xy, -reach_xy, cfg.table_top_z - _PENETRATION])
+    pos_hi = np.array([reach_xy, reach_xy, shoulder_z + REACH])
+    z_t = cfg.table_top_z + 0.5 * cfg.object_size
+    (tx0, tx1), (ty0, ty1) = cfg.target_region
+    t_lo = np.array([tx0, ty0, z_t - _FLAT])
+    t_hi = np.array([tx1, ty1, z_t + _FLAT])
+    low = [q_lo, pos_lo, pos_lo, t_lo]
+    high = [q_hi, pos_hi, pos_hi, t_hi]
+    if obstacles:
+        (ox0, ox1), (oy0, oy1) = cfg.obstacle_region
+        z_o = cfg.table_top_z + 0.5 * cfg.obstacle_size[2]
+        o_lo = np.array([ox0, oy0, z_o - _FLAT])
+        o_hi = np.array([ox1, oy1, z_o + _FLAT])
+        low += [o_lo, o_lo]
+        high += [o_hi, o_hi]
+    return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)

@@ -1,0 +1,380 @@
+"""``ros2 run ur5_sim_bridge sim_node``: the pybullet UR5 + RG2 + D435i behind ROS topics.
+
+The node wraps :class:`ur5_sim_bridge.envs.UR5GraspEnv` and speaks the interfaces of the
+Universal Robots ROS 2 driver and of realsense-ros, so that a client written for the real
+cell works unchanged:
+
+==================================================  ==========================================
+published                                           type / notes
+==================================================  ==========================================
+``/joint_states``                                   sensor_msgs/JointState, UR joint names
+``/tcp_pose_broadcaster/pose``                      geometry_msgs/PoseStamped, tool0 in ``base``
+``/speed_scaling_state_broadcaster/speed_scaling``  std_msgs/Float64, 100.0 (percent)
+``/camera/camera/color/image_raw``                  sensor_msgs/Image rgb8
+``/camera/camera/color/camera_info``                sensor_msgs/CameraInfo
+``/camera/camera/aligned_depth_to_color/image_raw`` sensor_msgs/Image 16UC1 [mm]
+``/camera/camera/aligned_depth_to_color/camera_info`` sensor_msgs/CameraInfo (same K)
+``/klsac/task/target_pose``                         geometry_msgs/PoseStamped, base_link
+``/klsac/task/obstacles``                           geometry_msgs/PoseArray, base_link (0 or 2)
+``/klsac/task/status``                              klsac_interfaces/TaskStatus
+``/klsac/sim/object_pose``                          geometry_msgs/PoseStamped, ground truth
+``/clock``                                          rosgraph_msgs/Clock (``publish_clock``)
+==================================================  ==========================================
+
+Subscribed: ``/forward_position_controller/commands`` (std_msgs/Float64MultiArray,
+absolute positions in UR order; other lengths are dropped with a warning) and
+``/scaled_joint_trajectory_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory,
+joints by name). Service: ``/klsac/sim/reset`` (klsac_interfaces/srv/ResetEpisode, seeded).
+
+Every message of one control step carries the same header stamp: the simulated time,
+``steps * control_period`` (``/clock`` publishes it). ``/joint_states`` goes out last.
+
+Modes
+-----
+* ``lockstep:=true`` (default): each accepted command advances exactly one control step
+  (``env.set_joint_targets``) and publishes the new state; a trajectory goal moves towards
+  its last point (a trajectory whose non-zero header stamp is older than the current state
+  is stale and dropped). While idle, the current state is re-sent every
+  ``republish_period`` seconds (same stamp) so late subscribers and the perception's
+  calibration get it.
+* ``lockstep:=false``: a timer runs control steps at ``control_rate`` towards the latest
+  forward command or along the latest trajectory (linear interpolation in sim time).
+  Until the first command after a reset the arm rests and no step is taken.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from klsac_interfaces.msg import TaskStatus
+from klsac_interfaces.srv import ResetEpisode
+from ur5_sim_bridge.conversions import (
+    COLOR_FRAME,
+    CommandError,
+    ParamSpec,
+    TrajectoryPoint,
+    camera_info_msg,
+    declare_parameters,
+    depth_mm_image_msg,
+    forward_command_positions,
+    interpolate_trajectory,
+    joint_state_msg,
+    matrix_to_pose,
+    ns_to_time,
+    pose_array_msg,
+    pose_msg,
+    rgb_image_msg,
+    stamp_to_ns,
+    trajectory_points,
+)
+from ur5_sim_bridge.envs import UR5GraspEnv
+from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+from ur5_sim_bridge.envs.kinematics import fk_dh
+
+__all__ = ["SIM_PARAMETERS", "TOPICS", "SimNode", "main"]
+
+#: Topic and service names (documented in the module docstring and the README).
+TOPICS = {
+    "joint_states": "/joint_states",
+    "tcp_pose": "/tcp_pose_broadcaster/pose",
+    "speed_scaling": "/speed_scaling_state_broadcaster/speed_scaling",
+    "forward": "/forward_position_controller/commands",
+    "trajectory": "/scaled_joint_trajectory_controller/joint_trajectory",
+    "color": "/camera/camera/color/image_raw",
+    "color_info": "/camera/camera/color/camera_info",
+    "depth": "/camera/camera/aligned_depth_to_color/image_raw",
+    "depth_info": "/camera/camera/aligned_depth_to_color/camera_info",
+    "target": "/klsac/task/target_pose",
+    "obstacles": "/klsac/task/obstacles",
+    "status": "/klsac/task/status",
+    "object_gt": "/klsac/sim/object_pose",
+    "reset": "/klsac/sim/reset",
+    "clock": "/clock",
+}
+
+SIM_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("env_config", "", "EnvConfig YAML ('' = defaults)"),
+    ParamSpec("obstacles", False, "obstacle task (21-D state) instead of plain grasping"),
+    ParamSpec("seed", 0, "seed of the first episode (reset at start-up)", (0, 2**31 - 1)),
+    ParamSpec("lockstep", True, "advance one control step per command; false: real time"),
+    ParamSpec("control_rate", 0.0, "real time: control steps per second (0: 1 / env control period)", (0.0, 1000.0)),
+    ParamSpec("republish_period", 0.5, "lockstep: re-send the current state when idle this long [s]", (0.01, 60.0)),
+    ParamSpec("publish_clock", True, "publish /clock (sim time advances one control period per step)"),
+    ParamSpec("publish_camera", True, "render and publish the simulated D435i"),
+    ParamSpec("camera_period", 0.2, "real time: seconds between camera frames", (0.001, 60.0)),
+    ParamSpec("camera_every", 1, "lockstep: publish a camera frame every n steps (and on reset)", (1, 1000)),
+    ParamSpec("camera_width", 0, "rendered image width [px] (0: env config)", (0, 4096)),
+    ParamSpec("camera_height", 0, "rendered image height [px] (0: env config)", (0, 4096)),
+    ParamSpec(
+        "end_episodes",
+        True,
+        "ignore commands once an episode terminated/truncated, until the next reset "
+        "(false: keep executing them; the status still reports the flags)",
+    ),
+    ParamSpec("auto_reset", False, "start the next episode (seed + 1) by itself when one ends"),
+    ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
+)
+
+
+class SimNode(Node):
+    """The simulated UR5 cell (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_node", **kwargs)
+        p = declare_parameters(self, SIM_PARAMETERS)
+        self._p = p
+        cfg = load_env_config(p["env_config"]) if p["env_config"] else EnvConfig()
+        self.env = UR5GraspEnv(cfg, obstacles=bool(p["obstacles"]))
+        self.cfg = cfg
+        self._lockstep = bool(p["lockstep"])
+        self._throttle = float(p["log_throttle"])
+        self._period_ns = int(round(cfg.control_period * 1e9))
+        self._sim_ns = 0
+        self._seed = int(p["seed"])
+        self._episode = 0
+        self._episode_over = False
+        self._terminated = False
+        self._truncated = False
+        self._reward = 0.0
+        self._return = 0.0
+        self._info: dict[str, Any] = {}
+        self._hold: np.ndarray | None = None
+        self._trajectory: tuple[int, np.ndarray, list[TrajectoryPoint]] | None = None
+        self._last_publish = time.monotonic()
+        self._width = int(p["camera_width"]) or cfg.camera_width
+        self._height = int(p["camera_height"]) or cfg.camera_height
+        self.steps_total = 0
+        self.commands_rejected = 0
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        images = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._js_pub = self.create_publisher(JointState, TOPICS["joint_states"], reliable)
+        self._tcp_pub = self.create_publisher(PoseStamped, TOPICS["tcp_pose"], reliable)
+        self._speed_pub = self.create_publisher(Float64, TOPICS["speed_scaling"], latched)
+        self._target_pub = self.create_publisher(PoseStamped, TOPICS["target"], reliable)
+        self._obstacles_pub = self.create_publisher(PoseArray, TOPICS["obstacles"], reliable)
+        self._status_pub = self.create_publisher(TaskStatus, TOPICS["status"], reliable)
+        self._gt_pub = self.create_publisher(PoseStamped, TOPICS["object_gt"], reliable)
+        self._clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10) if p["publish_clock"] else None
+        self._camera = bool(p["publish_camera"])
+        if self._camera:
+            self._color_pub = self.create_publisher(Image, TOPICS["color"], images)
+            self._depth_pub = self.create_publisher(Image, TOPICS["depth"], images)
+            self._color_info_pub = self.create_publisher(CameraInfo, TOPICS["color_info"], images)
+            self._depth_info_pub = self.create_publisher(CameraInfo, TOPICS["depth_info"], images)
+        self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable)
+        self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable)
+        self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
+        self._speed_pub.publish(Float64(data=100.0))
+
+        if self._lockstep:
+            self.create_timer(min(0.1, float(p["republish_period"]) / 2), self._on_idle_timer)
+        else:
+            rate = float(p["control_rate"]) or 1.0 / cfg.control_period
+            self.create_timer(1.0 / rate, self._on_control_timer)
+            if self._camera:
+                self.create_timer(float(p["camera_period"]), self._on_camera_timer)
+        self.reset_episode(self._seed)
+        self.get_logger().info(
+            f"sim_node: {'obstacles' if self.env.obstacles else 'grasp'} task, "
+            f"{'lock-step' if self._lockstep else f'real time at {1.0 / self._control_period():.1f} Hz'}, "
+            f"control period {cfg.control_period * 1e3:.1f} ms, camera "
+            f"{f'{self._width}x{self._height}' if self._camera else 'off'}"
+        )
+
+    def _control_period(self) -> float:
+        return 1.0 / (float(self._p["control_rate"]) or 1.0 / self.cfg.control_period)
+
+    # -- episode ---------------------------------------------------------------------------
+    def reset_episode(self, seed: int) -> int:
+        """Reset the env (seed >= 0 reseeds) and publish the first state; returns its stamp [ns]."""
+        self.env.reset(seed=int(seed) if seed >= 0 else None)
+        self._seed = int(seed)
+        self._episode += 1
+        self._episode_over = False
+        self._terminated = self._truncated = False
+        self._reward = 0.0
+        self._return = 0.0
+        self._info = {}
+        self._hold = None
+        self._trajectory = None
+        self._sim_ns += self._period_ns
+        self._publish_state(camera=self._camera)
+        return self._sim_ns
+
+    def _on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response) -> ResetEpisode.Response:
+        try:
+            stamp_ns = self.reset_episode(int(request.seed))
+        except Exception as err:  # noqa: BLE001 - report, keep serving
+            response.success = False
+            response.message = f"reset failed: {err!r}"
+            self.get_logger().error(response.message)
+            return response
+        response.success = True
+        response.message = f"episode {self._episode} seed {request.seed}"
+        response.episode = self._episode
+        response.stamp = ns_to_time(stamp_ns)
+        return response
+
+    # -- commands --------------------------------------------------------------------------
+    def _reject(self, text: str) -> None:
+        self.commands_rejected += 1
+        self.get_logger().warning(f"command dropped: {text}", throttle_duration_sec=self._throttle)
+
+    def _on_forward(self, msg: Float64MultiArray) -> None:
+        try:
+            q = forward_command_positions(msg.data)
+        except CommandError as err:
+            self._reject(f"{TOPICS['forward']}: {err}")
+            return
+        except Exception as err:  # noqa: BLE001 - malformed message must not kill the node
+            self._reject(f"{TOPICS['forward']}: {err!r}")
+            return
+        if self._lockstep:
+            self._step_once(q)
+        else:
+            self._hold, self._trajectory = q, None
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            points = trajectory_points(msg)
+        except CommandError as err:
+            self._reject(f"{TOPICS['trajectory']}: {err}")
+            return
+        except Exception as err:  # noqa: BLE001
+            self._reject(f"{TOPICS['trajectory']}: {err!r}")
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._lockstep:
+            if 0 < stamp_ns < self._sim_ns:
+                self._reject(f"stale trajectory (stamp {stamp_ns} ns < state {self._sim_ns} ns)")
+                return
+            self._step_once(points[-1].positions)
+        else:
+            start = stamp_ns if stamp_ns > 0 else self._sim_ns
+            q_now = self._hold if self._hold is not None else self.env.joint_positions()
+            self._trajectory = (start, np.array(q_now), points)
+            self._hold = None
+
+    def _step_once(self, q_target: np.ndarray) -> None:
+        if self._episode_over and self._p["end_episodes"]:
+            self._reject(f"episode {self._episode} is over: call {TOPICS['reset']}")
+            return
+        _, reward, terminated, truncated, info = self.env.set_joint_targets(q_target)
+        self.steps_total += 1
+        self._sim_ns += self._period_ns
+        self._reward = float(reward)
+        self._return += float(reward)
+        self._terminated = self._terminated or bool(terminated)
+        self._truncated = self._truncated or bool(truncated)
+        self._info = info
+        self._episode_over = self._terminated or self._truncated
+        camera = self._camera and (self.env.task_state().steps % int(self._p["camera_every"]) == 0)
+        self._publish_state(camera=camera or (self._camera and self._episode_over))
+        if self._episode_over and self._p["auto_reset"]:
+            self.reset_episode(self._seed + 1 if self._seed >= 0 else -1)
+
+    # -- timers ----------------------------------------------------------------------------
+    def _on_idle_timer(self) -> None:
+        if time.monotonic() - self._last_publish >= float(self._p["republish_period"]):
+            self._publish_state(camera=self._camera)
+
+    def _on_control_timer(self) -> None:
+        if self._trajectory is not None:
+            start_ns, q0, points = self._trajectory
+            t = max(0.0, (self._sim_ns + self._period_ns - start_ns) * 1e-9)
+            target = interpolate_trajectory(q0, points, t)
+        elif self._hold is not None:
+            target = self._hold
+        else:
+            self._publish_state(camera=False)  # resting: no command since the reset
+            return
+        if self._episode_over and self._p["end_episodes"]:
+            self._publish_state(camera=False)
+            return
+        self._step_once(target)
+
+    def _on_camera_timer(self) -> None:
+        self._publish_camera(ns_to_time(self._sim_ns))
+
+    # -- publishing ------------------------------------------------------------------------
+    def _publish_camera(self, stamp: Any) -> None:
+        frame = self.env.render_rgbd(self._width, self._height)
+        info = camera_info_msg(frame.K, frame.width, frame.height, stamp, COLOR_FRAME)
+        self._color_info_pub.publish(info)
+        self._depth_info_pub.publish(info)
+        self._color_pub.publish(rgb_image_msg(frame.rgb, stamp, COLOR_FRAME))
+        self._depth_pub.publish(depth_mm_image_msg(frame.depth_mm, stamp, COLOR_FRAME))
+
+    def _publish_state(self, camera: bool) -> None:
+        """Publish everything of the current step with one stamp (/joint_states last)."""
+        stamp = ns_to_time(self._sim_ns)
+        env = self.env
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        state = env.task_state()
+        q = env.joint_positions()
+        obj_pos, obj_quat = env.object_pose()
+        self._target_pub.publish(pose_msg(state.target, stamp, "base_link"))
+        self._obstacles_pub.publish(pose_array_msg(state.obstacles, stamp, "base_link"))
+        self._gt_pub.publish(pose_msg(obj_pos, stamp, "base_link", obj_quat))
+        status = TaskStatus()
+        status.header.stamp = stamp
+        status.header.frame_id = "base_link"
+        status.episode = self._episode
+        status.step = state.steps
+        status.seed = self._seed
+        status.grasped = state.grasped
+        status.collision = state.collision
+        status.success = state.success
+        status.terminated = self._terminated
+        status.truncated = self._truncated
+        status.reward = self._reward
+        status.episode_return = self._return
+        g = env.gripper_centre()
+        status.gripper_object_distance = float(np.linalg.norm(obj_pos - g))
+        status.object_target_distance = float(np.linalg.norm(obj_pos - state.target))
+        self._status_pub.publish(status)
+        self._tcp_pub.publish(matrix_to_pose(fk_dh(q), stamp, "base"))
+        if camera:
+            self._publish_camera(stamp)
+        self._js_pub.publish(joint_state_msg(q, stamp, env.joint_velocities()))
+        self._last_publish = time.monotonic()
+
+    def destroy_node(self) -> None:
+        try:
+            self.env.close()
+        finally:
+            super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``sim_node``."""
+    rclpy.init(args=args)
+    node: SimNode | None = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+"""A small continuous point-reaching task used by the learning tests and the benchmark.
+
+A point in the unit square moves by ``0.15 * action`` per step towards a random goal;
+reward is the negative distance to the goal; episodes are truncated after 20 steps
+(time limit, not termination), mirroring the UR5 grasp envs' 20-step episodes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+class PointReachEnv(gym.Env):
+    """2-D point reaching: obs ``(x, y, gx, gy)`` in ``[-1, 1]^4``, action ``Box(-1, 1, (2,))``."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, max_steps: int = 20, step_size: float = 0.15, success_radius: float = 0.1) -> None:
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float64)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+        self.max_steps, self.step_size, self.success_radius = max_steps, step_size, success_radius
+        self._pos = np.zeros(2)
+        self._goal = np.zeros(2)
+        self._t = 0
+
+    def _obs(self) -> np.ndarray:
+        return np.concatenate([self._pos, self._goal])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._pos = self.np_random.uniform(-0.9, 0.9, size=2)
+        self._goal = self.np_random.uniform(-0.9, 0.9, size=2)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        self._pos = np.clip(self._pos + self.step_size * a, -1.0, 1.0)
+        self._t += 1
+        dist = float(np.linalg.norm(self._pos - self._goal))
+        truncated = self._t >= self.max_steps
+        info = {"success": dist < self.success_radius, "dist_goal": dist}
+        return self._obs(), -dist, False, truncated, info

@@ -1,0 +1,108 @@
+"""Accuracy on frames rendered by the simulated D435i (pybullet, 640x480) over 36 cube poses.
+
+The cube is placed with a random position in the task's object region and a random yaw
+(set on the pybullet body: ``reset()`` places it axis-aligned). The camera is calibrated once
+from the calibration marker (averaged over the first frames) and held, as the node does.
+Goals (issue): median position error <= 2 mm, max <= 5 mm, median yaw error <= 2 deg; the
+detection rate is reported.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from perception.conversions import CameraIntrinsics, depth_to_metres, to_bgr
+from perception.errors import PerceptionError
+from perception.localization import CameraCalibrator, ObjectLocalizer
+from perception_testutils import LegacyArucoShim, add_sim_path, yaw_error_deg
+
+add_sim_path()
+envs = pytest.importorskip("ur5_sim_bridge.envs", reason="simulator not available")
+
+N_POSES = 36
+
+
+@pytest.fixture(scope="module")
+def sim() -> Any:
+    env = envs.UR5GraspEnv()
+    env.reset(seed=0)
+    yield env.unwrapped
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def rendered(sim: Any) -> list[tuple[Any, np.ndarray, float]]:
+    """(frame, true cube centre, true yaw) for N_POSES random poses."""
+    rng = np.random.default_rng(2023)
+    cfg, sc = sim.cfg, sim._scene
+    out = []
+    for _ in range(N_POSES):
+        (x0, x1), (y0, y1) = cfg.object_region
+        x, y, yaw = rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-np.pi, np.pi)
+        sc.client.resetBasePositionAndOrientation(
+            sc.cube, [x, y, cfg.target_z], sc.client.getQuaternionFromEuler([0.0, 0.0, yaw])
+        )
+        frame = sim.render_rgbd()
+        pos, _ = sim.object_pose()
+        out.append((frame, pos, float(yaw)))
+    return out
+
+
+def _localizer(sim: Any, **kw: Any) -> ObjectLocalizer:
+    cfg = sim.cfg
+    return ObjectLocalizer(
+        object_marker_id=cfg.object_marker_id,
+        object_marker_size_m=cfg.object_marker_size,
+        object_centre_offset_m=cfg.object_size / 2,
+        calibration_marker_id=cfg.calibration_marker_id,
+        calibration_marker_size_m=cfg.calibration_marker_size,
+        T_base_calibration_marker=sim.calibration_marker_pose(),
+        dictionary=cfg.aruco_dictionary,
+        **kw,
+    )
+
+
+@pytest.mark.parametrize("api", ["detector", "legacy"])
+def test_sim_render_accuracy(sim: Any, rendered: list, api: str) -> None:
+    loc = _localizer(sim, aruco=LegacyArucoShim() if api == "legacy" else None)
+    cal = CameraCalibrator(n_frames=5)
+    pos_err, yaw_err, misses = [], [], 0
+    for frame, true_pos, true_yaw in rendered:
+        bgr = to_bgr(frame.rgb, "rgb8")
+        depth_m = depth_to_metres(frame.depth_mm, "16UC1")
+        intr = CameraIntrinsics(frame.K)
+        dets = loc.detect(bgr)
+        if not cal.calibrated:
+            cal.add(loc.calibration_sample(dets, depth_m, intr))
+        T_bc = cal.T_base_camera
+        if T_bc is None:
+            continue
+        try:
+            obj = loc.locate_object(dets, depth_m, intr, T_bc)
+        except PerceptionError:
+            misses += 1
+            continue
+        pos_err.append(1000 * float(np.linalg.norm(obj.position - true_pos)))
+        yaw_err.append(yaw_error_deg(obj.yaw, true_yaw))
+    evaluated = N_POSES - cal.n_frames + 1
+    rate = len(pos_err) / evaluated
+    print(f"[{api}] {evaluated} frames: detection rate {rate:.3f}, position median "
+          f"{np.median(pos_err):.2f} mm max {max(pos_err):.2f} mm, yaw median "
+          f"{np.median(yaw_err):.2f} deg max {max(yaw_err):.2f} deg")
+    assert evaluated >= 30
+    assert rate >= 0.95
+    assert np.median(pos_err) <= 2.0 and max(pos_err) <= 5.0, pos_err
+    assert np.median(yaw_err) <= 2.0, yaw_err
+    T_true = rendered[0][0].T_base_camera
+    assert T_bc is not None and 1000 * np.linalg.norm(T_bc[:3, 3] - T_true[:3, 3]) <= 5.0
+
+
+def test_ground_truth_conventions(sim: Any, rendered: list) -> None:
+    """Sim's object_marker_pose = cube centre + half the cube along the marker normal."""
+    T_m = sim.object_marker_pose()
+    pos, _ = sim.object_pose()
+    np.testing.assert_allclose(T_m[:3, 3] - T_m[:3, 2] * sim.cfg.object_size / 2, pos, atol=1e-9)
+    frame = rendered[0][0]
+    assert frame.rgb.shape == (480, 640, 3) and frame.depth_mm.dtype == np.uint16

@@ -1,0 +1,98 @@
+"""The "real driver" contract: a UR-driver client moves the simulated arm.
+
+The client (``ur_driver_client.py``) imports nothing of this project. It reads
+``/joint_states`` by joint name and moves the arm through
+``/forward_position_controller/commands`` and
+``/scaled_joint_trajectory_controller/joint_trajectory``; wrong-length forward commands and
+trajectories naming unknown joints are dropped with a warning, and the node keeps going.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+
+import numpy as np
+import pytest
+from ros_helpers import logs_of
+from ur_driver_client import UR_JOINTS, URDriverClient
+
+TOL = 2e-3  # rad
+
+
+def _reach(client: URDriverClient, target: list[float], timeout: float) -> bool:
+    return client.spin_until(lambda: np.max(np.abs(np.subtract(client.joints(), target))) < TOL, timeout)
+
+
+@pytest.mark.ros
+def test_ur_driver_client_moves_simulated_arm(ros, launch) -> None:  # type: ignore[no-untyped-def]
+    sup = launch(
+        "sim_ground_truth",
+        [("sim_node", "lockstep", False), ("sim_node", "end_episodes", False), ("sim_node", "publish_camera", False)],
+        only=["sim_node"],
+    )
+    client = URDriverClient()
+    try:
+        assert client.spin_until(lambda: client.joint_state_count > 3, 60.0), logs_of(sup)
+        assert sorted(client.joint_state_names) == sorted(UR_JOINTS)
+        assert client.spin_until(lambda: client.tcp_pose is not None, 5.0)
+        assert client.tcp_pose is not None and client.tcp_pose.header.frame_id == "base"
+        home = client.joints()
+
+        # forward position controller: absolute targets in the documented order
+        target = list(np.add(home, [0.15, -0.1, 0.1, 0.1, -0.1, 0.2]))
+        client.send_forward(target)
+        assert _reach(client, target, 10.0), (client.joints(), target, logs_of(sup))
+
+        # wrong lengths are dropped (the driver does the same): the arm stays where it is
+        before = client.joints()
+        client.send_forward(target[:5])
+        client.send_forward([*target, 0.0])
+        count = client.joint_state_count
+        assert client.spin_until(lambda: client.joint_state_count > count + 10, 10.0)
+        np.testing.assert_allclose(client.joints(), before, atol=TOL)
+
+        # scaled joint trajectory controller: joints by name, in any order, timed
+        goal = list(np.add(home, [-0.2, 0.1, -0.15, 0.0, 0.1, -0.2]))
+        order = list(range(6))
+        random.Random(3).shuffle(order)
+        t0 = time.monotonic()
+        client.send_trajectory([UR_JOINTS[i] for i in order], [goal[i] for i in order], 1.0)
+        start = np.array(client.joints())
+        client.spin_until(lambda: time.monotonic() - t0 > 0.4, 2.0)
+        mid = np.array(client.joints())
+        # halfway through: moving towards the goal but not there yet (time_from_start = 1 s)
+        assert np.max(np.abs(mid - goal)) > 0.02 and np.max(np.abs(mid - start)) > 0.02
+        assert _reach(client, goal, 10.0), (client.joints(), goal, logs_of(sup))
+
+        # unknown joint names: dropped, node alive, arm unchanged
+        client.send_trajectory([*UR_JOINTS[:5], "gripper_joint"], home, 0.5)
+        count = client.joint_state_count
+        assert client.spin_until(lambda: client.joint_state_count > count + 10, 10.0)
+        np.testing.assert_allclose(client.joints(), goal, atol=TOL)
+        assert sup.exited() == []
+    finally:
+        client.destroy_node()
+    log = (sup.log_dir / "sim_node.log").read_text()
+    assert "forward command has 5 values" in log or "command dropped" in log
+
+
+@pytest.mark.ros
+def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ignore[no-untyped-def]
+    sup = launch("sim_ground_truth", [("sim_node", "publish_camera", False)], only=["sim_node"])
+    client = URDriverClient()
+    try:
+        assert client.spin_until(lambda: client.joint_state_count > 0, 60.0), logs_of(sup)
+        home = client.joints()
+        far = list(np.add(home, [0.5, 0, 0, 0, 0, 0]))
+        positions = []
+        for _ in range(3):
+            count = client.joint_state_count
+            client.send_forward(far)
+            assert client.spin_until(lambda c=count: client.joint_state_count > c, 10.0)
+            positions.append(client.joints()[0])
+        # each command advances exactly one step of at most max_joint_step (0.12 rad)
+        steps = np.diff([home[0], *positions])
+        np.testing.assert_allclose(steps, 0.12, atol=5e-3)
+    finally:
+        client.destroy_node()

@@ -1,0 +1,212 @@
+"""policy_node as its own process, fed by this test: commands, safety and bad input.
+
+Every bad input must be logged (throttled), produce no command on the UR controller topic,
+and leave the node alive (checked by a good input afterwards).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from ros_helpers import logs_of, spin_for, spin_until, write_random_checkpoint
+
+from ur5_sim_bridge.envs.kinematics import HOME_Q, JOINT_NAMES
+
+TIMEOUT = 0.3  # policy_node input_timeout in these tests [s]
+
+
+class Feeder:
+    """Publishes the policy's inputs and records what it sends."""
+
+    def __init__(self, rclpy: Any) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from klsac_interfaces.msg import JointIncrement
+
+        self.node = Node("feeder")
+        self.js = self.node.create_publisher(JointState, "/joint_states", 10)
+        self.obj = self.node.create_publisher(PoseStamped, "/klsac/object_pose", 10)
+        self.target = self.node.create_publisher(PoseStamped, "/klsac/task/target_pose", 10)
+        self.forward: list[Any] = []
+        self.decisions: list[Any] = []
+        self.node.create_subscription(Float64MultiArray, "/forward_position_controller/commands", self.forward.append, 10)
+        self.node.create_subscription(JointIncrement, "/klsac/policy/command", self.decisions.append, 10)
+        self.stamp_ns = 1_000_000_000
+
+    def _stamp(self) -> Any:
+        from ur5_sim_bridge.conversions import ns_to_time
+
+        return ns_to_time(self.stamp_ns)
+
+    def poses(self, frame: str = "base_link") -> None:
+        from ur5_sim_bridge.conversions import pose_msg
+
+        self.obj.publish(pose_msg([0.45, 0.1, 0.02], self._stamp(), frame))
+        self.target.publish(pose_msg([0.40, 0.0, 0.02], self._stamp(), "base_link"))
+
+    def joints(self, q: Any = HOME_Q, names: Any = JOINT_NAMES) -> None:
+        from sensor_msgs.msg import JointState
+
+        msg = JointState()
+        msg.header.stamp = self._stamp()
+        msg.name = list(names)
+        msg.position = [float(v) for v in q]
+        self.js.publish(msg)
+
+    def step(self, **kw: Any) -> None:
+        """Fresh poses, then joint states (the trigger)."""
+        self.stamp_ns += 41_666_667
+        self.poses()
+        spin_for(self.node, 0.05)
+        self.joints(**kw)
+
+    def expect_command(self, timeout: float = 3.0) -> Any:
+        n = len(self.forward)
+        assert spin_until(self.node, lambda: len(self.forward) > n, timeout), "no command"
+        return self.forward[-1]
+
+    def expect_silence(self, seconds: float = 0.6) -> None:
+        n = len(self.forward)
+        spin_for(self.node, seconds)
+        assert len(self.forward) == n, "a command was sent"
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory, workspace: Path) -> Path:
+    return write_random_checkpoint(tmp_path_factory.mktemp("ckpt") / "random")
+
+
+@pytest.fixture
+def policy(ros, launch, checkpoint: Path) -> Any:  # type: ignore[no-untyped-def]
+    sup = launch(
+        "sim_realtime",
+        [
+            ("policy_node", "checkpoint", str(checkpoint)),
+            ("policy_node", "use_sim_time", False),
+            ("policy_node", "use_status", False),
+            ("policy_node", "command_interface", "forward_position"),
+            ("policy_node", "input_timeout", TIMEOUT),
+            ("policy_node", "log_throttle", 0.0),
+        ],
+        only=["policy_node"],
+    )
+    feeder = Feeder(ros)
+    ok = spin_until(feeder.node, lambda: feeder.node.count_subscribers("/joint_states") > 0
+                    and feeder.node.count_publishers("/forward_position_controller/commands") > 0, 60.0)
+    assert ok, logs_of(sup)
+    # discovery both ways: retry until the first command comes back
+    for _ in range(40):
+        feeder.step()
+        if spin_until(feeder.node, lambda: len(feeder.forward) > 0, 0.5):
+            break
+    assert feeder.forward, logs_of(sup)
+    yield feeder, sup
+    feeder.node.destroy_node()
+
+
+def _log(sup: Any) -> str:
+    return (Path(sup.log_dir) / "policy_node.log").read_text()
+
+
+@pytest.mark.ros
+def test_commands_are_clamped_absolute_targets(policy: Any) -> None:
+    feeder, sup = policy
+    for _ in range(3):
+        feeder.step()
+        cmd = feeder.expect_command()
+        q = np.asarray(cmd.data)
+        assert q.shape == (6,)
+        assert np.max(np.abs(q - HOME_Q)) <= 0.12 + 1e-12
+    dec = feeder.decisions[-1]
+    assert dec.sent and dec.blocked_reason == "" and list(dec.name) == list(JOINT_NAMES)
+    assert len(dec.observation) == 15 and dec.latency_ms > 0
+    np.testing.assert_allclose(np.asarray(dec.position), np.asarray(dec.observation[:6]) + np.asarray(dec.delta))
+
+
+@pytest.mark.ros
+def test_joint_states_in_any_order(policy: Any) -> None:
+    feeder, _ = policy
+    feeder.step()
+    first = np.asarray(feeder.expect_command().data)
+    perm = [3, 1, 5, 0, 2, 4]
+    feeder.step(q=HOME_Q[perm], names=[JOINT_NAMES[i] for i in perm])
+    np.testing.assert_allclose(np.asarray(feeder.expect_command().data), first, atol=1e-9)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(
+    ("case", "kwargs"),
+    [
+        ("unknown joint names", {"names": ["a", "b", "c", "d", "e", "f"]}),
+        ("missing joint", {"q": HOME_Q[:5], "names": JOINT_NAMES[:5]}),
+        ("NaN joint state", {"q": [math.nan, *HOME_Q[1:]]}),
+        ("length mismatch", {"q": HOME_Q[:4]}),
+    ],
+)
+def test_bad_joint_states_send_nothing(policy: Any, case: str, kwargs: dict) -> None:
+    feeder, sup = policy
+    feeder.step(**kwargs)
+    feeder.expect_silence()
+    assert "dropped joint" in _log(sup), case
+    feeder.step()  # still alive
+    feeder.expect_command()
+    assert sup.exited() == []
+
+
+@pytest.mark.ros
+def test_stale_perception_sends_nothing(policy: Any) -> None:
+    feeder, sup = policy
+    spin_for(feeder.node, TIMEOUT + 0.3)  # no new object pose for longer than the watchdog
+    feeder.stamp_ns += 41_666_667
+    feeder.joints()
+    feeder.expect_silence()
+    assert "no command: stale:object" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_object_in_unknown_frame_is_dropped(policy: Any) -> None:
+    feeder, sup = policy
+    spin_for(feeder.node, TIMEOUT + 0.3)
+    feeder.stamp_ns += 41_666_667
+    feeder.poses(frame="camera_color_optical_frame")
+    feeder.joints()
+    feeder.expect_silence()
+    assert "dropped object_pose" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_dry_run_computes_but_sends_nothing(policy: Any) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    feeder, sup = policy
+    client = feeder.node.create_client(SetParameters, "/policy_node/set_parameters")
+    assert client.wait_for_service(10.0)
+
+    def set_dry_run(value: bool) -> None:
+        req = SetParameters.Request(parameters=[
+            Parameter(name="dry_run", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
+        ])
+        fut = client.call_async(req)
+        assert spin_until(feeder.node, fut.done, 10.0) and fut.result().results[0].successful
+
+    set_dry_run(True)
+    n = len(feeder.decisions)
+    feeder.step()
+    feeder.expect_silence()
+    assert len(feeder.decisions) > n
+    assert not feeder.decisions[-1].sent and feeder.decisions[-1].blocked_reason == "dry_run"
+    set_dry_run(False)
+    feeder.step()
+    feeder.expect_command()

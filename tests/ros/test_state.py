@@ -1,0 +1,88 @@
+"""Input pairing / freshness rules of the policy node (pure)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from klsac_ros.state import InputCache, InputRule, Pairing, pair_inputs, to_base_link
+
+MS = 1_000_000
+
+
+def _cache(**stamps: int) -> InputCache:
+    c = InputCache(["joints", "object", "target", "status"])
+    for name, stamp in stamps.items():
+        c.update(name, np.zeros(3), stamp, 0)
+    return c
+
+
+def test_exact_inputs_ready_when_stamps_match() -> None:
+    c = _cache(object=5, target=5)
+    rules = {"object": InputRule(exact=True), "target": InputRule(exact=True)}
+    r = pair_inputs(c, rules, 5, 0, 1 * MS)
+    assert r.verdict is Pairing.READY and set(r.values or {}) == {"object", "target"}
+
+
+def test_exact_input_older_waits_then_goes_stale() -> None:
+    c = _cache(object=4, target=5)
+    rules = {"object": InputRule(exact=True, timeout_ns=100 * MS), "target": InputRule(exact=True)}
+    assert pair_inputs(c, rules, 5, 0, 10 * MS).verdict is Pairing.WAIT
+    r = pair_inputs(c, rules, 5, 0, 200 * MS)
+    assert r.verdict is Pairing.STALE and r.reason == "stale:object"
+
+
+def test_exact_input_newer_makes_trigger_outdated() -> None:
+    r = pair_inputs(_cache(object=6), {"object": InputRule(exact=True)}, 5, 0, 0)
+    assert r.verdict is Pairing.STALE and r.reason == "newer:object"
+
+
+def test_missing_waits_until_timeout() -> None:
+    c = _cache()
+    rules = {"object": InputRule(timeout_ns=50 * MS)}
+    assert pair_inputs(c, rules, 5, 0, 10 * MS).verdict is Pairing.WAIT
+    assert pair_inputs(c, rules, 5, 0, 60 * MS).reason == "missing:object"
+
+
+def test_latest_input_receipt_age_watchdog() -> None:
+    c = InputCache(["object"])
+    c.update("object", np.zeros(3), 0, received_ns=0)
+    rule = {"object": InputRule(timeout_ns=100 * MS)}
+    assert pair_inputs(c, rule, 0, 50 * MS, 50 * MS).verdict is Pairing.READY
+    r = pair_inputs(c, rule, 0, 150 * MS, 150 * MS)
+    assert r.verdict is Pairing.STALE and r.reason == "stale:object"
+
+
+def test_latest_input_stamp_lag_and_prefer_exact_wait() -> None:
+    c = InputCache(["object"])
+    c.update("object", np.zeros(3), 100 * MS, received_ns=0)
+    lagging = {"object": InputRule(timeout_ns=10**12, max_lag_ns=50 * MS)}
+    assert pair_inputs(c, lagging, 140 * MS, 0, 0).verdict is Pairing.READY
+    assert pair_inputs(c, lagging, 200 * MS, 0, 0).reason == "stale:object"
+    waiting = {"object": InputRule(timeout_ns=10**12, max_lag_ns=10**12, prefer_exact_wait_ns=30 * MS)}
+    assert pair_inputs(c, waiting, 140 * MS, 0, 10 * MS).verdict is Pairing.WAIT
+    assert pair_inputs(c, waiting, 140 * MS, 0, 40 * MS).verdict is Pairing.READY
+
+
+def test_nan_invalidates_until_next_valid_value() -> None:
+    c = InputCache(["joints"])
+    c.update("joints", np.zeros(6), 1, 0)
+    with pytest.raises(ValueError):
+        c.update("joints", [np.nan] * 6, 2, 0)
+    assert c.get("joints") is None and c.invalid_reason("joints") == "nan"
+    r = pair_inputs(c, {"joints": InputRule()}, 2, 0, 0)
+    assert r.verdict is Pairing.STALE and r.reason == "nan:joints"
+    c.update("joints", np.ones(6), 3, 0)
+    assert c.invalid_reason("joints") is None
+
+
+def test_forget_older_drops_previous_episode_pose() -> None:
+    c = _cache(object=5)
+    assert not c.forget_older("object", 5)
+    assert c.forget_older("object", 6)
+    assert pair_inputs(c, {"object": InputRule(timeout_ns=MS)}, 6, 0, 0).verdict is Pairing.WAIT
+
+
+def test_to_base_link() -> None:
+    np.testing.assert_array_equal(to_base_link([1.0, 2.0, 3.0], ""), [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(to_base_link([[1.0, 2.0, 3.0]], "base"), [[-1.0, -2.0, 3.0]])

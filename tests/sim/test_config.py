@@ -1,0 +1,69 @@
+"""EnvConfig validation and the shipped YAML file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from ur5_sim_bridge.envs import EnvConfig, load_env_config
+
+YAML = Path(__file__).resolve().parents[2] / "src" / "ur5_sim_bridge" / "config" / "ur5_env.yaml"
+
+
+def test_shipped_yaml_equals_defaults() -> None:
+    assert load_env_config(YAML) == EnvConfig()
+
+
+def test_yaml_round_trip_and_nesting(tmp_path: Path) -> None:
+    cfg = EnvConfig().replace(max_joint_step=0.1, object_region=((0.4, 0.5), (0.0, 0.1)))
+    flat = tmp_path / "flat.yaml"
+    flat.write_text(yaml.safe_dump(cfg.to_dict()))
+    assert load_env_config(flat) == cfg
+    nested = tmp_path / "nested.yaml"
+    nested.write_text(yaml.safe_dump({"ur5_env": {"e3": 10.0}}))
+    assert load_env_config(nested).e3 == 10.0
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    assert load_env_config(empty) == EnvConfig()
+
+
+def test_unknown_key_is_rejected(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("max_joint_stepp: 0.1\n")
+    with pytest.raises(ValueError, match="max_joint_stepp"):
+        load_env_config(path)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("max_episode_steps", 0),
+        ("max_joint_step", -0.1),
+        ("max_joint_step", 0.2),  # faster than pi rad/s with 10 substeps at 240 Hz
+        ("substeps", 2.5),
+        ("grasp_radius", float("nan")),
+        ("success_tolerance", 0.0),
+        ("home_q", (0.0, 0.0, 4.0, 0.0, 0.0, 0.0)),  # elbow beyond +-pi
+        ("home_q", (0.0, 0.0)),
+        ("object_region", ((0.5, 0.4), (0.0, 0.1))),
+        ("target_region", ((0.4, 2.0), (0.0, 0.1))),
+        ("camera_far", 0.05),
+        ("camera_target", (0.86, 0.11, 0.55)),  # = camera_eye
+        ("camera_up", (0.34, 0.0, 0.55)),  # parallel to the viewing direction
+        ("object_marker_size", 0.05),
+        ("calibration_marker_id", 1),
+        ("aruco_dictionary", "4X4"),
+        ("terminate_on_collision", 1),
+        ("e3", -1.0),
+    ],
+)
+def test_invalid_values_name_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        EnvConfig().replace(**{field: value})
+
+
+def test_velocity_limit_message() -> None:
+    with pytest.raises(ValueError, match="velocity limit"):
+        EnvConfig(max_joint_step=0.14)
+    EnvConfig(max_joint_step=0.2, substeps=16)  # 0.2 rad in 1/15 s is fine

@@ -1,0 +1,263 @@
+"""Gymnasium API, determinism, action validation, collisions, lock-step bridge API."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from ur5_sim_bridge.envs import (
+    GRASP_ID,
+    GRASP_OBSTACLES_ID,
+    EnvConfig,
+    ScriptedExpert,
+    UR5GraspEnv,
+    task,
+)
+from ur5_sim_bridge.envs.kinematics import HOME_Q, gripper_centre, ik_tcp, tool_down_rotation
+
+INFO_KEYS = {"dist_object_gripper", "dist_object_target", "grasped", "success", "collision"}
+
+
+@pytest.mark.parametrize("env_id, dim", [(GRASP_ID, 15), (GRASP_OBSTACLES_ID, 21)])
+def test_gymnasium_env_checker(env_id: str, dim: int) -> None:
+    env = gym.make(env_id, render_mode="rgb_array")
+    try:
+        assert env.observation_space.shape == (dim,)
+        assert env.action_space.shape == (6,)
+        check_env(env.unwrapped)
+    finally:
+        env.close()
+
+
+def rollout(env: UR5GraspEnv, seed: int, actions: np.ndarray) -> list[tuple]:
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, False, False, info)]
+    for a in actions:
+        step = env.step(a)
+        out.append(step)
+        if step[2] or step[3]:
+            break
+    return out
+
+
+def assert_same(a: list[tuple], b: list[tuple]) -> None:
+    assert len(a) == len(b)
+    for (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) in zip(a, b):
+        np.testing.assert_array_equal(o1, o2)
+        assert (r1, te1, tr1) == (r2, te2, tr2)
+        assert {k: i1[k] for k in INFO_KEYS} == {k: i2[k] for k in INFO_KEYS}
+
+
+@pytest.mark.parametrize("fixture", ["grasp_env", "obstacle_env"])
+def test_same_seed_same_trajectory_regardless_of_history(fixture: str, request) -> None:  # type: ignore[no-untyped-def]
+    env = request.getfixturevalue(fixture)
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, (20, 6)).astype(np.float32)
+    first = rollout(env, 11, actions)
+    rollout(env, 12, rng.uniform(-1, 1, (20, 6)).astype(np.float32))  # another episode in between
+    expert = ScriptedExpert(env.cfg, obstacles=env.obstacles)
+    obs, info = env.reset(seed=13)
+    for _ in range(20):  # and a full pick-and-place with grasp and release
+        obs, *_, info = env.step(expert.act(obs, info))
+    assert_same(first, rollout(env, 11, actions))
+
+
+def test_seeds_change_layout_within_regions(grasp_env: UR5GraspEnv, obstacle_env: UR5GraspEnv) -> None:
+    cfg = grasp_env.cfg
+    layouts = set()
+    for seed in range(30):
+        obs, _ = grasp_env.reset(seed=seed)
+        b, y = obs[9:12], obs[12:15]
+        (x0, x1), (y0, y1) = cfg.object_region
+        assert x0 <= b[0] <= x1 and y0 <= b[1] <= y1
+        assert np.linalg.norm(b[:2] - y[:2]) >= cfg.min_object_target_distance - 1e-6
+        layouts.add(tuple(np.round(b, 4)))
+        obs, _ = obstacle_env.reset(seed=seed)
+        b, y, o1, o2 = obs[9:12], obs[12:15], obs[15:18], obs[18:21]
+        for o in (o1, o2):
+            assert min(np.linalg.norm(o[:2] - b[:2]), np.linalg.norm(o[:2] - y[:2])) >= cfg.obstacle_clearance - 1e-6
+        assert np.linalg.norm(o1[:2] - o2[:2]) >= cfg.obstacle_clearance - 1e-6
+        assert np.linalg.norm(b[:2] - y[:2]) >= cfg.obstacle_min_object_target_distance - 1e-6
+    assert len(layouts) == 30
+
+
+def test_reset_options_pin_positions(obstacle_env: UR5GraspEnv) -> None:
+    obs, _ = obstacle_env.reset(seed=0, options={"object": [0.4, 0.0], "target": [0.55, 0.2],
+                                                  "obstacles": [[0.47, 0.1], [0.6, -0.05]]})
+    np.testing.assert_allclose(obs[9:11], [0.4, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[12:14], [0.55, 0.2], atol=1e-6)
+    np.testing.assert_allclose(obs[15:17], [0.47, 0.1], atol=1e-6)
+    with pytest.raises(ValueError, match="unknown reset option"):
+        obstacle_env.reset(options={"cube": [0.4, 0.0]})
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]), "NaN"),
+        (np.array([0.0, 0.0, np.inf, 0.0, 0.0, 0.0]), "NaN or inf"),
+        (np.zeros(5), "shape"),
+        (np.zeros((2, 6)), "shape"),
+        (np.zeros(7), "shape"),
+    ],
+)
+def test_bad_actions_raise(grasp_env: UR5GraspEnv, action: np.ndarray, message: str) -> None:
+    grasp_env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        grasp_env.step(action)
+    with pytest.raises(ValueError, match=message.replace("action", "joint target")):
+        grasp_env.set_joint_targets(action)
+
+
+def test_step_before_reset_raises() -> None:
+    env = UR5GraspEnv()
+    try:
+        with pytest.raises(RuntimeError, match="reset"):
+            env.step(np.zeros(6))
+    finally:
+        env.close()
+
+
+def test_action_scale_and_clipping(grasp_env: UR5GraspEnv) -> None:
+    obs, _ = grasp_env.reset(seed=0)
+    a = np.array([1.0, -0.5, 0.5, 0.0, 3.0, -1.0], dtype=np.float32)  # 3.0 is clipped to 1
+    obs2, *_ = grasp_env.step(a)
+    expected = np.clip(a, -1, 1) * grasp_env.cfg.max_joint_step
+    np.testing.assert_allclose(obs2[:6] - obs[:6], expected, atol=2e-3)
+
+
+def test_observation_contents_and_bounds(obstacle_env: UR5GraspEnv) -> None:
+    obs, info = obstacle_env.reset(seed=4)
+    assert obstacle_env.observation_space.contains(obs)
+    assert INFO_KEYS <= set(info)
+    np.testing.assert_allclose(obs[:6], HOME_Q, atol=1e-6)
+    np.testing.assert_allclose(obs[6:9], gripper_centre(obs[:6].astype(np.float64)), atol=1e-5)
+    pos, quat = obstacle_env.object_pose()
+    np.testing.assert_allclose(obs[9:12], pos, atol=1e-6)
+    assert quat.shape == (4,)
+    state = obstacle_env.task_state()
+    np.testing.assert_allclose(obs[12:15], state.target, atol=1e-6)
+    np.testing.assert_allclose(obs[15:21], state.obstacles.reshape(6), atol=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        obs, r, term, trunc, info = obstacle_env.step(rng.uniform(-1, 1, 6))
+        assert obstacle_env.observation_space.contains(obs)
+        if term:
+            break
+
+
+def test_reward_matches_task_function(grasp_env: UR5GraspEnv) -> None:
+    grasp_env.reset(seed=2)
+    for a in (np.zeros(6), np.full(6, 0.3), np.array([0.5, 0.2, 0.0, -0.3, 0.0, 0.1])):
+        obs, r, term, trunc, info = grasp_env.step(a)
+        b, _ = grasp_env.object_pose()
+        g = grasp_env.gripper_centre()
+        y = grasp_env.task_state().target
+        assert r == pytest.approx(task.reward(b, g, y, info["collision"], grasp_env.cfg), rel=1e-9)
+        # and by hand from the reported distances (Eq. 26, truncation at 2 cm)
+        hand = 10 / max(info["dist_object_gripper"], 0.02) + 10 / max(info["dist_object_target"], 0.02)
+        assert r == pytest.approx(hand, rel=1e-9)
+
+
+def test_truncated_after_20_steps(grasp_env: UR5GraspEnv) -> None:
+    grasp_env.reset(seed=1)
+    for k in range(1, 21):
+        obs, r, term, trunc, info = grasp_env.step(np.zeros(6))
+        assert not term
+        assert trunc == (k == 20)
+    assert grasp_env.task_state().steps == 20
+
+
+def test_table_collision_terminates_with_penalty(grasp_env: UR5GraspEnv) -> None:
+    grasp_env.reset(seed=0)
+    lower = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # shoulder lift: arm swings down to the table
+    for _ in range(20):
+        obs, r, term, trunc, info = grasp_env.step(lower)
+        if term:
+            break
+    assert term and info["collision"] and grasp_env.task_state().collision
+    hand = 10 / max(info["dist_object_gripper"], 0.02) + 10 / max(info["dist_object_target"], 0.02) - 1000
+    assert r == pytest.approx(hand, rel=1e-9)
+
+
+def test_obstacle_collision_terminates(obstacle_env: UR5GraspEnv) -> None:
+    g0 = gripper_centre(HOME_Q)
+    # Obstacle 1 under one finger (the fingers close along base x at the home yaw).
+    obstacle_env.reset(seed=0, options={"object": [0.40, -0.02], "target": [0.58, 0.25],
+                                        "obstacles": [[g0[0] + 0.04, g0[1]], [0.6, -0.05]]})
+    rot = tool_down_rotation(-np.pi / 2)
+    goal, ok = ik_tcp([g0[0], g0[1], 0.03], rot, HOME_Q)  # straight down
+    assert ok
+    for _ in range(20):
+        obs, r, term, trunc, info = obstacle_env.set_joint_targets(goal)
+        if term:
+            break
+    assert term and info["collision"]
+    # It hit the 7 cm obstacle, not the table: the fingertips are still well above the table.
+    assert obstacle_env.gripper_centre()[2] > obstacle_env.cfg.obstacle_size[2]
+    scene = obstacle_env._scene
+    assert scene.client.getContactPoints(bodyA=scene.robot, bodyB=scene.obstacles[0])
+
+
+def test_set_joint_targets_clamps_step_and_limits(grasp_env: UR5GraspEnv) -> None:
+    grasp_env.reset(seed=0)
+    q0 = grasp_env.joint_positions()
+    far = q0 + np.array([1.0, -1.0, 0.5, 0.0, 0.05, -2.0])
+    obs, *_ = grasp_env.set_joint_targets(far)
+    step = grasp_env.cfg.max_joint_step
+    np.testing.assert_allclose(grasp_env.joint_positions() - q0, np.clip(far - q0, -step, step), atol=2e-3)
+    grasp_env.reset(seed=0)
+    q = grasp_env.joint_positions()
+    q[2] = np.pi - 0.05
+    grasp_env._scene.set_arm_positions(q)  # teleport next to the elbow limit
+    grasp_env.set_joint_targets(q + np.array([0, 0, 1.0, 0, 0, 0]))
+    assert grasp_env.joint_positions()[2] <= np.pi + 1e-3
+
+
+def test_rendering_only_on_demand(grasp_env: UR5GraspEnv, monkeypatch: pytest.MonkeyPatch) -> None:
+    grasp_env.reset(seed=0)
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise AssertionError("rendered inside step()")
+
+    monkeypatch.setattr(grasp_env._scene, "render", boom)
+    for _ in range(3):
+        grasp_env.step(np.zeros(6))
+
+
+def test_render_in_step_when_asked() -> None:
+    env = UR5GraspEnv(EnvConfig(render_in_step=True, camera_width=64, camera_height=48))
+    try:
+        env.reset(seed=0)
+        *_, info = env.step(np.zeros(6))
+        assert info["rgbd"].rgb.shape == (48, 64, 3)
+    finally:
+        env.close()
+
+
+def test_config_from_yaml_path(tmp_path: Path) -> None:
+    path = tmp_path / "env.yaml"
+    path.write_text("max_episode_steps: 5\n")
+    env = UR5GraspEnv(path)
+    try:
+        env.reset(seed=0)
+        for _ in range(5):
+            *_, trunc, _info = env.step(np.zeros(6))
+        assert trunc
+    finally:
+        env.close()
+
+
+def test_envs_package_does_not_import_ros() -> None:
+    src = Path(__file__).resolve().parents[2] / "src" / "ur5_sim_bridge"
+    code = ("import sys, ur5_sim_bridge.envs\n"
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'sensor_msgs', 'std_msgs')]\n"
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"})
+    assert out.stdout.strip() == ""

@@ -1,0 +1,92 @@
+"""Pure task code: Eq. (26)/(27) reward, success, observation layout and bounds."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from ur5_sim_bridge.envs import EnvConfig, task
+
+CFG = EnvConfig()
+
+
+def test_reward_eq26_by_hand() -> None:
+    b = np.array([0.5, 0.0, 0.02])
+    g = b + [0.0, 0.0, 0.10]  # d(b, g) = 0.1 -> 10 / 0.1 = 100
+    y = b + [-0.2, 0.0, 0.0]  # d(b, y) = 0.2 -> 10 / 0.2 = 50
+    assert task.reward(b, g, y, False, CFG) == pytest.approx(150.0)
+
+
+def test_reward_eq27_collision_penalty() -> None:
+    b = np.array([0.5, 0.0, 0.02])
+    g = b + [0.0, 0.3, 0.4]  # 0.5 -> 20
+    y = b + [0.0, 0.0, 0.25]  # 0.25 -> 40
+    assert task.reward(b, g, y, True, CFG) == pytest.approx(20.0 + 40.0 - 1000.0)
+
+
+def test_reward_truncates_small_distances() -> None:
+    b = np.array([0.4, 0.1, 0.02])
+    # Both distances below min_distance (0.02): each term is e / 0.02 = 500.
+    assert task.reward(b, b + [0.001, 0, 0], b, False, CFG) == pytest.approx(1000.0)
+    cfg = SimpleNamespace(e1=1.0, e2=2.0, e3=5.0, min_distance=0.1)
+    assert task.reward(b, b, b + [0.0, 0.0, 0.4], True, cfg) == pytest.approx(1 / 0.1 + 2 / 0.4 - 5.0)
+
+
+def test_reward_rejects_bad_input() -> None:
+    with pytest.raises(ValueError, match="object_pos"):
+        task.reward([0.0, 0.0], [0, 0, 0], [0, 0, 0], False, CFG)
+    with pytest.raises(ValueError, match="NaN"):
+        task.reward([0.0, np.nan, 0.0], [0, 0, 0], [0, 0, 0], False, CFG)
+
+
+def test_is_success_boundary() -> None:
+    y = np.array([0.45, 0.1, 0.02])
+    assert task.is_success(y + [0.0, 0.0299, 0.0], y, CFG)
+    assert not task.is_success(y + [0.0, 0.0301, 0.0], y, CFG)
+
+
+@pytest.mark.parametrize("obstacles, dim", [(None, 15), (np.zeros((2, 3)), 21), (np.zeros(6), 21)])
+def test_build_observation_layout(obstacles, dim) -> None:  # type: ignore[no-untyped-def]
+    q = np.arange(6) * 0.1
+    obs = task.build_observation(q, [1, 2, 3], [4, 5, 6], [7, 8, 9], obstacles)
+    assert obs.shape == (dim,) and obs.dtype == np.float32
+    np.testing.assert_allclose(obs[:15], [*q, 1, 2, 3, 4, 5, 6, 7, 8, 9], rtol=1e-6)
+
+
+def test_build_observation_errors_name_the_argument() -> None:
+    with pytest.raises(ValueError, match="joints"):
+        task.build_observation(np.zeros(5), [0, 0, 0], [0, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError, match="target"):
+        task.build_observation(np.zeros(6), [0, 0, 0], [0, 0, 0], [0, np.inf, 0])
+    with pytest.raises(ValueError, match="obstacles"):
+        task.build_observation(np.zeros(6), [0, 0, 0], [0, 0, 0], [0, 0, 0], np.zeros((3, 3)))
+
+
+def test_build_observation_clips_to_bounds() -> None:
+    low, high = task.observation_bounds(CFG, obstacles=False)
+    obs = task.build_observation(np.zeros(6), [0, 0, 10.0], [0, 0, 0], [0.4, 0.1, 0.02], low=low, high=high)
+    assert obs[8] == high[8]
+
+
+@pytest.mark.parametrize("obstacles, dim", [(False, 15), (True, 21)])
+def test_observation_bounds_are_finite_and_tight(obstacles: bool, dim: int) -> None:
+    low, high = task.observation_bounds(CFG, obstacles)
+    assert low.shape == high.shape == (dim,)
+    assert np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low < high)
+    home = np.asarray(CFG.home_q)
+    span = CFG.max_episode_steps * CFG.max_joint_step
+    limits = np.array([2 * np.pi] * 2 + [np.pi] + [2 * np.pi] * 3)
+    np.testing.assert_allclose(low[:6], np.maximum(home - span, -limits), rtol=1e-6)
+    np.testing.assert_allclose(high[:6], np.minimum(home + span, limits), rtol=1e-6)
+    (x0, x1), (y0, y1) = CFG.target_region
+    np.testing.assert_allclose([low[12], high[12], low[13], high[13]], [x0, x1, y0, y1], rtol=1e-6)
+    assert high[6] <= task.REACH + 1e-6 and low[8] >= CFG.table_top_z - 0.05 - 1e-6
+
+
+def test_reach_bound_holds() -> None:
+    from ur5_sim_bridge.envs.kinematics import gripper_centre
+
+    rng = np.random.default_rng(0)
+    r = max(np.linalg.norm(gripper_centre(q) - [0, 0, 0.089159]) for q in rng.uniform(-np.pi, np.pi, (5000, 6)))
+    assert r <= task.REACH
