@@ -53,17 +53,20 @@ def machine() -> dict[str, Any]:
     }
 
 
-def time_steps(env: UR5GraspEnv, actions: np.ndarray, seed: int) -> tuple[float, int]:
-    """Steps/s of env.step over ``actions`` (resets on episode end, reset time included)."""
+def time_steps(env: UR5GraspEnv, actions: np.ndarray, seed: int) -> tuple[float, float, int]:
+    """(wall-clock steps/s, steps per CPU-second, resets) of env.step over ``actions``
+    (resets on episode end, reset time included). The CPU-time rate is what one dedicated
+    core delivers; the wall-clock rate also counts time other processes held the core."""
     env.reset(seed=seed)
     resets = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
             resets += 1
-    return len(actions) / (time.perf_counter() - t0), resets
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return len(actions) / wall, len(actions) / cpu, resets
 
 
 def expert_actions(env: UR5GraspEnv, n_steps: int, seed: int) -> np.ndarray:
@@ -94,11 +97,14 @@ def bench_steps(obstacles: bool, n_steps: int, repeats: int) -> dict[str, Any]:
     }
     out: dict[str, Any] = {}
     for name, actions in workloads.items():
-        rates, resets = [], 0
+        rates, cpu_rates, resets = [], [], 0
         for r in range(repeats):
-            rate, resets = time_steps(env, actions, seed=r)
+            rate, cpu_rate, resets = time_steps(env, actions, seed=r)
             rates.append(rate)
-        out[name] = {"best": max(rates), "median": statistics.median(rates), "resets": resets}
+            cpu_rates.append(cpu_rate)
+        out[name] = {"best": max(rates), "median": statistics.median(rates),
+                     "cpu_best": max(cpu_rates), "cpu_median": statistics.median(cpu_rates),
+                     "resets": resets}
     env.close()
     return out
 
@@ -109,15 +115,17 @@ def bench_render(n_frames: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for w, h in ((640, 480), (320, 240)):
         env.render_rgbd(w, h)  # warm-up
-        times = []
+        times, cpu = [], []
         for _ in range(n_frames):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             env.render_rgbd(w, h)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         out[f"{w}x{h}"] = {
             "median_ms": 1e3 * statistics.median(times),
             "min_ms": 1e3 * min(times),
             "p90_ms": 1e3 * float(np.percentile(times, 90)),
+            "cpu_median_ms": 1e3 * statistics.median(cpu),
         }
     env.close()
     return out
@@ -126,11 +134,11 @@ def bench_render(n_frames: int) -> dict[str, Any]:
 def bench_expert(obstacles: bool, episodes: int, plan_obstacles: bool | None = None) -> dict[str, Any]:
     env = UR5GraspEnv(obstacles=obstacles)
     expert = ScriptedExpert(env.cfg, obstacles=obstacles if plan_obstacles is None else plan_obstacles)
-    success, collision, first_success, returns, act_time, n_act = 0, 0, [], [], 0.0, 0
+    success, collision, first_success, first_grasp, returns, act_time, n_act = 0, 0, [], [], [], 0.0, 0
     for ep in range(episodes):
         obs, info = env.reset(seed=ep)
         expert.reset()
-        ret, first = 0.0, None
+        ret, first, grasp = 0.0, None, None
         for k in range(env.cfg.max_episode_steps):
             t0 = time.perf_counter()
             a = expert.act(obs, info)
@@ -140,6 +148,8 @@ def bench_expert(obstacles: bool, episodes: int, plan_obstacles: bool | None = N
             ret += float(r)
             if info["success"] and first is None:
                 first = k + 1
+            if info["grasped"] and grasp is None:
+                grasp = k + 1
             if term or trunc:
                 break
         success += bool(info["success"])
@@ -147,6 +157,8 @@ def bench_expert(obstacles: bool, episodes: int, plan_obstacles: bool | None = N
         returns.append(ret)
         if info["success"] and first is not None:
             first_success.append(first)
+        if grasp is not None:
+            first_grasp.append(grasp)
     env.close()
     return {
         "episodes": episodes,
@@ -154,6 +166,8 @@ def bench_expert(obstacles: bool, episodes: int, plan_obstacles: bool | None = N
         "collision_rate": collision / episodes,
         "steps_to_first_success_mean": float(np.mean(first_success)) if first_success else None,
         "steps_to_first_success_max": int(max(first_success)) if first_success else None,
+        "steps_to_grasp_mean": float(np.mean(first_grasp)) if first_grasp else None,
+        "steps_to_grasp_max": int(max(first_grasp)) if first_grasp else None,
         "episode_return_mean": float(np.mean(returns)),
         "expert_act_ms": 1e3 * act_time / max(n_act, 1),
     }
@@ -178,30 +192,59 @@ def markdown(res: dict[str, Any]) -> str:
         "## Env steps per second (no rendering, one core)",
         "",
         "Actions are generated beforehand; resets (on collision / after 20 steps) are included. "
-        "`best` of the repeats is the figure least disturbed by other processes.",
+        "`per CPU-s` = steps per second of this process's CPU time (what one dedicated core "
+        "delivers); `wall` = steps per wall-clock second, lower when other jobs share the core. "
+        f"Best and median of {res['repeats']} repeats.",
         "",
-        "| task | actions | best steps/s | median steps/s | resets |",
+        "| task | actions | per CPU-s (best / median) | wall steps/s (best / median) | resets |",
         "|---|---|---|---|---|",
     ]
     for task_name, wl in res["steps_per_second"].items():
         for name, v in wl.items():
-            lines.append(f"| {task_name} | {name} | {v['best']:.0f} | {v['median']:.0f} | {v['resets']} |")
+            lines.append(f"| {task_name} | {name} | {v['cpu_best']:.0f} / {v['cpu_median']:.0f} | "
+                         f"{v['best']:.0f} / {v['median']:.0f} | {v['resets']} |")
     lines += ["", "## RGB-D frame (colour + aligned 16-bit depth), `env.render_rgbd()`", "",
-              "| resolution | median ms | min ms | p90 ms |", "|---|---|---|---|"]
+              "| resolution | CPU ms (median) | wall ms: median / min / p90 |", "|---|---|---|"]
     for k, v in res["render"].items():
-        lines.append(f"| {k} | {v['median_ms']:.1f} | {v['min_ms']:.1f} | {v['p90_ms']:.1f} |")
+        lines.append(f"| {k} | {v['cpu_median_ms']:.1f} | {v['median_ms']:.1f} / {v['min_ms']:.1f} / "
+                     f"{v['p90_ms']:.1f} |")
     lines += ["", "## Scripted IK expert, seeds 0..N-1", "",
-              "| task | episodes | success | collision | mean / max steps to success | mean return | expert ms/act |",
-              "|---|---|---|---|---|---|---|"]
+              "| task | episodes | success | collision | steps to grasp (mean / max) | steps to success (mean / max) | mean return | expert ms/act |",
+              "|---|---|---|---|---|---|---|---|"]
+
+    def mean_max(v: dict[str, Any], key: str) -> str:
+        return f"{v[key + '_mean']:.1f} / {v[key + '_max']}" if v[key + "_mean"] is not None else "-"
+
     for k, v in res["expert"].items():
-        steps = (f"{v['steps_to_first_success_mean']:.1f} / {v['steps_to_first_success_max']}"
-                 if v["steps_to_first_success_mean"] is not None else "-")
         lines.append(f"| {k} | {v['episodes']} | {100 * v['success_rate']:.0f} % | "
-                     f"{100 * v['collision_rate']:.0f} % | {steps} | {v['episode_return_mean']:.0f} | "
+                     f"{100 * v['collision_rate']:.0f} % | {mean_max(v, 'steps_to_grasp')} | "
+                     f"{mean_max(v, 'steps_to_first_success')} | {v['episode_return_mean']:.0f} | "
                      f"{v['expert_act_ms']:.2f} |")
     lines += ["", "`UR5GraspObstacles-v0 (naive plan)` runs the obstacle-free plan (5 cm lift) in the "
               "obstacle task: its collision rate shows that the obstacles block the direct path.", ""]
+    lines += DESIGN_NOTES
     return "\n".join(lines)
+
+
+DESIGN_NOTES = [
+    "## Parameter choices",
+    "",
+    "* **Max joint step 0.12 rad** per action unit: the expert finishes pick-and-place within "
+    "the 20 steps with margin (table above) and reaches the cube in 5-8 steps, so a learner "
+    "has room for detours. 0.12 rad per 41.7 ms control step is 2.9 rad/s, under the UR5's "
+    "pi rad/s (`EnvConfig` rejects faster settings).",
+    "* **10 physics substeps at 240 Hz** per control step: pybullet's default time step (stable "
+    "friction grasps) and the step rate above; position targets are interpolated per substep "
+    "(straight joint-space line), arm torques are 10x the URDF efforts so the joints end each "
+    "step within 1e-3 rad of the command.",
+    "* **Grasp radius 2 cm** (= the reward's distance truncation, half the cube edge): closing "
+    "anywhere within it (offsets up to 1.9 cm in x, y or z, gripper yaw up to 45 deg off) "
+    "still yields a friction grasp that survives a 12 cm lift.",
+    "* **Success tolerance 3 cm** (cube centre to target, 3-D), also the release distance: a "
+    "held cube is stopped, then released at most 3 cm above its resting height and lands "
+    "inside the target disc.",
+    "",
+]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
-    res: dict[str, Any] = {"machine": machine(), "config": EnvConfig().to_dict()}
+    res: dict[str, Any] = {"machine": machine(), "config": EnvConfig().to_dict(), "repeats": args.repeats}
     res["steps_per_second"] = {
         "UR5Grasp-v0": bench_steps(False, args.steps, args.repeats),
         "UR5GraspObstacles-v0": bench_steps(True, args.steps, args.repeats),

@@ -37,3 +37,13 @@ play:
   delay: 0.0
   wait_for_subscribers: 0.0
   qos_depth: 100
+train:                   # python -m klsac_ros.bag train (offline KLSAC, no env)
+  steps: 2000            # actor steps (regularised) / KLSAC.update calls (bc_weight: 0)
+  seed: 0
+  eval_episodes: 0       # > 0: evaluate the result and a random policy in simulation
+  # Actor objective: -q_weight * Q/mean|Q| + bc_weight * |pi(s) - a_data|^2 against the
+  # LS2BR critic (re-solved every critic_every steps); bc_weight: 0 = pure KLSAC updates.
+  bc_weight: 1.0
+  q_weight: 0.1
+  critic_every: 4
+  klsac_overrides: {}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from typing import Any
 
 import rclpy
 from rclpy.node import Node
@@ -30,17 +31,18 @@ def main() -> None:
     node = Node("arrival_logger")
     arrivals: list[list[float]] = []
     clock: list[list[int]] = []
-    node.create_subscription(
-        Float64MultiArray, args.topic,
-        lambda m, info: arrivals.append([info["received_timestamp"], m.data[0]]), QoSProfile(depth=1000),
-    )
+    def on_data(m: Any, info: Any) -> None:
+        arrivals.append([info["received_timestamp"], m.data[0]])
+
+    def on_clock(m: Any, info: Any) -> None:
+        clock.append([info["received_timestamp"], m.clock.sec * 10**9 + m.clock.nanosec])
+
+    data_cb: Any = on_data  # rclpy accepts (msg, message info) callbacks
+    clock_cb: Any = on_clock
+    node.create_subscription(Float64MultiArray, args.topic, data_cb, QoSProfile(depth=1000))
     if args.clock:
         node.create_subscription(
-            Clock, "/clock",
-            lambda m, info: clock.append(
-                [info["received_timestamp"], m.clock.sec * 10**9 + m.clock.nanosec]
-            ),
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT),
+            Clock, "/clock", clock_cb, QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         )
     print("READY", flush=True)
     deadline = time.monotonic() + args.timeout

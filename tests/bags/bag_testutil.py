@@ -25,7 +25,8 @@ def build(msgtype: str, **fields: Any) -> Any:
     cls = TYPESTORE.types[msgtype]
     _consts, defs = TYPESTORE.fielddefs[msgtype]
     values: dict[str, Any] = {}
-    for name, (node, detail) in defs:
+    for name, (node, detail_) in defs:
+        detail: Any = detail_
         value = fields.get(name)
         if node == 2:  # nested message
             values[name] = build(detail, **(value or {}))

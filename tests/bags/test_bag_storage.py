@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -32,8 +33,8 @@ POSE = "geometry_msgs/msg/PoseStamped"
 JS = "sensor_msgs/msg/JointState"
 
 
-def _messages(n: int = 50) -> list[tuple[str, str, int, dict]]:
-    out = []
+def _messages(n: int = 50) -> list[tuple[str, str, int, dict[str, Any]]]:
+    out: list[tuple[str, str, int, dict[str, Any]]] = []
     for i in range(n):
         t = 1_700_000_000_000_000_000 + i * 10_000_000
         out.append(("/cmd", FLOATS, t, {"data": [float(i)] * 6}))
@@ -53,7 +54,7 @@ def test_round_trip_rosbags(tmp_path: Path, storage: str) -> None:
         assert reader.message_count == 50 + 50 + 10
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts == {"/cmd": 50, "/js": 50, "/pose": 10}
-        cmds = [typestore.deserialize_cdr(raw, c.msgtype) for c, _t, raw in
+        cmds: list[Any] = [typestore.deserialize_cdr(raw, c.msgtype) for c, _t, raw in
                 reader.messages(connections=[c for c in reader.connections if c.topic == "/cmd"])]
     assert [m.data[0] for m in cmds] == [float(i) for i in range(50)]
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]

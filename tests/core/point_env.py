@@ -1,8 +1,9 @@
 """A small continuous point-reaching task used by the learning tests and the benchmark.
 
-A point in the unit square moves by ``0.15 * action`` per step towards a random goal;
-reward is the negative distance to the goal; episodes are truncated after 20 steps
-(time limit, not termination), mirroring the UR5 grasp envs' 20-step episodes.
+A point in the unit square moves by ``0.15 * action`` per step towards a random goal.
+Like the UR5 grasp reward (``e1 / d``) the reward is positive and peaks at the goal:
+``exp(-3 d)``; episodes are truncated after 20 steps (time limit, not termination),
+mirroring the UR5 envs' 20-step episodes.
 """
 
 from __future__ import annotations
@@ -43,4 +44,9 @@ class PointReachEnv(gym.Env):
         dist = float(np.linalg.norm(self._pos - self._goal))
         truncated = self._t >= self.max_steps
         info = {"success": dist < self.success_radius, "dist_goal": dist}
-        return self._obs(), -dist, False, truncated, info
+        return self._obs(), float(np.exp(-3.0 * dist)), False, truncated, info
+
+
+ENV_ID = "klsac_test/PointReach-v0"
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point=PointReachEnv)

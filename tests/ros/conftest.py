@@ -90,9 +90,7 @@ def ros(domain_id: int) -> Iterator[Any]:
     rclpy.try_shutdown()
 
 
-@pytest.fixture
-def launch(domain_id: int, tmp_path: Path) -> Iterator[Callable[..., Any]]:
-    """``launch(profile, overrides=[...], only=[...])`` -> started Supervisor (stopped at teardown)."""
+def _launcher(log_root: Path) -> tuple[Callable[..., Any], list[Any]]:
     from klsac_ros.bringup import Supervisor
     from klsac_ros.nodes_config import load_profile
 
@@ -101,11 +99,27 @@ def launch(domain_id: int, tmp_path: Path) -> Iterator[Callable[..., Any]]:
     def _launch(profile: str, overrides: list[tuple[str, str, Any]] | None = None,
                 only: list[str] | None = None) -> Any:
         prof = load_profile(CONFIG, profile, overrides or [], only)
-        sup = Supervisor(prof, grace=3.0, output=None, log_dir=tmp_path / f"logs{len(started)}")
+        sup = Supervisor(prof, grace=3.0, output=None, log_dir=log_root / f"logs{len(started)}")
         started.append(sup)
         sup.start()
         return sup
 
-    yield _launch
+    return _launch, started
+
+
+@pytest.fixture
+def launch(domain_id: int, tmp_path: Path) -> Iterator[Callable[..., Any]]:
+    """``launch(profile, overrides=[...], only=[...])`` -> started Supervisor (stopped at teardown)."""
+    fn, started = _launcher(tmp_path)
+    yield fn
+    for sup in started:
+        sup.shutdown()
+
+
+@pytest.fixture(scope="module")
+def launch_module(domain_id: int, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Any]]:
+    """:func:`launch` whose nodes live for the whole test module."""
+    fn, started = _launcher(tmp_path_factory.mktemp("nodes"))
+    yield fn
     for sup in started:
         sup.shutdown()

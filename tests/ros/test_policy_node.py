@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 import pytest
 from ros_helpers import logs_of, spin_for, spin_until, write_random_checkpoint
-
 from ur5_sim_bridge.envs.kinematics import HOME_Q, JOINT_NAMES
 
 TIMEOUT = 0.3  # policy_node input_timeout in these tests [s]
@@ -83,9 +82,9 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory, workspace: Path) -> Pat
     return write_random_checkpoint(tmp_path_factory.mktemp("ckpt") / "random")
 
 
-@pytest.fixture
-def policy(ros, launch, checkpoint: Path) -> Any:  # type: ignore[no-untyped-def]
-    sup = launch(
+@pytest.fixture(scope="module")
+def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-untyped-def]
+    sup = launch_module(
         "sim_realtime",
         [
             ("policy_node", "checkpoint", str(checkpoint)),

@@ -10,9 +10,15 @@ import time
 from pathlib import Path
 
 import pytest
-
 from klsac_ros.bringup import Supervisor
-from klsac_ros.nodes_config import ConfigError, NodeSpec, Profile, format_param_value, load_profile, parse_override
+from klsac_ros.nodes_config import (
+    ConfigError,
+    NodeSpec,
+    Profile,
+    format_param_value,
+    load_profile,
+    parse_override,
+)
 from klsac_ros.run import ExecutableNotFoundError, command_for, find_executable, list_executables
 
 ROOT = Path(__file__).resolve().parents[2]

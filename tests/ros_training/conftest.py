@@ -150,6 +150,14 @@ class Procs:
         return "\n".join(f"--- {p.name} ({p.log})\n{p.tail(25)}" for p in self.started)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _single_threaded_numerics() -> None:
+    """One BLAS / torch thread in the test process too (the nodes' default)."""
+    from klsac_ros.training.threads import limit_threads
+
+    limit_threads(1, 1)
+
+
 @pytest.fixture
 def procs(domain_id: int, tmp_path: Path) -> Iterator[Procs]:
     """Child processes on the module's ROS domain, all stopped at teardown."""

@@ -24,17 +24,18 @@ def _diag(mon: Path) -> dict[str, str]:
 
 def test_short_training_run(procs: Procs, tmp_path: Path) -> None:
     ckpt = tmp_path / "ckpt"
-    cfg = with_trainer(TINY, checkpoint_interval=2.0)
+    cfg = with_trainer(TINY, checkpoint_interval=2.0, max_backlog=None)
     trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, cfg))
     trainer.wait_for("trainer_node: run", 90)
     mon = tmp_path / "monitor.json"
     procs.script("monitor", "rt_monitor", "--out", str(mon))
     out = tmp_path / "actor.json"
-    actor = procs.script("actor", "rt_actor", "--worker", "w0", "--episodes", "12", "--out", str(out))
+    actor = procs.script("actor", "rt_actor", "--worker", "w0", "--episodes", "12", "--step-delay", "0.03",
+                         "--out", str(out))
     assert actor.wait(300) == 0, actor.tail() + "\n" + trainer.tail()
     res = read_json(out)
     sent = res["sent"]
-    assert sent == 12 * 20 and res["processed"] == sent
+    assert sent == sum(e["length"] for e in res["episodes"]) and res["processed"] == sent
     assert wait_until(lambda: _diag(mon).get("transitions") == str(sent), 30), _diag(mon)
     d = _diag(mon)
     # every published transition received and stored, nothing rejected or lost

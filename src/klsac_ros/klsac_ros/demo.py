@@ -41,6 +41,19 @@ def _repo_root() -> Path:
     return default_config_path().resolve().parent.parent
 
 
+def _single_threaded() -> None:
+    """One torch and one OpenBLAS thread: on 2 shared cores a multi-threaded small
+    ``numpy.linalg.solve`` (the LS2BR critic solve) is ~10x slower than a single thread."""
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        from klsac_ros.training.threads import limit_blas_threads
+    except ImportError:  # pragma: no cover - the helper is optional
+        return
+    limit_blas_threads(1)
+
+
 def is_checkpoint(path: Path) -> bool:
     """True if ``path`` holds a klsac_core policy checkpoint."""
     from klsac_core.policy import POLICY_FILE
@@ -56,8 +69,12 @@ def train_checkpoint(
     klsac_config: Path | None = None,
     env_config: Path | None = None,
     progress: bool = True,
+    max_seconds: float = math.inf,
 ) -> dict[str, Any]:
-    """Train KLSAC in-process on the gymnasium env and save the agent checkpoint at ``path``."""
+    """Train KLSAC in-process on the gymnasium env and save the agent checkpoint at ``path``.
+
+    Stops early (after a whole episode) once ``max_seconds`` have passed.
+    """
     from klsac_core.agent import KLSAC
     from klsac_core.training import train
     from tqdm import tqdm
@@ -65,6 +82,7 @@ def train_checkpoint(
 
     from klsac_core.config import load_config
 
+    _single_threaded()
     env = UR5GraspEnv(str(env_config) if env_config else None, obstacles=obstacles)
     cfg = load_config(klsac_config) if klsac_config and klsac_config.is_file() else None
     agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
@@ -72,19 +90,28 @@ def train_checkpoint(
     recent: list[float] = []
     t0 = time.monotonic()
 
-    def on_episode(st: Any) -> None:
+    def on_episode(st: Any) -> bool:
         recent.append(1.0 if st.success else 0.0)
         del recent[:-20]
         bar.set_postfix(ret=f"{st.episode_return:.0f}", success20=f"{np.mean(recent):.2f}", atoms=st.dictionary_size)
         bar.update(1)
+        return time.monotonic() - t0 < max_seconds
 
     try:
-        train(env, agent, episodes, callback=on_episode, seed=seed)
+        stats = train(env, agent, episodes, callback=on_episode, seed=seed)
     finally:
         bar.close()
         env.close()
     agent.save(path)
-    return {"episodes": episodes, "seed": seed, "seconds": time.monotonic() - t0, "checkpoint": str(path)}
+    return {
+        "episodes": len(stats),
+        "requested_episodes": episodes,
+        "seed": seed,
+        "seconds": time.monotonic() - t0,
+        "time_limited": len(stats) < episodes,
+        "success_last_20": float(np.mean(recent)) if recent else math.nan,
+        "checkpoint": str(path),
+    }
 
 
 def evaluate_in_process(
@@ -167,7 +194,8 @@ def plot_trajectory(result: EpisodeResult, path: Path, title: str = "") -> Path:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="klsac_ros demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", type=Path, default=None, help="default <repo>/runs/demo/checkpoint")
-    parser.add_argument("--train-episodes", type=int, default=300, help="episodes if a checkpoint must be trained")
+    parser.add_argument("--train-episodes", type=int, default=400, help="episodes if a checkpoint must be trained")
+    parser.add_argument("--train-minutes", type=float, default=9.0, help="stop training after this long")
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--klsac-config", type=Path, default=None, help="default <repo>/config/klsac.yaml if present")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes over topics")
@@ -202,13 +230,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not is_checkpoint(checkpoint):
         print(f"no checkpoint at {checkpoint}: training one ({args.train_episodes} episodes)", flush=True)
         report["training"] = train_checkpoint(
-            checkpoint, args.train_episodes, args.train_seed, args.obstacles, klsac_config, args.env_config
+            checkpoint, args.train_episodes, args.train_seed, args.obstacles, klsac_config, args.env_config,
+            max_seconds=60.0 * args.train_minutes,
         )
+        t = report["training"]
+        print(f"trained {t['episodes']} episodes in {t['seconds']:.0f} s -> {checkpoint}", flush=True)
     seeds = [args.seed + i for i in range(args.episodes)]
     reference = evaluate_in_process(checkpoint, seeds, args.obstacles, args.env_config)
     report["in_process"] = reference
 
-    overrides = [("policy_node", "checkpoint", str(checkpoint))]
+    overrides: list[tuple[str, str, Any]] = [("policy_node", "checkpoint", str(checkpoint))]
     if args.obstacles:
         overrides.append(("sim_node", "obstacles", True))
     if args.env_config:

@@ -103,14 +103,14 @@ class EpisodeRunner(Node):
         self._perceived: dict[int, np.ndarray] = {}
         self._targets: dict[int, np.ndarray] = {}
         self.camera_calibrated = False
-        self.create_subscription(TaskStatus, "/klsac/task/status", self._status.append, reliable)
-        self.create_subscription(JointIncrement, "/klsac/policy/command", self._commands.append, reliable)
-        self.create_subscription(JointState, "/joint_states", self._on_joints, reliable)
+        self._status_sub = self.create_subscription(TaskStatus, "/klsac/task/status", self._status.append, reliable)
+        self._command_sub = self.create_subscription(
+            JointIncrement, "/klsac/policy/command", self._commands.append, reliable
+        )
+        self._joints_sub = self.create_subscription(JointState, "/joint_states", self._on_joints, reliable)
         self.create_subscription(PoseStamped, "/klsac/sim/object_pose", self._on_gt, reliable)
         self.create_subscription(PoseStamped, "/klsac/object_pose", self._on_perceived, reliable)
-        self.create_subscription(
-            PoseStamped, "/klsac/task/target_pose", lambda m: self._targets.__setitem__(
-                stamp_to_ns(m.header.stamp), pose_position(m)), reliable)
+        self.create_subscription(PoseStamped, "/klsac/task/target_pose", self._on_target, reliable)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(PoseStamped, "/object_localizer/camera_pose", self._on_camera_pose, latched)
 
@@ -126,6 +126,9 @@ class EpisodeRunner(Node):
 
     def _on_perceived(self, msg: PoseStamped) -> None:
         self._perceived[stamp_to_ns(msg.header.stamp)] = pose_position(msg)
+
+    def _on_target(self, msg: PoseStamped) -> None:
+        self._targets[stamp_to_ns(msg.header.stamp)] = pose_position(msg)
 
     def _on_camera_pose(self, msg: PoseStamped) -> None:
         self.camera_calibrated = True
@@ -149,9 +152,14 @@ class EpisodeRunner(Node):
         Raises:
             TimeoutError: naming what did not come up.
         """
-        checks: list[tuple[str, Callable[[], bool]]] = [("/klsac/sim/reset", self._reset.service_is_ready)]
+        # matched endpoints (not only discovered ones), so no message of the first episode is lost
+        checks: list[tuple[str, Callable[[], bool]]] = [
+            ("/klsac/sim/reset", self._reset.service_is_ready),
+            ("sim_node topics", lambda: self._status_sub.get_publisher_count() > 0
+             and self._joints_sub.get_publisher_count() > 0),
+        ]
         if need_policy:
-            checks.append(("policy_node", lambda: self.count_publishers("/klsac/policy/command") > 0))
+            checks.append(("policy_node", lambda: self._command_sub.get_publisher_count() > 0))
         if need_camera:
             checks.append(("object_localizer calibration", lambda: self.camera_calibrated))
         deadline = time.monotonic() + timeout

@@ -34,6 +34,7 @@ small MLP on one thread); nothing waits on I/O or services.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections import deque
@@ -338,7 +339,8 @@ class PolicyNode(Node):
         self._decide(joints.value, values, stamp_ns, received_ns)
 
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
-        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        g_fk = gripper_centre(q)
+        g = values["gripper"] if "gripper" in values else g_fk
         obstacles = values.get("obstacles") if self._obstacles else None
         try:
             obs = build_observation(
@@ -350,7 +352,7 @@ class PolicyNode(Node):
                 raise ValueError(f"actor returned non-finite action {action.tolist()}")
             # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
             action = np.clip(scale_action(action, self._action_space).astype(np.float64), -1.0, 1.0)
-            result = clamp_increment(q, action * self._max_step, self._limits, gripper_centre)
+            result = clamp_increment(q, action * self._max_step, self._limits, gripper_centre, g_fk)
         except Exception as err:  # noqa: BLE001 - never die on one bad state
             self._block(f"error:{err}")
             return
@@ -396,6 +398,10 @@ def main(args: list[str] | None = None) -> None:
     node: PolicyNode | None = None
     try:
         node = PolicyNode()
+        # Everything allocated so far (torch, the actor, the env code) is long-lived: keep
+        # the garbage collector from re-scanning it in the middle of a control callback.
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -87,6 +87,7 @@ def clamp_increment(
     delta: ArrayLike,
     limits: SafetyLimits,
     fk: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
+    g_current: ArrayLike | None = None,
 ) -> ClampResult:
     """Clamp a joint increment to the step, joint and workspace limits.
 
@@ -95,6 +96,7 @@ def clamp_increment(
         delta: requested increment [rad].
         limits: the limits.
         fk: gripper-centre forward kinematics ``q -> (3,)``; None skips the workspace box.
+        g_current: ``fk(q)`` if the caller has it already (saves one evaluation).
 
     Returns:
         The safe increment and target, and which limits were active.
@@ -118,7 +120,7 @@ def clamp_increment(
         clamped.append("joint_limits")
     if fk is not None and (np.isfinite(limits.workspace_min).any() or np.isfinite(limits.workspace_max).any()):
         lo, hi = limits.workspace_min, limits.workspace_max
-        v0 = box_violation(fk(qa), lo, hi)
+        v0 = box_violation(fk(qa) if g_current is None else g_current, lo, hi)
         step = target - qa
 
         def ok(s: float) -> bool:

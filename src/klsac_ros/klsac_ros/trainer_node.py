@@ -212,6 +212,9 @@ class TrainerNode(Node):
         self.accepted = 0
         self.rejected = {r: 0 for r in REJECT_REASONS}
         self.lost_since_resume = 0
+        self._first_accept_t = math.nan
+        self._last_accept_t = math.nan
+        self._ingest_cpu_s = 0.0
         self._drain_limit = int(p["drain_limit"])
 
         # -- publishers first (the loop publishes the initial weights on start) ----------------
@@ -254,9 +257,11 @@ class TrainerNode(Node):
     # ------------------------------------------------------------------ ingestion
     def _make_callback(self, worker: str) -> Callable[[Transition], None]:
         def callback(msg: Transition) -> None:
+            t0 = time.perf_counter()
             self._ingest(worker, msg)
             for m in take_pending(self._subs[worker], self._drain_limit):
                 self._ingest(worker, m)
+            self._ingest_cpu_s += time.perf_counter() - t0
 
         return callback
 
@@ -302,6 +307,10 @@ class TrainerNode(Node):
             )
         self.accepted += 1
         self.queue.put(rec)
+        now = time.monotonic()
+        if self.accepted == 1:
+            self._first_accept_t = now
+        self._last_accept_t = now
 
     # ------------------------------------------------------------------ loop callbacks
     def _publish_weights(self, info: WeightsInfo) -> None:
@@ -343,6 +352,12 @@ class TrainerNode(Node):
             **{f"rejected_{k}": v for k, v in self.rejected.items()},
             "lost": sum(lost.values()),
             "lost_since_resume": self.lost_since_resume,
+            # first..last accepted transition: the ingestion rate of a burst (benchmark)
+            "ingest_window_s": self._last_accept_t - self._first_accept_t,
+            "ingest_rate": (self.accepted - 1) / (self._last_accept_t - self._first_accept_t)
+            if self.accepted > 1 and self._last_accept_t > self._first_accept_t
+            else math.nan,
+            "ingest_us_per_msg": 1e6 * self._ingest_cpu_s / self.received if self.received else math.nan,
             "resumed_from": self.resumed_from,
             "trainer_thread_alive": self.loop.alive,
         }

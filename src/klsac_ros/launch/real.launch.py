@@ -23,12 +23,12 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from klsac_ros.nodes_config import load_profile
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction, Shutdown
-from launch.conditions import IfCondition
-from launch.launch_description_sources import PythonLaunchDescriptionSource
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch import LaunchDescription  # type: ignore[attr-defined]
+from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction, Shutdown  # type: ignore[attr-defined]
+from launch.conditions import IfCondition  # type: ignore[attr-defined]
+from launch.launch_description_sources import PythonLaunchDescriptionSource  # type: ignore[attr-defined]
+from launch.substitutions import LaunchConfiguration  # type: ignore[attr-defined]
+from launch_ros.actions import Node  # type: ignore[attr-defined]
 
 
 def _nodes(context, *args, **kwargs):

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from klsac_ros.nodes_config import load_profile
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch import LaunchDescription  # type: ignore[attr-defined]
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown  # type: ignore[attr-defined]
+from launch.substitutions import LaunchConfiguration  # type: ignore[attr-defined]
+from launch_ros.actions import Node  # type: ignore[attr-defined]
 
 
 def _nodes(context, *args, **kwargs):

@@ -197,6 +197,7 @@ class ReferenceAdapter(Adapter):
     def policy(self, env: gym.Env, deterministic: bool = True) -> EpisodicPolicy:
         if self.spec.kind == "random":
             space = env.action_space
+            space.seed(self.seed)
             return StatelessPolicy(lambda obs: space.sample())
         return resolve_expert(env)
 

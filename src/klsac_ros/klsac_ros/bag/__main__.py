@@ -202,6 +202,7 @@ def _cmd_train(args: argparse.Namespace, config: dict[str, Any]) -> int:
         eval_episodes=(args.eval_episodes if args.eval_episodes is not None
                        else int(section.get("eval_episodes", 0))),
         overrides=section.get("klsac_overrides") or {},
+        regulariser={k: section[k] for k in ("bc_weight", "q_weight", "critic_every") if k in section},
     )
 
 

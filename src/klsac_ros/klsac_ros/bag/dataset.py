@@ -232,7 +232,8 @@ class TransitionDataset:
     def episode_returns(self) -> NDArray[np.float64]:
         """Sum of rewards per episode (in episode-index order)."""
         ids, inverse = np.unique(self.episodes, return_inverse=True)
-        return np.bincount(inverse, weights=self.rewards.astype(np.float64), minlength=ids.size)
+        sums = np.bincount(inverse, weights=self.rewards.astype(np.float64), minlength=ids.size)
+        return np.asarray(sums, dtype=np.float64)
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(
@@ -392,9 +393,9 @@ def from_raw_topics(
         msg = reader.decode(stored)
         topic = stored.topic
         if topic == layout.forward:
-            data = _array(msg.data)
-            if data.shape == (6,) and np.all(np.isfinite(data)):
-                commands.append((stored.log_ns, "forward", data))
+            positions = _array(msg.data)
+            if positions.shape == (6,) and np.all(np.isfinite(positions)):
+                commands.append((stored.log_ns, "forward", positions))
             continue
         if topic == layout.trajectory:
             if len(msg.points):

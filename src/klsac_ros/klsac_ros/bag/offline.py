@@ -42,6 +42,7 @@ __all__ = [
     "load_env_config_or_default",
     "load_klsac_config_or_default",
     "apply_overrides",
+    "limit_blas_threads",
 ]
 
 
@@ -67,6 +68,32 @@ class RandomPolicy:
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         del obs, deterministic
         return self.rng.uniform(-1.0, 1.0, size=ACTION_DIM)
+
+
+def limit_blas_threads(threads: int = 1) -> bool:
+    """Set the OpenBLAS thread count of the loaded numpy at run time (what
+    ``OPENBLAS_NUM_THREADS`` does at start-up): the critic's small dense solves are several
+    times faster single-threaded on 2 cores. Returns whether a library took it."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            libs = sorted({line.split()[-1] for line in maps if "openblas" in line.lower()})
+    except OSError:
+        return False
+    done = False
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for symbol in ("scipy_openblas_set_num_threads64_", "openblas_set_num_threads64_",
+                       "openblas_set_num_threads"):
+            if hasattr(lib, symbol):
+                getattr(lib, symbol)(int(threads))
+                done = True
+                break
+    return done
 
 
 def load_env_config_or_default(path: str | Path | None) -> Any:
@@ -113,16 +140,30 @@ def train_offline(
     steps: int,
     seed: int = 0,
     log_every: int = 0,
+    bc_weight: float = 0.0,
+    q_weight: float = 1.0,
+    critic_every: int = 4,
 ) -> tuple[Any, OfflineResult]:
     """Train a fresh KLSAC agent on ``dataset`` only (see the module docstring).
+
+    Two actor objectives:
+
+    * ``bc_weight == 0`` (pure KLSAC): ``steps`` calls of ``KLSAC.update`` - critic solves
+      (Eq. (19)) and the delayed actor step on ``J_pi`` (Eq. (20)), as online;
+    * ``bc_weight > 0`` (behaviour-regularised, the TD3+BC form of Fujimoto & Gu 2021):
+      ``steps`` actor steps on ``- q_weight * Q(s, pi(s)) / mean|Q| + bc_weight *
+      |pi(s) - a_data|^2`` against the LS²BR critic (``min`` of the twins), which is
+      re-solved (``KLSAC.update`` with its own actor step disabled) every ``critic_every``
+      actor steps. The regulariser keeps the actor where the kernel critic has data.
 
     Args:
         dataset: the transitions (actions in ``[-1, 1]``).
         klsac_config: ``KLSACConfig``; its buffer must hold the whole dataset.
         obs_low / obs_high: finite observation bounds of the task.
-        steps: scheduled updates (critic solves; the actor every ``actor.update_delay``).
-        seed: seeds every generator of the agent.
-        log_every: keep update statistics every this many updates (0: only the last).
+        steps: updates (pure) or actor steps (regularised).
+        seed: seeds every generator of the agent (and the regulariser's batches).
+        log_every: keep statistics every this many steps (0: only the last).
+        bc_weight / q_weight / critic_every: the regularised objective (see above).
 
     Returns:
         ``(agent, result)``.
@@ -144,6 +185,9 @@ def train_offline(
         raise BagError(
             f"{len(dataset)} transitions exceed buffer.capacity={klsac_config.buffer.capacity}"
         )
+    regularised = bc_weight > 0
+    if regularised:
+        klsac_config = apply_overrides(klsac_config, {"actor": {"update_delay": 2**31 - 1}})
     obs_space = gym.spaces.Box(np.asarray(obs_low, np.float32), np.asarray(obs_high, np.float32))
     act_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
     agent = KLSAC(obs_space, act_space, config=klsac_config, seed=seed)
@@ -159,19 +203,71 @@ def train_offline(
     agent.episodes = dataset.num_episodes
     agent.build_dictionary()
     history: list[dict[str, float]] = []
-    stats = None
+    stats: Any = None
+    step_fn = _RegularisedActor(agent, bc_weight, q_weight, seed) if regularised else None
     for k in range(steps):
-        stats = agent.update()
+        if step_fn is None:
+            stats = agent.update()
+            row = _stats_row(stats)
+        else:
+            if k % max(1, critic_every) == 0:
+                stats = agent.update()
+            row = {**_stats_row(stats), **step_fn.step()}
         if log_every and (k + 1) % log_every == 0:
-            history.append(_stats_row(stats))
-    if stats is not None and (not history or log_every == 0):
-        history.append(_stats_row(stats))
+            history.append(row)
+    if steps and (not history or log_every == 0):
+        history.append(row)
     result = OfflineResult(
         transitions=len(dataset), episodes=dataset.num_episodes,
         dictionary_size=len(agent.dictionary), critic_updates=agent.critic_updates,
         actor_updates=agent.actor_updates, seconds=time.perf_counter() - t0, history=history,
     )
     return agent, result
+
+
+class _RegularisedActor:
+    """Actor steps on ``- q_weight Q / mean|Q| + bc_weight |pi(s) - a|^2`` (TD3+BC form)."""
+
+    def __init__(self, agent: Any, bc_weight: float, q_weight: float, seed: int) -> None:
+        import torch
+
+        self.torch = torch
+        self.agent = agent
+        self.bc_weight = float(bc_weight)
+        self.q_weight = float(q_weight)
+        self.rng = np.random.default_rng(seed + 1)
+        n = len(agent.buffer)
+        idx = agent.buffer.ordered_indices()
+        self.obs = torch.as_tensor(agent.obs_normalizer.normalize(agent.buffer.obs[idx]), dtype=torch.float32)
+        self.actions = torch.as_tensor(agent.buffer.action[idx], dtype=torch.float32)
+        self.n = n
+        self.batch = int(agent.config.actor.batch_size)
+
+    def step(self) -> dict[str, float]:
+        """One actor step (Eq. (20) with the Q term normalised, plus the BC term) and one
+        temperature step (SAC's automatic tuning, as ``KLSAC`` does), so the soft value
+        ``Q - alpha log pi`` the critic bootstraps from stays consistent."""
+        torch, agent = self.torch, self.agent
+        idx = torch.as_tensor(self.rng.integers(0, self.n, size=self.batch))
+        obs = self.obs[idx]
+        action, logp = agent.actor.sample(obs, agent.torch_generator)
+        bc = ((action - self.actions[idx]) ** 2).mean()
+        alpha = agent.log_alpha.detach().exp()
+        loss = (alpha * logp).mean() + self.bc_weight * bc
+        if self.q_weight > 0:
+            q1, q2 = agent.q_values_torch(obs, action, agent.config.critic.actor_weights)
+            q = torch.minimum(q1, q2)
+            loss = loss - self.q_weight * q.mean() / q.abs().mean().detach().clamp_min(1e-6)
+        agent.actor_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        agent.actor_optimizer.step()
+        agent.actor_updates += 1
+        if agent.alpha_optimizer is not None:
+            alpha_loss = -(agent.log_alpha * (logp.detach() + agent.target_entropy)).mean()
+            agent.alpha_optimizer.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            agent.alpha_optimizer.step()
+        return {"actor_loss": float(loss.detach()), "bc_mse": float(bc.detach())}
 
 
 def _stats_row(stats: Any) -> dict[str, float]:
@@ -246,15 +342,19 @@ def run_train(
     env_config_path: str | Path | None = None,
     eval_episodes: int = 0,
     overrides: dict[str, Any] | None = None,
+    regulariser: dict[str, Any] | None = None,
 ) -> int:
     """CLI ``train``: dataset -> offline KLSAC -> checkpoint [-> evaluation]. Exit code 0.
 
     ``overrides`` (``{section: {field: value}}``) are applied on top of the KLSAC config
-    (``config/bag.yaml`` ``train.klsac_overrides``: offline-specific choices).
+    (``config/bag.yaml`` ``train.klsac_overrides``: offline-specific choices);
+    ``regulariser`` holds ``bc_weight``, ``q_weight``, ``critic_every`` (see
+    :func:`train_offline`).
     """
     import torch
 
     torch.set_num_threads(1)
+    limit_blas_threads(1)
     env_config = load_env_config_or_default(env_config_path)
     klsac_config = apply_overrides(load_klsac_config_or_default(config_path), overrides or {})
     dataset, report, obstacles = _dataset(bags, env_config, source, task_name)
@@ -263,13 +363,18 @@ def run_train(
     for problem in report.problems:
         print(f"  problem: {problem}", flush=True)
     low, high = _obs_bounds(env_config, obstacles)
-    agent, result = train_offline(dataset, klsac_config, obs_low=low, obs_high=high,
-                                  steps=steps, seed=seed, log_every=max(1, steps // 10))
+    opts = dict(regulariser or {})
+    agent, result = train_offline(
+        dataset, klsac_config, obs_low=low, obs_high=high, steps=steps, seed=seed,
+        log_every=max(1, steps // 10), bc_weight=float(opts.get("bc_weight", 0.0)),
+        q_weight=float(opts.get("q_weight", 1.0)), critic_every=int(opts.get("critic_every", 4)),
+    )
     out_path = Path(out)
     agent.save(out_path)
     summary: dict[str, Any] = {
         "bags": [str(b) for b in bags], "dataset": report.to_dict(),
         "training": result.__dict__, "obstacles": obstacles, "seed": seed,
+        "regulariser": dict(regulariser or {}),
     }
     print(f"trained: {result.critic_updates} critic / {result.actor_updates} actor updates, "
           f"{result.dictionary_size} atoms, {result.seconds:.1f} s -> {out_path}", flush=True)

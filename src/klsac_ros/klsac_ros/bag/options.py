@@ -125,9 +125,11 @@ class PlayOptions:
     qos_depth: int = 100
 
 
-#: Keys of the ``train`` section: default update count, seed, evaluation episodes and
-#: KLSAC config overrides for offline training (``{section: {field: value}}``).
-TRAIN_KEYS = ("steps", "seed", "eval_episodes", "klsac_overrides")
+#: Keys of the ``train`` section: update count, seed, evaluation episodes, KLSAC config
+#: overrides (``{section: {field: value}}``) and the actor regulariser of offline training
+#: (``klsac_ros.bag.offline.train_offline``).
+TRAIN_KEYS = ("steps", "seed", "eval_episodes", "klsac_overrides", "bc_weight", "q_weight",
+              "critic_every")
 
 
 def find_config(explicit: str | Path | None = None) -> Path | None:

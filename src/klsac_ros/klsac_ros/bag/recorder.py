@@ -131,9 +131,8 @@ class BagRecorder(Node):
                 type_hash=type_hash,
                 offered_qos=[to_bag_qos(p.qos_profile) for p in publishers],
             )
-            self._recording[name] = self.create_subscription(
-                cls, name, self._callback(topic_id), qos, raw=True
-            )
+            callback: Any = self._callback(topic_id)  # (bytes, message info): rclpy accepts both
+            self._recording[name] = self.create_subscription(cls, name, callback, qos, raw=True)
             self.get_logger().info(f"subscribed to {name} [{msgtype}]")
 
     def _callback(self, topic_id: int) -> Callable[[bytes, dict[str, Any]], None]:

@@ -237,11 +237,11 @@ def _sqlite_rows(path: Path, result: Salvage) -> Iterator[tuple[str, int, int, b
         for tid, stamp, data in conn.execute(
             "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp"
         ):
-            topic = ids.get(tid)
-            if topic is None:
+            row_topic = ids.get(tid)
+            if row_topic is None:
                 continue
-            topic.count += 1
-            yield topic.name, stamp, stamp, bytes(data)
+            row_topic.count += 1
+            yield row_topic.name, stamp, stamp, bytes(data)
         result.complete = bool(
             conn.execute("SELECT count(*) FROM metadata").fetchone()[0]
         ) if _has_table(conn, "metadata") else False

@@ -178,14 +178,21 @@ class TrainerLoop:
         self._thread.start()
 
     def stop(self, timeout: float = 30.0, checkpoint: bool = True) -> None:
-        """Stop the thread after the current update; write a final checkpoint."""
+        """Stop the thread after the current update, process what is queued, publish the
+        final weights and progress, and write a final checkpoint."""
         self._stop.set()
         self.queue.notify()
         if self._thread is not None:
             self._thread.join(timeout)
+            if self._thread.is_alive():
+                self.cb.log("error", f"trainer thread still busy after {timeout:.0f} s: no final checkpoint")
+                return
+        self.process(self.queue.drain())
+        self.publish_weights()
+        self._publish_progress(force=True)
         if checkpoint and self.checkpoint_dir is not None:
-            self.process(self.queue.drain())
             self.checkpoint()
+        self._refresh_snapshot()
 
     def request_checkpoint(self) -> None:
         """Ask the trainer thread to write a checkpoint after the current round (any thread)."""

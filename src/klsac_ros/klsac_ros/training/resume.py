@@ -106,10 +106,17 @@ def save_generation(
     """
     root = Path(checkpoint_dir)
     root.mkdir(parents=True, exist_ok=True)
-    numbers = [int(m.group(1)) for p in root.iterdir() if (m := _GEN.match(p.name))]
-    gen = root / f"gen-{max(numbers, default=0) + 1:06d}"
-    if gen.exists():  # leftover of a crash before LATEST was updated
-        shutil.rmtree(gen)
+    try:
+        current = latest_generation(root)
+    except CheckpointError:
+        current = None
+    latest_n = int(current.name[4:]) if current is not None else 0
+    for p in root.iterdir():  # newer than LATEST: leftovers of a crash while writing
+        m = _GEN.match(p.name)
+        if m and int(m.group(1)) > latest_n:
+            shutil.rmtree(p, ignore_errors=True)
+    n = latest_n + 1
+    gen = root / f"gen-{n:06d}"
     gen.mkdir()
     agent.save(gen / "agent")
     state = dict(trainer_state)
@@ -119,10 +126,8 @@ def save_generation(
     _write_latest(root, gen.name)
     for p in root.iterdir():
         m = _GEN.match(p.name)
-        if m and int(m.group(1)) <= int(gen.name[4:]) - keep:
+        if m and int(m.group(1)) <= n - keep:
             shutil.rmtree(p, ignore_errors=True)
-        elif m and int(m.group(1)) > int(gen.name[4:]):
-            shutil.rmtree(p, ignore_errors=True)  # never happens unless someone else writes here
     return gen
 
 

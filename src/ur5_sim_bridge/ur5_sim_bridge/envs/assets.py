@@ -10,6 +10,7 @@ run time (marker ids and sizes are configurable).
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -61,10 +62,23 @@ def example_robot_data_share() -> Path:
     )
 
 
-def write_robot_urdf(out_dir: Path) -> Path:
-    """Write the robot URDF with absolute mesh paths into ``out_dir`` and return its path."""
+def write_robot_urdf(out_dir: Path, arm_limit_constraints: bool = True) -> Path:
+    """Write the robot URDF with absolute mesh paths into ``out_dir`` and return its path.
+
+    Args:
+        out_dir: where to write ``ur5_rg2.urdf``.
+        arm_limit_constraints: keep the arm's position limits. ``False`` writes
+            ``lower > upper`` for the six revolute joints, which makes pybullet skip its
+            joint-limit constraints (~10 % of a physics step); the environment enforces the
+            limits itself by clamping every joint target.
+    """
     share = example_robot_data_share()
     text = ROBOT_URDF.read_text().replace(_PACKAGE_URI, str(share / "example-robot-data") + "/")
+    if not arm_limit_constraints:
+        text, n = re.subn(r'<limit lower="[-0-9.e]+" upper="[-0-9.e]+" (effort="[0-9.]+" velocity="3\.14)',
+                          r'<limit lower="1" upper="-1" \1', text)
+        if n != 6:
+            raise RuntimeError(f"expected 6 arm joint limits in {ROBOT_URDF}, found {n}")
     path = Path(out_dir) / ROBOT_URDF.name
     path.write_text(text)
     return path

@@ -32,9 +32,10 @@ class EnvConfig:
     #: Episode length (Section 4.1: 20 steps); reaching it sets ``truncated``.
     max_episode_steps: int = 20
     #: Joint increment [rad] for an action component of +-1. 0.12 rad: the scripted expert
-    #: needs at most 16 steps for pick-and-place anywhere in the default regions (6-8 to
-    #: reach the cube), and 0.12 rad per 1/24 s control period is 2.9 rad/s, below the UR5
-    #: velocity limit of pi rad/s (validated against ``substeps * physics_time_step``).
+    #: grasps the cube after 4-8 steps and finishes pick-and-place after at most 13 (with
+    #: obstacles 17) of the 20 steps, and 0.12 rad per 41.7 ms control step is 2.9 rad/s,
+    #: below the UR5 velocity limit of pi rad/s (validated against
+    #: ``substeps * physics_time_step``).
     max_joint_step: float = 0.12
     #: Physics time step [s] (pybullet default 240 Hz).
     physics_time_step: float = 1.0 / 240.0

@@ -24,6 +24,7 @@ One control step (``step`` or ``set_joint_targets``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, SupportsFloat
@@ -41,7 +42,9 @@ from .scene import Scene
 
 __all__ = ["TaskState", "UR5GraspEnv"]
 
-_MAX_SAMPLING_TRIES = 10_000
+#: Candidate layouts per rejection-sampling draw and the number of draws before giving up.
+_BATCH = 32
+_MAX_SAMPLING_DRAWS = 1000
 
 
 @dataclass(frozen=True)
@@ -163,9 +166,9 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(float(a.sum())):  # NaN/inf propagate through the sum
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)
         q = self._scene.joint_positions()
         return self._control_step(q + a * self.cfg.max_joint_step, q)
 
@@ -205,7 +208,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         q_t = np.asarray(q_abs, dtype=np.float64)
         if q_t.shape != (6,):
             raise ValueError(f"joint target must have shape (6,), got shape {q_t.shape}")
-        if not np.all(np.isfinite(q_t)):
+        if not math.isfinite(float(q_t.sum())):
             raise ValueError(f"joint target contains NaN or inf: {q_t.tolist()}")
         return self._control_step(q_t, self._scene.joint_positions())
 
@@ -293,14 +296,16 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError("call reset() before step()")
         cfg = self.cfg
         sc = self._scene
-        q_t = np.clip(q_target, JOINT_LOWER, JOINT_UPPER)
-        q_t = np.clip(q_t, q0 - cfg.max_joint_step, q0 + cfg.max_joint_step)
+        step = cfg.max_joint_step
+        q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
+        q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
         collision = False
         n = cfg.substeps
         command, physics_step, check = sc.command_arm, sc.step, sc.robot_collision
-        dq = (q_t - q0) / n
-        for k in range(1, n + 1):
-            command(q0 + dq * k)
+        # Straight joint-space line from q0 to q_t, one target per physics step.
+        targets = (q0 + np.outer(np.arange(1, n + 1) / n, q_t - q0)).tolist()
+        for target in targets:
+            command(target)
             physics_step()
             if check():
                 collision = True
@@ -398,7 +403,12 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _sample_layout(
         self, options: dict[str, Any]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Cube, target and obstacle centres (all drawn from ``self.np_random``)."""
+        """Cube, target and obstacle centres, drawn from ``self.np_random``.
+
+        Rejection sampling in batches of ``_BATCH`` candidate layouts per draw (one numpy
+        call per quantity instead of one per candidate); the first valid candidate wins, so
+        the layout is a deterministic function of the generator state.
+        """
         unknown = set(options) - {"object", "target", "obstacles"}
         if unknown:
             raise ValueError(f"unknown reset option(s): {sorted(unknown)}")
@@ -415,9 +425,12 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 raise ValueError(f"reset option {key!r} must be 2 or 3 finite numbers")
             return v[:2]
 
-        def uniform(region: tuple[tuple[float, float], tuple[float, float]]) -> NDArray[np.float64]:
+        def draw(region: tuple[tuple[float, float], tuple[float, float]],
+                 fixed: NDArray[np.float64] | None) -> NDArray[np.float64]:
+            if fixed is not None:
+                return np.broadcast_to(fixed, (_BATCH, 2))
             (x0, x1), (y0, y1) = region
-            return np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+            return rng.uniform((x0, y0), (x1, y1), size=(_BATCH, 2))
 
         fixed_obj = xy_option("object")
         fixed_target = xy_option("target")
@@ -427,53 +440,61 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if arr.shape not in ((2, 2), (2, 3)) or not np.all(np.isfinite(arr)):
                 raise ValueError("reset option 'obstacles' must be 2 points of 2 or 3 numbers")
             fixed_obstacles = arr[:, :2]
+        both_fixed = fixed_obj is not None and fixed_target is not None
         min_dist = (cfg.obstacle_min_object_target_distance if self.obstacles
                     else cfg.min_object_target_distance)
 
-        for _ in range(_MAX_SAMPLING_TRIES):
-            obj = fixed_obj if fixed_obj is not None else uniform(cfg.object_region)
-            target = fixed_target if fixed_target is not None else uniform(cfg.target_region)
-            if (fixed_obj is None or fixed_target is None) and np.linalg.norm(obj - target) < min_dist:
-                continue
-            obstacles = np.zeros((0, 2))
+        for _ in range(_MAX_SAMPLING_DRAWS):
+            obj = draw(cfg.object_region, fixed_obj)
+            target = draw(cfg.target_region, fixed_target)
+            ok = np.ones(_BATCH, dtype=bool)
+            if not both_fixed:
+                ok &= np.linalg.norm(obj - target, axis=1) >= min_dist
+            obstacles = np.zeros((_BATCH, 0, 2))
             if self.obstacles:
                 if fixed_obstacles is not None:
-                    obstacles = fixed_obstacles
+                    obstacles = np.broadcast_to(fixed_obstacles, (_BATCH, 2, 2))
                 else:
-                    sampled = self._sample_obstacles(obj, target)
-                    if sampled is None:
-                        continue
-                    obstacles = sampled
-            return (
-                np.array([obj[0], obj[1], z_obj]),
-                np.array([target[0], target[1], z_obj]),
-                np.column_stack([obstacles, np.full(len(obstacles), z_obs)]),
-            )
-        if fixed_obj is not None and fixed_target is not None:
+                    obstacles, valid = self._draw_obstacles(obj, target)
+                    ok &= valid
+            if ok.any():
+                i = int(np.argmax(ok))
+                return (
+                    np.array([obj[i, 0], obj[i, 1], z_obj]),
+                    np.array([target[i, 0], target[i, 1], z_obj]),
+                    np.column_stack([obstacles[i], np.full(obstacles.shape[1], z_obs)]),
+                )
+        if both_fixed:
             raise ValueError("reset options: no obstacle layout keeps obstacle_clearance from "
                              "the given object and target (pass 'obstacles' too)")
         raise RuntimeError("could not sample a task layout; the regions are too small for the distances")
 
-    def _sample_obstacles(
+    def _draw_obstacles(
         self, obj: NDArray[np.float64], target: NDArray[np.float64]
-    ) -> NDArray[np.float64] | None:
-        """Obstacle 1 near the middle of the cube-target segment, obstacle 2 anywhere in the
-        obstacle region; all keep ``obstacle_clearance`` (None if this draw fails)."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Candidate obstacle pairs for candidate (cube, target) pairs, shapes (B, 2, 2), (B,).
+
+        Obstacle 1 stands on the cube-target segment (at a fraction 0.5 +- 0.05, shifted
+        sideways by up to ``obstacle_jitter``), obstacle 2 anywhere in the obstacle region;
+        a candidate is valid when both lie in the region and keep ``obstacle_clearance``
+        from the cube, the target and each other.
+        """
         cfg = self.cfg
         rng = self.np_random
         (x0, x1), (y0, y1) = cfg.obstacle_region
+        n = obj.shape[0]
         seg = target - obj
-        length = float(np.linalg.norm(seg))
-        if length < 1e-9:
-            return None
-        normal = np.array([-seg[1], seg[0]]) / length
-        o1 = obj + rng.uniform(0.45, 0.55) * seg + rng.uniform(-1.0, 1.0) * cfg.obstacle_jitter * normal
-        o2 = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        length = np.maximum(np.linalg.norm(seg, axis=1, keepdims=True), 1e-9)
+        normal = np.column_stack([-seg[:, 1], seg[:, 0]]) / length
+        frac = rng.uniform(0.45, 0.55, size=(n, 1))
+        side = rng.uniform(-1.0, 1.0, size=(n, 1)) * cfg.obstacle_jitter
+        o1 = obj + frac * seg + side * normal
+        o2 = rng.uniform((x0, y0), (x1, y1), size=(n, 2))
 
-        def clear(p: NDArray[np.float64]) -> bool:
-            inside = x0 <= p[0] <= x1 and y0 <= p[1] <= y1
-            return bool(inside and min(np.linalg.norm(p - obj), np.linalg.norm(p - target)) >= cfg.obstacle_clearance)
+        def clear(o: NDArray[np.float64]) -> NDArray[np.bool_]:
+            inside = (o[:, 0] >= x0) & (o[:, 0] <= x1) & (o[:, 1] >= y0) & (o[:, 1] <= y1)
+            d = np.minimum(np.linalg.norm(o - obj, axis=1), np.linalg.norm(o - target, axis=1))
+            return inside & (d >= cfg.obstacle_clearance)
 
-        if not (clear(o1) and clear(o2) and np.linalg.norm(o1 - o2) >= cfg.obstacle_clearance):
-            return None
-        return np.stack([o1, o2])
+        valid = clear(o1) & clear(o2) & (np.linalg.norm(o1 - o2, axis=1) >= cfg.obstacle_clearance)
+        return np.stack([o1, o2], axis=1), valid

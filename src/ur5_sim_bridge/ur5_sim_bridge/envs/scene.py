@@ -6,11 +6,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import os
 import shutil
+import sys
 import tempfile
 import weakref
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +53,24 @@ _PARKED = (5.0, 5.0, -5.0)
 #: wrist_3_link -> tool0 (URDF joint wrist_3_link-tool0_fixed_joint: xyz 0 0.0823 0, rpy -pi/2 0 0).
 _T_WRIST3_TOOL0 = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0823],
                             [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence output that C code writes to file descriptor 1."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no usable stdout: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _release(client_id: int, tmp: Path) -> None:
@@ -104,12 +126,15 @@ class Scene:
         self.table = -1
 
         # Robot at the world origin (world = base_link). Fixed links (base, tool0, rg2_body,
-        # tcp) are merged into their parents: 8 instead of 12 links, ~13 % less physics time.
-        urdf = assets.write_robot_urdf(tmp)
-        self.robot = c.loadURDF(
-            str(urdf), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], useFixedBase=True,
-            flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MERGE_FIXED_LINKS,
-        )
+        # tcp) are merged into their parents (8 instead of 12 links, ~13 % less physics
+        # time) and pybullet's arm joint-limit constraints are dropped (~10 %): targets are
+        # clamped to the limits in the env, so the constraints would never act.
+        urdf = assets.write_robot_urdf(tmp, arm_limit_constraints=False)
+        with _quiet_stdout():  # the merge logs every link to the C stdout
+            self.robot = c.loadURDF(
+                str(urdf), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MERGE_FIXED_LINKS,
+            )
         joint_index = {}
         link_index = {}
         for j in range(c.getNumJoints(self.robot)):
@@ -264,11 +289,11 @@ class Scene:
             self.client.resetJointState(self.robot, j, float(v), 0.0)
         self.command_arm(q)
 
-    def command_arm(self, q: NDArray[np.float64]) -> None:
+    def command_arm(self, q: NDArray[np.float64] | list[float]) -> None:
         """Position targets of the six arm motors."""
         self._motor_array(
             self.robot, self.arm_joints, p.POSITION_CONTROL,
-            targetPositions=q.tolist(),
+            targetPositions=q if isinstance(q, list) else q.tolist(),
             targetVelocities=self._zeros6,
             forces=self._forces,
             positionGains=self._kp,

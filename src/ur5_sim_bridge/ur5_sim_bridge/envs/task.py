@@ -62,11 +62,16 @@ class SuccessParams(Protocol):
     def success_tolerance(self) -> float: ...
 
 
+def _all_finite(arr: NDArray[np.float64]) -> bool:
+    # NaN and +-inf propagate through the sum (inf - inf = NaN); cheaper than isfinite().all().
+    return math.isfinite(float(arr.sum()))
+
+
 def _vec3(name: str, v: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(v, dtype=np.float64)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not _all_finite(arr):
         raise ValueError(f"{name} contains NaN or inf: {arr}")
     return arr
 
@@ -150,7 +155,7 @@ def build_observation(
     q = np.asarray(joints, dtype=np.float64)
     if q.shape != (6,):
         raise ValueError(f"joints must have shape (6,), got {q.shape}")
-    if not np.isfinite(q).all():
+    if not _all_finite(q):
         raise ValueError(f"joints contains NaN or inf: {q}")
     parts = [q, _vec3("gripper", gripper), _vec3("obj", obj), _vec3("target", target)]
     if obstacles is not None:
@@ -158,14 +163,14 @@ def build_observation(
         if o.size:
             if o.size != 6:
                 raise ValueError(f"obstacles must hold 2 points of 3 coordinates, got shape {o.shape}")
-            if not np.isfinite(o).all():
+            if not _all_finite(o):
                 raise ValueError(f"obstacles contains NaN or inf: {o}")
             parts.append(o.reshape(6))
     obs = np.concatenate(parts)
-    if low is not None or high is not None:
-        lo = -np.inf if low is None else np.asarray(low, dtype=np.float64)
-        hi = np.inf if high is None else np.asarray(high, dtype=np.float64)
-        obs = np.clip(obs, lo, hi)
+    if low is not None:
+        obs = np.maximum(obs, np.asarray(low, dtype=np.float64))
+    if high is not None:
+        obs = np.minimum(obs, np.asarray(high, dtype=np.float64))
     return obs.astype(np.float32)
 
 

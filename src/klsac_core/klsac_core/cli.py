@@ -1,0 +1,155 @@
+"""Command line: ``klsac train`` / ``klsac eval`` (also ``python -m klsac_core.cli``).
+
+Example::
+
+    klsac train --env klsac/UR5Grasp-v0 --env-module ur5_sim_bridge.envs \\
+        --config config/klsac.yaml --episodes 2000 --seed 0 --out runs/ur5
+
+Writes ``OUT/checkpoint/`` (full agent checkpoint, see ``KLSAC.save``),
+``OUT/episodes.jsonl`` (one :class:`~klsac_core.training.EpisodeStats` per line) and
+``OUT/summary.json``.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Small dense solves run faster single-threaded, and BLAS thread pools thrash on a
+# shared 2-core machine; only effective when numpy has not been imported yet.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import importlib  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+from .errors import CheckpointError  # noqa: E402
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="klsac", description="KLSAC training / evaluation")
+    sub = parser.add_subparsers(dest="command", required=True)
+    tr = sub.add_parser("train", help="train a KLSAC agent on a gymnasium env")
+    tr.add_argument("--env", required=True, help="gymnasium env id")
+    tr.add_argument("--config", default="config/klsac.yaml", help="YAML config (key 'klsac')")
+    tr.add_argument("--episodes", type=int, required=True)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", required=True, help="output directory")
+    tr.add_argument("--env-module", action="append", default=[],
+                    help="module imported before gymnasium.make (registers envs); repeatable")
+    tr.add_argument("--save-every", type=int, default=0, help="checkpoint every N episodes (0: end only)")
+    tr.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint if present")
+    tr.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    tr.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+    ev = sub.add_parser("eval", help="evaluate a checkpoint's deterministic policy")
+    ev.add_argument("--env", required=True)
+    ev.add_argument("--checkpoint", required=True)
+    ev.add_argument("--episodes", type=int, default=10)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--env-module", action="append", default=[])
+    return parser
+
+
+def _stats_dict(st: Any) -> dict[str, Any]:
+    d = dataclasses.asdict(st)
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+
+def _make_env(env_id: str, modules: list[str]) -> Any:
+    import gymnasium as gym
+
+    for mod in modules:
+        importlib.import_module(mod)
+    return gym.make(env_id)
+
+
+def _train(args: argparse.Namespace) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from .agent import KLSAC
+    from .config import load_config
+    from .training import train
+
+    torch.set_num_threads(max(1, args.threads))
+    config = load_config(args.config)
+    env = _make_env(args.env, args.env_module)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt = out / "checkpoint"
+    if args.resume and ckpt.exists():
+        agent = KLSAC.load(ckpt)
+    else:
+        agent = KLSAC(env.observation_space, env.action_space, config, seed=args.seed)
+    t_start = time.perf_counter()
+    bar = tqdm(total=args.episodes, disable=args.no_progress, unit="ep", dynamic_ncols=True)
+    returns: list[float] = []
+    successes: list[bool] = []
+    with open(out / "episodes.jsonl", "a", encoding="utf-8") as log:
+
+        def callback(st: Any) -> None:
+            log.write(json.dumps(_stats_dict(st)) + "\n")
+            log.flush()
+            returns.append(st.episode_return)
+            if st.success is not None:
+                successes.append(bool(st.success))
+            recent = returns[-20:]
+            post = {"ret": f"{sum(recent) / len(recent):.1f}", "d": st.dictionary_size,
+                    "alpha": f"{st.alpha:.3f}"}
+            if successes:
+                post["succ"] = f"{sum(successes[-20:]) / len(successes[-20:]):.2f}"
+            bar.set_postfix(post)
+            bar.update(1)
+            if args.save_every and (st.episode + 1) % args.save_every == 0:
+                agent.save(ckpt)
+
+        # resumed runs must not re-seed the env to the first episode's state
+        train(env, agent, args.episodes, callback=callback, seed=None if args.resume else args.seed)
+    bar.close()
+    agent.save(ckpt)
+    summary = {
+        "env": args.env, "episodes": len(returns), "env_steps": agent.env_steps,
+        "wall_time": time.perf_counter() - t_start,
+        "mean_return_last20": sum(returns[-20:]) / max(1, len(returns[-20:])),
+        "success_rate_last20": (sum(successes[-20:]) / len(successes[-20:])) if successes else None,
+        "dictionary_size": len(agent.dictionary), "alpha": agent.alpha, "checkpoint": str(ckpt),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    print(json.dumps(summary))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from .policy import ActorPolicy
+    from .training import evaluate
+
+    env = _make_env(args.env, args.env_module)
+    policy = ActorPolicy.from_checkpoint(args.checkpoint)
+    stats = evaluate(env, policy, args.episodes, seed=args.seed)
+    for st in stats:
+        print(json.dumps(_stats_dict(st)))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``klsac`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "train":
+            return _train(args)
+        return _eval(args)
+    except (ValueError, FileNotFoundError, CheckpointError) as err:
+        print(f"klsac: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

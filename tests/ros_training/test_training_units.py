@@ -1,0 +1,387 @@
+"""Pure parts of training over topics, without a running graph: conversions, validation,
+sequence and episode bookkeeping, config, checkpoints, the trainer loop, the acting helpers."""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import threading
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT
+from gymnasium import spaces
+from training_configs import TINY
+
+from klsac_ros.training.acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
+from klsac_ros.training.config import TrainerConfig, load_training_config, trainer_config_from_dict
+from klsac_ros.training.conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
+from klsac_ros.training.ingest import EpisodeTracker, IngestQueue, SequenceTracker, TransitionValidator
+from klsac_ros.training.loop import LoopCallbacks, TrainerLoop, new_run_state
+from klsac_ros.training.qos import worker_topic
+from klsac_ros.training.resume import LATEST, latest_agent_dir, latest_generation, load_latest, save_generation
+
+OBS, ACT = 15, 6
+
+
+def rec(seq: int = 0, worker: str = "w0", step: int | None = None, episode: int = 1, done: bool = False,
+        success: bool = False, reward: float = 1.0, rng: np.random.Generator | None = None) -> TransitionRecord:
+    rng = rng or np.random.default_rng(seq)
+    return TransitionRecord(
+        worker_id=worker, seq=seq, policy_version=0, episode=episode, step=seq if step is None else step,
+        episode_seed=-1, obs=rng.uniform(-1, 1, OBS), action=rng.uniform(-1, 1, ACT), reward=reward,
+        next_obs=rng.uniform(-1, 1, OBS), terminated=False, truncated=done, success=success,
+    )
+
+
+def _agent(cfg: dict[str, Any] | None = None, seed: int = 0) -> Any:
+    from klsac_core.agent import KLSAC
+
+    klsac_cfg, _ = load_training_config(ROOT / "config" / "trainer.yaml", cfg or TINY)
+    box = spaces.Box(-np.ones(OBS, dtype=np.float32), np.ones(OBS, dtype=np.float32))
+    return KLSAC(box, spaces.Box(-1.0, 1.0, (ACT,), dtype=np.float32), klsac_cfg, seed=seed)
+
+
+# ------------------------------------------------------------------------------ conversions
+def test_transition_message_round_trip(workspace: Path) -> None:
+    from klsac_interfaces.msg import Transition
+
+    from klsac_ros.training.conversions import record_from_msg, transition_msg
+
+    r = replace(rec(7, step=3, episode=2, done=True, success=True), policy_version=4, episode_seed=42)
+    msg = transition_msg(Transition, r)
+    assert isinstance(msg.observation, array.array)
+    back = record_from_msg(msg)
+    for f in ("worker_id", "seq", "policy_version", "episode", "step", "episode_seed", "reward",
+              "terminated", "truncated", "success"):
+        assert getattr(back, f) == getattr(r, f), f
+    for f in ("obs", "action", "next_obs"):
+        assert np.array_equal(getattr(back, f), getattr(r, f))  # bit-exact float64
+
+
+def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from klsac_interfaces.msg import PolicyWeights, TrainerProgress
+    from klsac_ros.training.conversions import (
+        diagnostics_msg,
+        progress_from_msg,
+        progress_msg,
+        weights_from_msg,
+        weights_msg,
+    )
+
+    blob = bytes(range(256)) * 100
+    w = WeightsInfo("run", 3, WEIGHTS_FORMAT, blob, 100, 50, 3)
+    assert weights_from_msg(weights_msg(PolicyWeights, w)) == w
+    p = ProgressInfo("run", "training", 10, 3, 5, 3, {"w0": 7, "w1": 3})
+    assert progress_from_msg(progress_msg(TrainerProgress, p)) == p
+    d = diagnostics_msg(DiagnosticArray, DiagnosticStatus, KeyValue, "t: training", "hw",
+                        {"a": 1, "b": 0.5, "c": True, "d": math.nan}, 1, "msg")
+    st = d.status[0]
+    assert st.level == DiagnosticStatus.WARN
+    assert {kv.key: kv.value for kv in st.values} == {"a": "1", "b": "0.5", "c": "true", "d": "nan"}
+
+
+def test_worker_topic() -> None:
+    assert worker_topic("w0") == "/w0/klsac/transitions"
+    assert worker_topic("/w1/") == "/w1/klsac/transitions"
+
+
+# ------------------------------------------------------------------------------ validation
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        ({"obs": np.zeros(14)}, "obs_size"),
+        ({"action": np.zeros(7)}, "action_size"),
+        ({"next_obs": np.zeros(16)}, "next_obs_size"),
+        ({"obs": np.full(OBS, math.nan)}, "non_finite"),
+        ({"next_obs": np.full(OBS, math.inf)}, "non_finite"),
+        ({"action": np.full(ACT, math.nan)}, "non_finite"),
+        ({"reward": math.nan}, "non_finite"),
+        ({"reward": -math.inf}, "non_finite"),
+        ({"action": np.full(ACT, 1.01)}, "action_range"),
+        ({"worker_id": "w7"}, "unknown_worker"),
+        ({}, None),
+        ({"action": np.full(ACT, 1.0)}, None),
+    ],
+)
+def test_validator(change: dict[str, Any], reason: str | None) -> None:
+    v = TransitionValidator(OBS, ACT, frozenset({"w0", "w1"}))
+    assert v.check(replace(rec(), **change)) == reason
+
+
+def test_validator_checks_the_topic_worker() -> None:
+    v = TransitionValidator(OBS, ACT, frozenset({"w0", "w1"}))
+    assert v.check(rec(worker="w1"), topic_worker="w0") == "unknown_worker"
+    assert v.check(rec(worker="w1"), topic_worker="w1") is None
+
+
+def test_sequence_tracker_counts_gaps_duplicates_and_restarts() -> None:
+    t = SequenceTracker()
+    assert t.accept("w0", 0).accepted and t.accept("w0", 1).accepted
+    v = t.accept("w0", 5)
+    assert v.accepted and v.lost == 3
+    assert not t.accept("w0", 4).accepted  # duplicate / out of order
+    assert not t.accept("w0", 5).accepted
+    r = t.accept("w0", 0)
+    assert r.accepted and r.restarted  # the worker process restarted
+    assert t.lost() == {"w0": 3} and t.received() == {"w0": 4}
+    resumed = SequenceTracker({"w0": 100})
+    v = resumed.accept("w0", 130)
+    assert v.accepted and v.lost == 30  # lost since the checkpoint
+
+
+def test_episode_tracker() -> None:
+    t = EpisodeTracker(window=2)
+    for i in range(3):
+        assert t.add(rec(i, step=i, success=i == 1, reward=2.0)) is None
+    res = t.add(rec(3, step=3, done=True, reward=2.0))
+    assert res is not None and res.episode_return == 8.0 and res.length == 4
+    assert res.success and not res.final_success and res.complete
+    # an episode joined in the middle (e.g. after a resume) is marked incomplete
+    res2 = t.add(rec(10, step=5, episode=2, done=True))
+    assert res2 is not None and not res2.complete
+    s = t.summary()
+    assert s["success_rate"] == 0.5 and s["return_mean"] == pytest.approx(4.5)
+    back = EpisodeTracker.from_state(json.loads(json.dumps(t.state())), window=2)
+    assert back.history == t.history and back.episodes == 2
+
+
+def test_ingest_queue_is_fifo_and_thread_safe() -> None:
+    q = IngestQueue()
+    n = 5000
+
+    def producer(w: str) -> None:
+        for i in range(n):
+            q.put(rec(i, worker=w, rng=np.random.default_rng(0)))
+
+    threads = [threading.Thread(target=producer, args=(w,)) for w in ("w0", "w1")]
+    for th in threads:
+        th.start()
+    got: list[TransitionRecord] = []
+    while len(got) < 2 * n:
+        q.wait(0.01)
+        got += q.drain(700)
+    for th in threads:
+        th.join()
+    for w in ("w0", "w1"):
+        assert [r.seq for r in got if r.worker_id == w] == list(range(n))
+    assert q.put_count == 2 * n and len(q) == 0
+
+
+# ------------------------------------------------------------------------------ config
+def test_trainer_yaml_loads_into_the_core_dataclasses() -> None:
+    from klsac_core.config import KLSACConfig, load_config
+
+    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml")
+    assert isinstance(klsac_cfg, KLSACConfig) and klsac_cfg == load_config(ROOT / "config" / "trainer.yaml")
+    assert trainer_cfg == TrainerConfig()  # the file documents the defaults
+    k2, t2 = load_training_config(ROOT / "config" / "trainer.yaml", {"trainer": {"mode": "lockstep"},
+                                                                     "klsac": {"agent": {"warmup_steps": 5}}})
+    assert t2.mode == "lockstep" and k2.agent.warmup_steps == 5 and k2.critic == klsac_cfg.critic
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        ({"mode": "sometimes"}, "trainer.mode"),
+        ({"max_backlog": -1}, "trainer.max_backlog"),
+        ({"checkpoint_interval": -1.0}, "trainer.checkpoint_interval"),
+        ({"drain_batch": 0}, "trainer.drain_batch"),
+        ({"typo": 1}, "trainer.typo"),
+        ({"mode": "lockstep", "weights_min_interval": 1.0}, "trainer.weights_min_interval"),
+    ],
+)
+def test_trainer_config_errors_name_the_field(data: dict[str, Any], field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        trainer_config_from_dict(data)
+
+
+# ------------------------------------------------------------------------------ checkpoints
+def test_generations_latest_and_pruning(tmp_path: Path) -> None:
+    agent = _agent()
+    for i in range(5):
+        agent.observe(*(lambda r: (r.obs, r.action, r.reward, r.next_obs, False, False))(rec(i)))
+        save_generation(tmp_path, agent, {"run_id": "x", "i": i}, keep=2)
+    gens = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("gen-"))
+    assert gens == ["gen-000004", "gen-000005"]
+    assert (tmp_path / LATEST).read_text().strip() == "gen-000005"
+    r = load_latest(tmp_path)
+    assert r is not None and r.state["i"] == 4 and r.agent.env_steps == 5 and len(r.agent.buffer) == 5
+    assert latest_agent_dir(tmp_path) == tmp_path / "gen-000005" / "agent"
+    from klsac_core.policy import ActorPolicy
+
+    ActorPolicy.from_checkpoint(latest_agent_dir(tmp_path))  # deployable by policy_node
+
+
+def test_crash_leftovers_do_not_matter(tmp_path: Path) -> None:
+    from klsac_core.errors import CheckpointError
+
+    agent = _agent()
+    assert load_latest(tmp_path) is None
+    save_generation(tmp_path, agent, {"run_id": "x"})
+    # a crash while writing the next generation leaves a partial directory: LATEST ignores it
+    (tmp_path / "gen-000002" / "agent").mkdir(parents=True)
+    r = load_latest(tmp_path)
+    assert r is not None and r.path.name == "gen-000001"
+    # the next save replaces the leftover
+    save_generation(tmp_path, agent, {"run_id": "x"})
+    assert latest_generation(tmp_path) == tmp_path / "gen-000002"
+    # a damaged generation is reported, not silently replaced by a fresh run
+    (tmp_path / "gen-000002" / "trainer" / "trainer.json").write_text("{}")
+    with pytest.raises(CheckpointError, match="trainer.json"):
+        load_latest(tmp_path)
+    (tmp_path / LATEST).write_text("gen-000009\n")
+    with pytest.raises(CheckpointError, match="LATEST"):
+        load_latest(tmp_path)
+
+
+# ------------------------------------------------------------------------------ loop
+class _Sink:
+    def __init__(self) -> None:
+        self.weights: list[WeightsInfo] = []
+        self.progress: list[ProgressInfo] = []
+        self.logs: list[tuple[str, str]] = []
+
+    def callbacks(self) -> LoopCallbacks:
+        return LoopCallbacks(self.weights.append, self.progress.append, log=lambda lv, t: self.logs.append((lv, t)))
+
+
+def _stream(n: int, worker: str = "w0", ep_len: int = 20) -> list[TransitionRecord]:
+    rng = np.random.default_rng(1)
+    return [rec(i, worker=worker, step=i % ep_len, episode=i // ep_len + 1, done=i % ep_len == ep_len - 1,
+                reward=float(rng.normal()), rng=rng) for i in range(n)]
+
+
+def test_loop_runs_algorithm_2_and_publishes_versions() -> None:
+    sink = _Sink()
+    agent = _agent()
+    loop = TrainerLoop(agent, TrainerConfig(max_backlog=None), IngestQueue(), sink.callbacks())
+    loop.publish_weights(force=True)
+    loop.process(_stream(160))
+    assert agent.env_steps == 160 and len(agent.dictionary) > 0
+    assert agent.critic_updates == 160 - 100 + 1
+    versions = [w.version for w in sink.weights]
+    assert versions[0] == 0 and versions == sorted(set(versions)) and versions[-1] == agent.actor_updates > 0
+    assert loop.worker_next_seq == {"w0": 160} and loop.episodes.episodes == 8
+    snap = loop._snapshot if False else (loop._refresh_snapshot(), loop.snapshot())[1]
+    assert snap["phase"] == "training" and snap["dictionary_size"] == len(agent.dictionary)
+    assert math.isfinite(snap["critic_residual"]) and snap["critic_weights_finite"]
+    assert any("warm-up done" in t for _, t in sink.logs)
+
+
+def test_loop_skips_updates_when_behind_and_respects_the_budget() -> None:
+    agent = _agent()
+    q = IngestQueue()
+    loop = TrainerLoop(agent, TrainerConfig(max_backlog=10, max_transitions=240), q)
+    for r in _stream(120):  # one at a time: never behind
+        loop.process([r])
+    n_upd = agent.critic_updates
+    assert n_upd == 21
+    more = _stream(200)[120:]
+    loop.process(more)  # 80 at once: the first 69 see a backlog > 10
+    assert loop.updates_skipped == 69 and agent.critic_updates == n_upd + 11
+    for r in _stream(260)[200:]:
+        loop.process([r])
+    assert agent.env_steps == 260 and loop.phase == "done"
+    assert agent.critic_updates == n_upd + 11 + 40  # the budget ends updates at 240
+
+
+def test_loop_thread_drains_and_checkpoints(tmp_path: Path) -> None:
+    sink = _Sink()
+    agent = _agent()
+    q = IngestQueue()
+    loop = TrainerLoop(agent, TrainerConfig(checkpoint_interval=0.2, max_backlog=None), q, sink.callbacks(),
+                       new_run_state(), tmp_path)
+    loop.start()
+    for r in _stream(130):
+        q.put(r)
+    deadline = __import__("time").monotonic() + 60
+    while agent.env_steps < 130 and __import__("time").monotonic() < deadline:
+        __import__("time").sleep(0.05)
+    loop.stop()
+    assert not loop.alive and agent.env_steps == 130
+    r = load_latest(tmp_path)
+    assert r is not None and r.agent.env_steps == 130 and r.state["worker_next_seq"] == {"w0": 130}
+    assert r.state["run_id"] == loop.run_id and sink.progress[-1].transitions == 130
+
+
+def test_loop_survives_a_failing_update() -> None:
+    sink = _Sink()
+    agent = _agent()
+    loop = TrainerLoop(agent, TrainerConfig(max_backlog=None), IngestQueue(), sink.callbacks())
+    loop.process(_stream(99))
+
+    def boom(*a: Any, **k: Any) -> Any:
+        raise np.linalg.LinAlgError("singular")
+
+    agent.update = boom  # type: ignore[method-assign]
+    loop.process(_stream(101)[99:])
+    assert loop.update_errors == 2 and any(lv == "error" for lv, _ in sink.logs)
+
+
+# ------------------------------------------------------------------------------ acting
+def _weights(agent: Any, run_id: str = "r") -> WeightsInfo:
+    return WeightsInfo(run_id, agent.actor_updates, WEIGHTS_FORMAT, agent.policy().state_bytes(),
+                       agent.env_steps, agent.critic_updates, agent.actor_updates)
+
+
+def test_policy_holder_swaps_between_steps_and_keeps_the_sampler_stream() -> None:
+    agent = _agent()
+    h = PolicyHolder(seed=3)
+    h.offer(_weights(agent))
+    assert h.policy is None and h.pending_version == 0  # not before swap()
+    assert h.swap() and h.version == 0 and not h.swap()
+    obs = np.zeros(OBS)
+    a1 = h.predict(obs)
+    # same weights offered again: the in-place swap keeps the generator running
+    h.offer(_weights(agent))
+    h.swap()
+    a2 = h.predict(obs)
+    fresh = PolicyHolder(seed=3)
+    fresh.offer(_weights(agent))
+    fresh.swap()
+    b1, b2 = fresh.predict(obs), fresh.predict(obs)
+    assert np.array_equal(a1, b1) and np.array_equal(a2, b2) and not np.array_equal(a1, a2)
+    # new weights change the deterministic action
+    with torch.no_grad():
+        for p in agent.actor.parameters():
+            p.add_(0.1)
+    agent.actor_updates = 7
+    h.offer(_weights(agent))
+    h.swap()
+    assert h.version == 7 and not np.array_equal(h.predict(obs, True), fresh.predict(obs, True))
+    with pytest.raises(ValueError):
+        h.offer(replace(_weights(agent), format="other"))
+    with pytest.raises(ValueError):
+        h.offer(replace(_weights(agent), data=b"garbage"))
+    assert h.version == 7 and h.rejected == 2
+
+
+def test_transition_assembler_and_gate() -> None:
+    asm = TransitionAssembler("w3")
+    with pytest.raises(RuntimeError):
+        asm.outcome(np.zeros(OBS), 0.0, False, False, False)
+    asm.decide(np.ones(OBS), np.zeros(ACT), 2, 1, 0, 42)
+    r = asm.outcome(np.full(OBS, 2.0), 5.0, False, True, True, 123)
+    assert (r.worker_id, r.seq, r.policy_version, r.step, r.episode_seed, r.reward) == ("w3", 0, 2, 0, 42, 5.0)
+    assert r.done and asm.next_seq == 1 and not asm.pending
+    assert [reset_seed(i, 9) for i in range(3)] == [9, -1, -1]
+
+    agent = _agent()
+    h = PolicyHolder()
+    g = LockstepGate("w3")
+    assert not g.ready(0, h)
+    h.offer(_weights(agent))
+    h.swap()
+    assert g.ready(0, h) and not g.ready(1, h)
+    g.update(ProgressInfo("r", "warmup", 1, 0, 0, 0, {"w3": 1}))
+    assert g.ready(1, h)
+    g.update(ProgressInfo("r", "training", 2, 4, 2, 4, {"w3": 2}))
+    assert not g.ready(2, h)  # version 4 not in use yet
