@@ -24,10 +24,10 @@ grasp_radius: 0.02              # closes when the gripper centre is this close t
 success_tolerance: 0.03         # cube centre within this of the target = success (and release)
 gripper_open_width: 0.085
 gripper_force: 40.0
-gripper_speed: 0.3
-grasp_substeps: 24
+gripper_speed: 0.5
+grasp_substeps: 16
 settle_substeps: 6
-release_substeps: 24
+release_substeps: 16
 finger_friction: 1.5
 object_friction: 1.0
 object_size: 0.04

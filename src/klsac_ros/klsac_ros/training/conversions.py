@@ -9,6 +9,7 @@ element-wise conversion, see ``platform.md``); the weights blob goes in as ``byt
 from __future__ import annotations
 
 import array
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -18,12 +19,14 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "WEIGHTS_FORMAT",
+    "CdrError",
     "ProgressInfo",
     "TransitionRecord",
     "WeightsInfo",
     "diagnostics_msg",
     "progress_from_msg",
     "progress_msg",
+    "record_from_cdr",
     "record_from_msg",
     "transition_msg",
     "weights_from_msg",
@@ -125,6 +128,88 @@ def record_from_msg(msg: Any) -> TransitionRecord:
         truncated=bool(msg.truncated),
         success=bool(msg.success),
         stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+    )
+
+
+class CdrError(ValueError):
+    """Serialized bytes that are not a well-formed ``Transition``."""
+
+
+_U32 = struct.Struct("<I")
+_HEAD = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, len(frame_id)
+_IDS = struct.Struct("<QIII")  # seq, policy_version, episode, step
+_SEED = struct.Struct("<qI")  # episode_seed, len(observation)
+_F64 = struct.Struct("<d")
+
+
+def _f64_array(buf: bytes, body: int, count: int) -> tuple[NDArray[np.float64], int]:
+    """``count`` doubles at body offset ``body`` (8-aligned when non-empty); returns the
+    array (a copy) and the offset after it."""
+    if count:
+        body = (body + 7) & ~7
+    arr = np.frombuffer(buf, dtype="<f8", count=count, offset=4 + body).copy()
+    return arr, body + 8 * count
+
+
+def record_from_cdr(data: bytes) -> TransitionRecord:
+    """Parse a serialized ``klsac_interfaces/Transition`` (a ``raw=True`` subscription's
+    bytes) straight into a record: about 4x cheaper than rclpy's deserialisation into a
+    Python message followed by :func:`record_from_msg`, which the trainer's ingestion rate
+    needs (see ``benchmarks/results/trainer.md``).
+
+    The layout is the field order of ``Transition.msg`` in little-endian XCDR1 (alignment
+    counted from the end of the 4-byte encapsulation header); the tests check it against
+    ``rclpy.serialization.serialize_message`` for many field values.
+
+    Raises:
+        CdrError: not little-endian CDR, truncated, or inconsistent lengths.
+    """
+    b = data if isinstance(data, bytes) else bytes(data)
+    if len(b) < 16 or b[0] != 0 or b[1] != 1:
+        raise CdrError("not a little-endian CDR Transition")
+    size = len(b) - 4
+    try:
+        sec, nanosec, flen = _HEAD.unpack_from(b, 4)
+        off = (12 + flen + 3) & ~3
+        (wlen,) = _U32.unpack_from(b, 4 + off)
+        if wlen == 0 or off + 4 + wlen > size:
+            raise CdrError("bad worker_id length")
+        worker = b[8 + off : 8 + off + wlen - 1].decode("utf-8", errors="replace")
+        off = (off + 4 + wlen + 7) & ~7
+        seq, version, episode, step = _IDS.unpack_from(b, 4 + off)
+        off = (off + 20 + 7) & ~7
+        seed, n_obs = _SEED.unpack_from(b, 4 + off)
+        obs, off = _f64_array(b, off + 12, n_obs)
+        off = (off + 3) & ~3
+        (n_act,) = _U32.unpack_from(b, 4 + off)
+        action, off = _f64_array(b, off + 4, n_act)
+        off = (off + 7) & ~7
+        (reward,) = _F64.unpack_from(b, 4 + off)
+        off += 8
+        (n_next,) = _U32.unpack_from(b, 4 + off)
+        next_obs, off = _f64_array(b, off + 4, n_next)
+        if off + 3 > size:
+            raise CdrError("truncated before the end flags")
+        terminated, truncated, success = b[4 + off] != 0, b[5 + off] != 0, b[6 + off] != 0
+    except (struct.error, ValueError) as err:
+        if isinstance(err, CdrError):
+            raise
+        raise CdrError(f"truncated or inconsistent Transition bytes ({err})") from err
+    return TransitionRecord(
+        worker_id=worker,
+        seq=int(seq),
+        policy_version=int(version),
+        episode=int(episode),
+        step=int(step),
+        episode_seed=int(seed),
+        obs=obs,
+        action=action,
+        reward=float(reward),
+        next_obs=next_obs,
+        terminated=terminated,
+        truncated=truncated,
+        success=success,
+        stamp_ns=int(sec) * 1_000_000_000 + int(nanosec),
     )
 
 

@@ -71,14 +71,14 @@ class EnvConfig:
     #: Finger motor force [N] (RG2: 3-40 N).
     gripper_force: float = 40.0
     #: Finger speed [m/s] per finger.
-    gripper_speed: float = 0.3
+    gripper_speed: float = 0.5
     #: Physics steps spent closing (arm held still) when the grasp triggers.
-    grasp_substeps: int = 24
+    grasp_substeps: int = 16
     #: Physics steps the arm is held still at the target before the gripper opens (a
     #: cube released while moving would be thrown).
     settle_substeps: int = 6
     #: Physics steps spent opening at the target before success is evaluated.
-    release_substeps: int = 24
+    release_substeps: int = 16
     finger_friction: float = 1.5
     object_friction: float = 1.0
     #: Cube edge length and mass (4 cm cube).
