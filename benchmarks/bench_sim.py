@@ -53,58 +53,70 @@ def machine() -> dict[str, Any]:
     }
 
 
-def time_steps(env: UR5GraspEnv, actions: np.ndarray, seed: int) -> tuple[float, float, int]:
-    """(wall-clock steps/s, steps per CPU-second, resets) of env.step over ``actions``
-    (resets on episode end, reset time included). The CPU-time rate is what one dedicated
-    core delivers; the wall-clock rate also counts time other processes held the core."""
-    env.reset(seed=seed)
-    resets = 0
+Episode = tuple[int, np.ndarray]  # (reset seed, actions)
+
+
+def time_steps(env: UR5GraspEnv, episodes: list[Episode]) -> tuple[float, float, int]:
+    """(wall-clock steps/s, steps per CPU-second, steps) over ``episodes``, resets included.
+
+    The CPU-time rate is what one dedicated core delivers; the wall-clock rate also counts
+    the time other processes held the core.
+    """
+    steps = 0
     t0, c0 = time.perf_counter(), time.process_time()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-            resets += 1
+    for seed, actions in episodes:
+        env.reset(seed=seed)
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            steps += 1
+            if term or trunc:
+                break
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return len(actions) / wall, len(actions) / cpu, resets
+    return steps / wall, steps / cpu, steps
 
 
-def expert_actions(env: UR5GraspEnv, n_steps: int, seed: int) -> np.ndarray:
-    """Record the expert's actions over consecutive episodes (replayed for timing)."""
+def expert_episodes(env: UR5GraspEnv, n_steps: int, seed: int) -> list[Episode]:
+    """Record the expert's pick-and-place episodes (replayed with the same seeds for timing;
+    the env is deterministic, so the replays grasp and release exactly like the originals)."""
     expert = ScriptedExpert(env.cfg, obstacles=env.obstacles)
-    out: list[np.ndarray] = []
-    ep = 0
-    while len(out) < n_steps:
-        obs, info = env.reset(seed=seed + ep)
+    out: list[Episode] = []
+    total = 0
+    while total < n_steps:
+        s = seed + len(out)
+        obs, info = env.reset(seed=s)
         expert.reset()
-        ep += 1
+        actions = []
         for _ in range(env.cfg.max_episode_steps):
             a = expert.act(obs, info)
-            out.append(a)
+            actions.append(a)
             obs, _, term, trunc, info = env.step(a)
             if term or trunc:
                 break
-    return np.asarray(out[:n_steps], dtype=np.float32)
+        out.append((s, np.asarray(actions, dtype=np.float32)))
+        total += len(actions)
+    return out
 
 
 def bench_steps(obstacles: bool, n_steps: int, repeats: int) -> dict[str, Any]:
     env = UR5GraspEnv(obstacles=obstacles)
     rng = np.random.default_rng(0)
+    n_ep = n_steps // env.cfg.max_episode_steps
+    shape = (env.cfg.max_episode_steps, 6)
     workloads = {
-        "random_actions": rng.uniform(-1.0, 1.0, (n_steps, 6)).astype(np.float32),
-        "expert_actions": expert_actions(env, n_steps, seed=500),
-        "zero_actions": np.zeros((n_steps, 6), dtype=np.float32),
+        "random_actions": [(s, rng.uniform(-1.0, 1.0, shape).astype(np.float32)) for s in range(n_ep)],
+        "expert_actions": expert_episodes(env, n_steps, seed=500),
+        "zero_actions": [(s, np.zeros(shape, dtype=np.float32)) for s in range(n_ep)],
     }
     out: dict[str, Any] = {}
-    for name, actions in workloads.items():
-        rates, cpu_rates, resets = [], [], 0
-        for r in range(repeats):
-            rate, cpu_rate, resets = time_steps(env, actions, seed=r)
+    for name, episodes in workloads.items():
+        rates, cpu_rates, steps = [], [], 0
+        for _ in range(repeats):
+            rate, cpu_rate, steps = time_steps(env, episodes)
             rates.append(rate)
             cpu_rates.append(cpu_rate)
         out[name] = {"best": max(rates), "median": statistics.median(rates),
                      "cpu_best": max(cpu_rates), "cpu_median": statistics.median(cpu_rates),
-                     "resets": resets}
+                     "steps": steps, "episodes": len(episodes)}
     env.close()
     return out
 
@@ -191,18 +203,19 @@ def markdown(res: dict[str, Any]) -> str:
         "",
         "## Env steps per second (no rendering, one core)",
         "",
-        "Actions are generated beforehand; resets (on collision / after 20 steps) are included. "
+        "Actions are generated beforehand (expert episodes are recorded, then replayed with their "
+        "seeds: they include the grasp and release physics); resets are included. "
         "`per CPU-s` = steps per second of this process's CPU time (what one dedicated core "
         "delivers); `wall` = steps per wall-clock second, lower when other jobs share the core. "
         f"Best and median of {res['repeats']} repeats.",
         "",
-        "| task | actions | per CPU-s (best / median) | wall steps/s (best / median) | resets |",
+        "| task | actions | per CPU-s (best / median) | wall steps/s (best / median) | steps / episodes |",
         "|---|---|---|---|---|",
     ]
     for task_name, wl in res["steps_per_second"].items():
         for name, v in wl.items():
             lines.append(f"| {task_name} | {name} | {v['cpu_best']:.0f} / {v['cpu_median']:.0f} | "
-                         f"{v['best']:.0f} / {v['median']:.0f} | {v['resets']} |")
+                         f"{v['best']:.0f} / {v['median']:.0f} | {v['steps']} / {v['episodes']} |")
     lines += ["", "## RGB-D frame (colour + aligned 16-bit depth), `env.render_rgbd()`", "",
               "| resolution | CPU ms (median) | wall ms: median / min / p90 |", "|---|---|---|"]
     for k, v in res["render"].items():

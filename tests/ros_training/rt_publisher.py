@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,29 +53,29 @@ def valid(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, worker: str,
 def malformed(kind: str, base: TransitionRecord) -> TransitionRecord:
     r = base
     if kind == "obs_size":
-        return TransitionRecord(**{**r.__dict__, "obs": r.obs[:-1]})
+        return replace(r, **{"obs": r.obs[:-1]})
     if kind == "action_size":
-        return TransitionRecord(**{**r.__dict__, "action": r.action[:5]})
+        return replace(r, **{"action": r.action[:5]})
     if kind == "next_obs_size":
-        return TransitionRecord(**{**r.__dict__, "next_obs": np.append(r.next_obs, 0.0)})
+        return replace(r, **{"next_obs": np.append(r.next_obs, 0.0)})
     if kind == "nan_obs":
         obs = r.obs.copy()
         obs[3] = math.nan
-        return TransitionRecord(**{**r.__dict__, "obs": obs})
+        return replace(r, **{"obs": obs})
     if kind == "inf_reward":
-        return TransitionRecord(**{**r.__dict__, "reward": math.inf})
+        return replace(r, **{"reward": math.inf})
     if kind == "nan_action":
         a = r.action.copy()
         a[0] = math.nan
-        return TransitionRecord(**{**r.__dict__, "action": a})
+        return replace(r, **{"action": a})
     if kind == "action_range":
         a = r.action.copy()
         a[2] = 1.5
-        return TransitionRecord(**{**r.__dict__, "action": a})
+        return replace(r, **{"action": a})
     if kind == "wrong_worker":
-        return TransitionRecord(**{**r.__dict__, "worker_id": "w_unknown"})
+        return replace(r, **{"worker_id": "w_unknown"})
     if kind == "duplicate":
-        return TransitionRecord(**{**r.__dict__, "seq": max(1, r.seq - 3)})
+        return replace(r, **{"seq": max(1, r.seq - 3)})
     raise ValueError(kind)
 
 

@@ -16,15 +16,30 @@ import pytest
 import torch
 from conftest import ROOT
 from gymnasium import spaces
-from training_configs import TINY
-
 from klsac_ros.training.acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
 from klsac_ros.training.config import TrainerConfig, load_training_config, trainer_config_from_dict
-from klsac_ros.training.conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
-from klsac_ros.training.ingest import EpisodeTracker, IngestQueue, SequenceTracker, TransitionValidator
+from klsac_ros.training.conversions import (
+    WEIGHTS_FORMAT,
+    ProgressInfo,
+    TransitionRecord,
+    WeightsInfo,
+)
+from klsac_ros.training.ingest import (
+    EpisodeTracker,
+    IngestQueue,
+    SequenceTracker,
+    TransitionValidator,
+)
 from klsac_ros.training.loop import LoopCallbacks, TrainerLoop, new_run_state
 from klsac_ros.training.qos import worker_topic
-from klsac_ros.training.resume import LATEST, latest_agent_dir, latest_generation, load_latest, save_generation
+from klsac_ros.training.resume import (
+    LATEST,
+    latest_agent_dir,
+    latest_generation,
+    load_latest,
+    save_generation,
+)
+from training_configs import TINY
 
 OBS, ACT = 15, 6
 
@@ -49,9 +64,9 @@ def _agent(cfg: dict[str, Any] | None = None, seed: int = 0) -> Any:
 
 # ------------------------------------------------------------------------------ conversions
 def test_transition_message_round_trip(workspace: Path) -> None:
-    from klsac_interfaces.msg import Transition
-
     from klsac_ros.training.conversions import record_from_msg, transition_msg
+
+    from klsac_interfaces.msg import Transition
 
     r = replace(rec(7, step=3, episode=2, done=True, success=True), policy_version=4, episode_seed=42)
     msg = transition_msg(Transition, r)
@@ -66,8 +81,6 @@ def test_transition_message_round_trip(workspace: Path) -> None:
 
 def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-    from klsac_interfaces.msg import PolicyWeights, TrainerProgress
     from klsac_ros.training.conversions import (
         diagnostics_msg,
         progress_from_msg,
@@ -75,6 +88,8 @@ def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
         weights_from_msg,
         weights_msg,
     )
+
+    from klsac_interfaces.msg import PolicyWeights, TrainerProgress
 
     blob = bytes(range(256)) * 100
     w = WeightsInfo("run", 3, WEIGHTS_FORMAT, blob, 100, 50, 3)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import tempfile
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
+import pybullet as p
 import pytest
 from ur5_sim_bridge.envs import kinematics as kin
-from ur5_sim_bridge.envs.assets import ROBOT_URDF
+from ur5_sim_bridge.envs.assets import ROBOT_URDF, write_robot_urdf
 
 # The UR5 DH table of the issue, written out again on purpose (independent reference).
 D = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823]
@@ -73,13 +76,6 @@ def test_fk_rejects_wrong_shape() -> None:
 
 def test_fk_matches_pybullet_link_states() -> None:
     """tool0 and tcp link states of the robot URDF (loaded unmerged) equal fk_flange / gripper_centre."""
-    import tempfile
-    from pathlib import Path
-
-    import pybullet as p
-
-    from ur5_sim_bridge.envs.assets import write_robot_urdf
-
     cid = p.connect(p.DIRECT)
     try:
         with tempfile.TemporaryDirectory() as tmp:

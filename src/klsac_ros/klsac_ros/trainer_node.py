@@ -18,8 +18,10 @@ One subscription per worker ``<w>`` of the ``workers`` parameter (``w0`` ->
 by reason and logged (throttled), never stored. Accepted ones go through a queue to the
 trainer thread (:mod:`klsac_ros.training.loop`), which runs warm-up, the ALD dictionary
 build, the LS²BR critic solves and the delayed actor updates on its own schedule, so
-ingestion never waits behind a solve. Pending messages are taken in a tight loop inside
-the callback (one executor wake-up per burst instead of per message).
+ingestion never waits behind a solve. The subscriptions are raw: the serialized bytes are
+parsed straight into numpy (:func:`klsac_ros.training.conversions.record_from_cdr`,
+~4x cheaper than rclpy's message conversion), and pending messages are taken in a tight
+loop inside the callback (one executor wake-up per burst instead of per message).
 
 Hyper-parameters come from ``config_file`` (``config/trainer.yaml``: ``klsac:`` is the
 ``klsac_core.config.KLSACConfig`` of in-process training, ``trainer:`` the schedule);
@@ -63,7 +65,7 @@ from klsac_ros.training.conversions import (
     WeightsInfo,
     diagnostics_msg,
     progress_msg,
-    record_from_msg,
+    record_from_cdr,
     weights_msg,
 )
 from klsac_ros.training.ingest import (
@@ -242,7 +244,7 @@ class TrainerNode(Node):
         self._subs: dict[str, Subscription] = {}
         for w in workers:
             self._subs[w] = self.create_subscription(
-                Transition, worker_topic(w), self._make_callback(w), qos, callback_group=group
+                Transition, worker_topic(w), self._make_callback(w), qos, callback_group=group, raw=True
             )
         self.create_timer(trainer_cfg.diagnostics_period, self._publish_diagnostics, callback_group=group)
         self.create_service(Trigger, "~/checkpoint", self._on_checkpoint, callback_group=group)
@@ -255,8 +257,8 @@ class TrainerNode(Node):
         )
 
     # ------------------------------------------------------------------ ingestion
-    def _make_callback(self, worker: str) -> Callable[[Transition], None]:
-        def callback(msg: Transition) -> None:
+    def _make_callback(self, worker: str) -> Callable[[bytes], None]:
+        def callback(msg: bytes) -> None:
             t0 = time.perf_counter()
             self._ingest(worker, msg)
             for m in take_pending(self._subs[worker], self._drain_limit):
@@ -273,12 +275,12 @@ class TrainerNode(Node):
             throttle_duration_sec=self._throttle,
         )
 
-    def _ingest(self, worker: str, msg: Transition) -> None:
+    def _ingest(self, worker: str, data: bytes) -> None:
         self.received += 1
         try:
-            rec = record_from_msg(msg)
-        except Exception as err:  # noqa: BLE001 - never die on one message
-            self._reject("malformed", worker, repr(err))
+            rec = record_from_cdr(data)
+        except Exception as err:  # noqa: BLE001 - CdrError, or anything else: never die on one message
+            self._reject("malformed", worker, f"{len(data)} bytes: {err}")
             return
         reason = self.validator.check(rec, topic_worker=worker)
         if reason is not None:

@@ -8,6 +8,7 @@ max_episode_steps: 20
 max_joint_step: 0.12            # rad per action unit; <= pi rad/s * substeps * physics_time_step
 physics_time_step: 0.004166666666666667   # 1/240 s
 substeps: 10                    # physics steps per control step (41.7 ms)
+solver_iterations: 20           # pybullet constraint-solver iterations (default 50)
 arm_torque_scale: 10.0          # x URDF efforts, so the arm tracks its targets
 home_q: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]   # tool down above the table
 terminate_on_collision: true

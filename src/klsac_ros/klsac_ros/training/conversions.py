@@ -49,7 +49,7 @@ def _from_f64(field: Any) -> NDArray[np.float64]:
     return np.array(field, dtype=np.float64).ravel()
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TransitionRecord:
     """One transition as the trainer sees it (the content of a ``Transition`` message).
 

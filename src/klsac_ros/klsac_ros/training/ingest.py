@@ -81,12 +81,8 @@ class TransitionValidator:
             return "action_size"
         if rec.next_obs.shape != (self.obs_dim,):
             return "next_obs_size"
-        if not (
-            math.isfinite(rec.reward)
-            and np.isfinite(rec.obs).all()
-            and np.isfinite(rec.action).all()
-            and np.isfinite(rec.next_obs).all()
-        ):
+        values = np.concatenate((rec.obs, rec.action, rec.next_obs))
+        if not (math.isfinite(rec.reward) and np.isfinite(values).all()):
             return "non_finite"
         if np.abs(rec.action).max() > 1.0 + self.action_tolerance:
             return "action_range"

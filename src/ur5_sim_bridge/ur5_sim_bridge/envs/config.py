@@ -41,6 +41,10 @@ class EnvConfig:
     physics_time_step: float = 1.0 / 240.0
     #: Physics steps per control step: 10 -> 41.7 ms control period, >= 2k env steps/s.
     substeps: int = 10
+    #: Constraint-solver iterations per physics step. pybullet's default is 50; 20 keeps
+    #: the grasp tests and the 0.3 mm place accuracy while holding the cube costs ~40 %
+    #: less (10 loses accuracy: the cube shifts ~1 cm in the grip).
+    solver_iterations: int = 20
     #: Joint torque limits = this x the UR5 URDF efforts (150/28 N m). At 1x the motors
     #: saturate and end a full-scale step 20-80 % short (the arm lags the command); at 10x
     #: they track the interpolated targets within 1e-3 rad, like the real controller does.
@@ -177,7 +181,7 @@ class EnvConfig:
         def fail(name: str, msg: str) -> None:
             raise ValueError(f"EnvConfig.{name}: {msg}")
 
-        for name in ("max_episode_steps", "substeps", "camera_width", "camera_height"):
+        for name in ("max_episode_steps", "substeps", "solver_iterations", "camera_width", "camera_height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
                 fail(name, f"must be a positive integer, got {v!r}")

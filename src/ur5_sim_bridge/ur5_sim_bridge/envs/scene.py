@@ -113,7 +113,8 @@ class Scene:
         self._finalizer = weakref.finalize(self, _release, self.client.id, tmp)
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(cfg.physics_time_step)
-        c.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        c.setPhysicsEngineParameter(deterministicOverlappingPairs=1,
+                                    numSolverIterations=cfg.solver_iterations)
 
         # Table: a box whose top is at table_top_z, large enough for the whole reach.
         h = 0.375
