@@ -235,29 +235,35 @@ def markdown(res: dict[str, Any]) -> str:
                      f"{v['expert_act_ms']:.2f} |")
     lines += ["", "`UR5GraspObstacles-v0 (naive plan)` runs the obstacle-free plan (5 cm lift) in the "
               "obstacle task: its collision rate shows that the obstacles block the direct path.", ""]
-    lines += DESIGN_NOTES
+    lines += design_notes(res)
     return "\n".join(lines)
 
 
-DESIGN_NOTES = [
-    "## Parameter choices",
-    "",
-    "* **Max joint step 0.12 rad** per action unit: the expert finishes pick-and-place within "
-    "the 20 steps with margin (table above) and reaches the cube in 5-8 steps, so a learner "
-    "has room for detours. 0.12 rad per 41.7 ms control step is 2.9 rad/s, under the UR5's "
-    "pi rad/s (`EnvConfig` rejects faster settings).",
-    "* **10 physics substeps at 240 Hz** per control step: pybullet's default time step (stable "
-    "friction grasps) and the step rate above; position targets are interpolated per substep "
-    "(straight joint-space line), arm torques are 10x the URDF efforts so the joints end each "
-    "step within 1e-3 rad of the command.",
-    "* **Grasp radius 2 cm** (= the reward's distance truncation, half the cube edge): closing "
-    "anywhere within it (offsets up to 1.9 cm in x, y or z, gripper yaw up to 45 deg off) "
-    "still yields a friction grasp that survives a 12 cm lift.",
-    "* **Success tolerance 3 cm** (cube centre to target, 3-D), also the release distance: a "
-    "held cube is stopped, then released at most 3 cm above its resting height and lands "
-    "inside the target disc.",
-    "",
-]
+def design_notes(res: dict[str, Any]) -> list[str]:
+    e1, e2 = res["expert"]["UR5Grasp-v0"], res["expert"]["UR5GraspObstacles-v0"]
+    return [
+        "## Parameter choices",
+        "",
+        "* **Max joint step 0.12 rad** per action unit: the expert grasps the cube after at most "
+        f"{e1['steps_to_grasp_max']} steps (mean {e1['steps_to_grasp_mean']:.1f}) and has placed it after "
+        f"at most {e1['steps_to_first_success_max']} (with obstacles {e2['steps_to_first_success_max']}) "
+        "of the 20 steps, so a learner has room for detours. 0.12 rad per 41.7 ms control step is "
+        "2.9 rad/s, under the UR5's pi rad/s (`EnvConfig` rejects faster settings).",
+        "* **10 physics substeps at 240 Hz** per control step: pybullet's default time step (stable "
+        "friction grasps) at about 2k steps/s for free arm motion; holding the cube (8-12 "
+        "finger/table contacts) makes a physics step 2-3x as expensive, hence the lower rate of "
+        "the expert episodes. Position targets are interpolated per substep (straight joint-space "
+        "line); arm torques are 10x the URDF efforts so the joints end each step within 1e-3 rad "
+        "of the command; 20 solver iterations (pybullet default 50) keep the grasp and 0.3 mm "
+        "place accuracy at ~40 % less cost while holding.",
+        "* **Grasp radius 2 cm** (= the reward's distance truncation, half the cube edge): closing "
+        "anywhere within it (offsets up to 1.9 cm in x, y or z, gripper yaw up to 45 deg off) "
+        "still yields a friction grasp that survives a 12 cm lift.",
+        "* **Success tolerance 3 cm** (cube centre to target, 3-D), also the release distance: a "
+        "held cube is stopped, then released at most 3 cm above its resting height and lands "
+        "inside the target disc.",
+        "",
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -275,7 +275,7 @@ def write_report(res: dict[str, Any], out: Path) -> None:
         f"- load average at start {res['load_start']}, at end {res['load_end']} (other jobs shared the cores; "
         "wall-clock numbers are pessimistic)",
         "",
-        "## 1. Ingestion rate (trainer_node, separate publisher processes, reliable QoS depth 10000)",
+        "## 1. Ingestion rate (trainer_node, separate publisher processes, reliable QoS, keep-last depth 100000)",
         "",
         "| workers | published | received | stored | lost | trainer ingest rate [1/s] | callback CPU [us/msg] "
         "| publisher rate(s) [1/s] | goal |",

@@ -5,6 +5,7 @@
     deterministic: true
     seed: 0
     torch_threads: 1
+    sched_priority: 0                 # >0: SCHED_FIFO (real-time) priority, needs CAP_SYS_NICE
     env_config: ""                    # must match the simulator's / the training env's
     mode: realtime                    # realtime | lockstep
     decision_period: 0.1              # realtime: seconds between decisions

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from klsac_core.kernel import ALDDictionary, gaussian_kernel, gaussian_kernel_torch
 
 
@@ -66,9 +65,9 @@ def test_block_update_equals_sequential(rng: np.random.Generator) -> None:
 
 
 def test_incremental_inverse_stays_accurate(rng: np.random.Generator) -> None:
-    d = ALDDictionary(6, 0.5, 0.05)
-    stats = d.update(rng.uniform(-1, 1, size=(4000, 6)))
-    assert stats.size >= 1000
+    d = ALDDictionary(6, 0.5, 0.05, max_size=1100)
+    stats = d.update(rng.uniform(-1, 1, size=(3000, 6)))
+    assert stats.size == 1100  # 1,100 incremental insertions
     k = d.kernel_matrix()
     err = np.linalg.norm(k @ d.kernel_inverse - np.eye(len(d)))
     assert err < 1e-6, err

@@ -33,8 +33,12 @@ def _stale(pkg: str) -> bool:
     if not (INSTALL / pkg / "share" / "ament_index").is_dir():
         return True
     src = ROOT / "src" / pkg / pkg
-    if not src.is_dir():
-        return False  # interface package: built from .msg files, rebuilt only if missing
+    if not src.is_dir():  # interface package: the installed share/ has copies of the .msg/.srv
+        for path in [*(ROOT / "src" / pkg).glob("msg/*.msg"), *(ROOT / "src" / pkg).glob("srv/*.srv")]:
+            installed = INSTALL / pkg / "share" / pkg / path.parent.name / path.name
+            if not installed.is_file() or not filecmp.cmp(path, installed, shallow=False):
+                return True
+        return False
     site = next(iter((INSTALL / pkg / "lib").glob("python3*/site-packages")), None)
     if site is None:
         return True

@@ -111,3 +111,27 @@ def test_sigkill_and_resume(procs: Procs, tmp_path: Path) -> None:
     # the loss is bounded by what the worker produced in one interval plus the downtime
     assert 0 < lost < res["sent"] - ck_seq
     print(json.dumps({"checkpoint_transitions": ck_steps, "lost": lost, "sent": res["sent"]}))
+
+
+def test_two_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
+    cfg = with_trainer(TINY, max_backlog=None)
+    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(None, cfg, ("w0", "w1")))
+    trainer.wait_for("trainer_node: run", 90)
+    mon = tmp_path / "monitor.json"
+    procs.script("monitor", "rt_monitor", "--out", str(mon))
+    actors = {
+        w: procs.script(f"actor_{w}", "rt_actor", "--worker", w, "--episodes", "6", "--first-seed", str(10 * i),
+                        "--actor-seed", str(i), "--step-delay", "0.03", "--out", str(tmp_path / f"{w}.json"))
+        for i, w in enumerate(("w0", "w1"))
+    }
+    for w, a in actors.items():
+        assert a.wait(300) == 0, a.tail() + "\n" + trainer.tail()
+    res = {w: read_json(tmp_path / f"{w}.json") for w in actors}
+    total = sum(r["sent"] for r in res.values())
+    assert wait_until(lambda: _diag(mon).get("transitions") == str(total), 30), _diag(mon)
+    d = _diag(mon)
+    for w, r in res.items():
+        assert d[f"received_{w}"] == str(r["sent"]) and r["processed"] == r["sent"]
+        assert max(r["versions_used"]) > 0  # both workers act with trained versions
+    assert d["episodes"] == "12" and d["lost"] == "0" and d["rejected"] == "0"
+    assert int(d["critic_updates"]) == total - 100 + 1

@@ -79,6 +79,49 @@ def test_transition_message_round_trip(workspace: Path) -> None:
         assert np.array_equal(getattr(back, f), getattr(r, f))  # bit-exact float64
 
 
+@pytest.mark.parametrize("frame", ["", "b", "base_link", "abcdefg"])
+@pytest.mark.parametrize("worker", ["w", "w0", "worker_12345"])
+@pytest.mark.parametrize(("n_obs", "n_act"), [(15, 6), (21, 6), (0, 0), (1, 3)])
+def test_cdr_parser_matches_rclpy_serialization(workspace: Path, frame: str, worker: str, n_obs: int,
+                                                n_act: int) -> None:
+    from klsac_interfaces.msg import Transition
+    from rclpy.serialization import serialize_message
+
+    from klsac_ros.training.conversions import record_from_cdr, transition_msg
+
+    rng = np.random.default_rng(n_obs + len(worker) + len(frame))
+    r = TransitionRecord(worker, 2**40 + 3, 7, 9, 19, -5, rng.normal(size=n_obs), rng.uniform(-1, 1, n_act),
+                         float(rng.normal()), rng.normal(size=n_obs), True, False, True)
+    msg = transition_msg(Transition, r)
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    back = record_from_cdr(serialize_message(msg))
+    assert back.stamp_ns == 12_000_000_345
+    for f in ("worker_id", "seq", "policy_version", "episode", "step", "episode_seed", "reward",
+              "terminated", "truncated", "success"):
+        assert getattr(back, f) == getattr(r, f), f
+    for f in ("obs", "action", "next_obs"):
+        assert np.array_equal(getattr(back, f), getattr(r, f))
+
+
+def test_cdr_parser_rejects_damaged_bytes(workspace: Path) -> None:
+    from klsac_interfaces.msg import Transition
+    from rclpy.serialization import serialize_message
+
+    from klsac_ros.training.conversions import CdrError, record_from_cdr, transition_msg
+
+    data = serialize_message(transition_msg(Transition, rec()))
+    for cut in (0, 3, 10, 40, len(data) // 2, len(data) - 3):
+        with pytest.raises(CdrError):
+            record_from_cdr(data[:cut])
+    with pytest.raises(CdrError):
+        record_from_cdr(b"\x01\x00" + data[2:])  # big-endian marker
+    bad = bytearray(data)
+    bad[28:32] = (10**6).to_bytes(4, "little")  # absurd length inside the body
+    with pytest.raises(CdrError):
+        record_from_cdr(bytes(bad))
+
+
 def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from klsac_ros.training.conversions import (
@@ -400,3 +443,19 @@ def test_transition_assembler_and_gate() -> None:
     assert g.ready(1, h)
     g.update(ProgressInfo("r", "training", 2, 4, 2, 4, {"w3": 2}))
     assert not g.ready(2, h)  # version 4 not in use yet
+
+
+def test_final_distances_use_the_task_layout() -> None:
+    from ur5_sim_bridge.envs import EnvConfig
+    from ur5_sim_bridge.envs.task import build_observation, distances
+
+    from klsac_ros.training.task_metrics import final_distances
+
+    q, g, b, y = np.zeros(6), np.array([0.4, 0.1, 0.3]), np.array([0.5, 0.0, 0.02]), np.array([0.4, 0.2, 0.02])
+    obs = build_observation(q, g, b, y).astype(np.float64)
+    m = final_distances(replace(rec(), next_obs=obs))
+    d_bg, d_by = distances(obs[9:12], obs[6:9], obs[12:15])
+    assert m == {"dist_object_gripper": d_bg, "dist_object_target": d_by}
+    assert m["dist_object_gripper"] == pytest.approx(np.linalg.norm(b - g), abs=1e-6)
+    assert m["dist_object_target"] == pytest.approx(np.linalg.norm(b - y), abs=1e-6)
+    assert EnvConfig().max_episode_steps == 20

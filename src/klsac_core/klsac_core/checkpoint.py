@@ -52,14 +52,15 @@ def write_checkpoint(directory: str | Path, files: Mapping[str, bytes]) -> Path:
             raise ValueError(f"files: invalid checkpoint file name {name!r}")
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
-        manifest = {"format": FORMAT, "files": {}}
+        entries: dict[str, dict[str, object]] = {}
+        manifest = {"format": FORMAT, "files": entries}
         for name, data in files.items():
             path = tmp / name
             with open(path, "wb") as fh:
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
-            manifest["files"][name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+            entries[name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
         with open(tmp / MANIFEST, "w", encoding="utf-8") as fh:
             json.dump(manifest, fh, indent=1, sort_keys=True)
             fh.flush()

@@ -77,7 +77,7 @@ class KernelConfig:
     """
 
     sigma: float = 1.0
-    mu: float = 0.3
+    mu: float = 0.1
     max_size: int | None = 1000
     jitter: float = 1e-8
     dictionary: Literal["once", "grow"] = "grow"

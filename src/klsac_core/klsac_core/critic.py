@@ -139,8 +139,8 @@ def solve_ridge_system(
     ``"primal"`` forms ``A`` (d x d) and uses LU. ``"dual"`` uses the push-through identity
     ``(lambda I + Phi^T M / N)^-1 = (I - Phi^T (N lambda I + M Phi^T)^-1 M) / lambda``, an
     ``N x N`` solve that is cheaper when ``N < d``. ``"auto"`` picks the smaller system.
-    The result is accepted when ``||A w - b|| <= 1e-6 ||b||``; otherwise (singular or
-    inaccurate) it falls back to ``numpy.linalg.lstsq`` on the explicit ``A``.
+    A result is accepted when ``||A w - b|| <= 1e-6 ||b||``; an inaccurate dual solve falls
+    back to the primal LU, and a singular or inaccurate LU to ``numpy.linalg.lstsq``.
 
     Args:
         phi: ``(N, d)``.
@@ -159,22 +159,27 @@ def solve_ridge_system(
     if method == "auto":
         method = "dual" if n < d else "primal"
     b = phi.T @ y / n
-    w: np.ndarray | None = None
-    try:
-        if method == "dual":
+    if method == "dual":
+        try:
             s = m @ phi.T
             s[np.diag_indices(n)] += n * ridge
             w = (b - phi.T @ np.linalg.solve(s, m @ b)) / ridge
-        else:
-            a, _ = ls2br_system(phi, m, y, ridge)
-            w = np.linalg.solve(a, b)
-    except np.linalg.LinAlgError:
-        w = None
-    if w is not None and np.all(np.isfinite(w)):
-        rel = _relative_residual(phi.T @ (m @ w) / n + ridge * w, b)
-        if rel <= _RESIDUAL_TOL:
-            return w, SolveInfo(method, rel)
+            if np.all(np.isfinite(w)):
+                rel = _relative_residual(phi.T @ (m @ w) / n + ridge * w, b)
+                if rel <= _RESIDUAL_TOL:
+                    return w, SolveInfo("dual", rel)
+        except np.linalg.LinAlgError:
+            pass
+    # primal LU (also the fallback of an inaccurate dual solve, e.g. for a tiny ridge)
     a, _ = ls2br_system(phi, m, y, ridge)
+    try:
+        w = np.linalg.solve(a, b)
+        if np.all(np.isfinite(w)):
+            rel = _relative_residual(a @ w, b)
+            if rel <= _RESIDUAL_TOL:
+                return w, SolveInfo("primal", rel)
+    except np.linalg.LinAlgError:
+        pass
     w = np.linalg.lstsq(a, b, rcond=None)[0]
     return w, SolveInfo("lstsq", _relative_residual(a @ w, b))
 

@@ -130,7 +130,8 @@ def train(
         t0 = time.perf_counter()
         residuals: list[float] = []
 
-        def on_step(o: np.ndarray, a: np.ndarray, r: float, o2: np.ndarray, te: bool, tr: bool) -> None:
+        def on_step(o: np.ndarray, a: np.ndarray, r: float, o2: np.ndarray, te: bool, tr: bool,
+                    residuals: list[float] = residuals) -> None:
             up: UpdateStats | None = agent.observe(o, a, r, o2, te, tr)
             if up is not None:
                 residuals.append(up.critic_residual)

@@ -12,4 +12,6 @@ float64[] position      # absolute joint targets = current + delta, rad
 
 bool sent               # true if the targets went to the UR controller topic
 string blocked_reason   # why not sent ('' when sent): dry_run, stale:<input>, nan:<input>, ...
-float64 latency_ms      # /joint_states receipt -> this publish, milliseconds
+float64 latency_ms      # /joint_states receipt -> command publish [ms] (lock-step: includes
+                        # waiting for the other inputs of the same stamp, e.g. perception)
+float64 compute_ms      # inputs complete -> command publish [ms] (state, actor, clamp, publish)

@@ -1,7 +1,7 @@
 # One environment transition (s_t, a_t, r_t, s_t+1), Algorithm 2 line 9 of the paper.
 # Published by an acting node in training mode (klsac_ros policy_node, mode training) on
 # the worker's relative topic `klsac/transitions` (e.g. /w0/klsac/transitions), read by
-# klsac_ros trainer_node. QoS: reliable, keep-last depth 1000, volatile
+# klsac_ros trainer_node. QoS: reliable, keep-last depth 100000, volatile
 # (klsac_ros.training.qos.TRANSITION_QOS). The reward and the end flags are those of the
 # task code (ur5_sim_bridge.envs.task) computed by the simulator for that step.
 

@@ -112,6 +112,7 @@ def joint_increment_msg(
     sent: bool,
     blocked_reason: str,
     latency_ms: float,
+    compute_ms: float = 0.0,
     names: Sequence[str] = JOINT_NAMES,
 ) -> Any:
     """Fill a ``klsac_interfaces/JointIncrement`` (class passed in, so this module needs no
@@ -127,4 +128,5 @@ def joint_increment_msg(
     msg.sent = bool(sent)
     msg.blocked_reason = blocked_reason
     msg.latency_ms = float(latency_ms)
+    msg.compute_ms = float(compute_ms)
     return msg

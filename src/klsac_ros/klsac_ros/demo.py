@@ -194,7 +194,7 @@ def plot_trajectory(result: EpisodeResult, path: Path, title: str = "") -> Path:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="klsac_ros demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", type=Path, default=None, help="default <repo>/runs/demo/checkpoint")
-    parser.add_argument("--train-episodes", type=int, default=400, help="episodes if a checkpoint must be trained")
+    parser.add_argument("--train-episodes", type=int, default=1500, help="episodes if a checkpoint must be trained")
     parser.add_argument("--train-minutes", type=float, default=9.0, help="stop training after this long")
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--klsac-config", type=Path, default=None, help="default <repo>/config/klsac.yaml if present")
@@ -316,7 +316,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(
         f"  policy latency / step  p50 {summary['latency_ms_p50']:.2f} ms, p99 {summary['latency_ms_p99']:.2f} ms "
-        f"(/joint_states receipt -> command publish, {summary['commands']} commands)"
+        f"(/joint_states receipt -> command publish, {summary['commands']} commands; lock-step: includes "
+        "waiting for the same-stamp object pose)"
+    )
+    print(
+        f"  policy compute / step  p50 {summary['compute_ms_p50']:.2f} ms, p99 {summary['compute_ms_p99']:.2f} ms "
+        "(inputs complete -> command publish)"
     )
     print(
         f"  in-process reference   place success {ref_success:.0%} on the same seeds (ground truth); "

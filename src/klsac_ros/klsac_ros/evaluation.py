@@ -55,7 +55,8 @@ class EpisodeResult:
         final_gripper_object_distance / final_object_target_distance: [m] at the end.
         stalled: no step for ``step_timeout`` (counted as a failure).
         wall_time: seconds from the reset request to the episode end.
-        latencies_ms: policy node ``/joint_states`` -> command latencies of this episode.
+        latencies_ms: policy node ``/joint_states`` receipt -> command publish [ms].
+        compute_ms: policy node inputs complete -> command publish [ms].
         blocked: JointIncrement messages that were not sent, by reason.
         gripper_path / object_path / perceived_path: (n, 3) positions per step.
         target: target position.
@@ -75,6 +76,7 @@ class EpisodeResult:
     stalled: bool = False
     wall_time: float = 0.0
     latencies_ms: list[float] = field(default_factory=list)
+    compute_ms: list[float] = field(default_factory=list)
     blocked: dict[str, int] = field(default_factory=dict)
     gripper_path: list[list[float]] = field(default_factory=list)
     object_path: list[list[float]] = field(default_factory=list)
@@ -84,7 +86,7 @@ class EpisodeResult:
     def to_dict(self, with_paths: bool = False) -> dict[str, Any]:
         d = asdict(self)
         if not with_paths:
-            for key in ("gripper_path", "object_path", "perceived_path", "latencies_ms"):
+            for key in ("gripper_path", "object_path", "perceived_path", "latencies_ms", "compute_ms"):
                 d.pop(key)
         return d
 
@@ -230,6 +232,7 @@ class EpisodeRunner(Node):
                 result.perceived_path.append(self._perceived[k].tolist())
         cmds = [c for c in self._commands if stamp_to_ns(c.header.stamp) in statuses]
         result.latencies_ms = [float(c.latency_ms) for c in cmds if c.sent]
+        result.compute_ms = [float(c.compute_ms) for c in cmds if c.sent]
         for c in cmds:
             if not c.sent:
                 result.blocked[c.blocked_reason] = result.blocked.get(c.blocked_reason, 0) + 1
@@ -253,6 +256,7 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
     """Aggregate episode results: success rates, mean final distance, latency percentiles."""
     n = len(results)
     lat = np.array([v for r in results for v in r.latencies_ms], dtype=np.float64)
+    comp = np.array([v for r in results for v in r.compute_ms], dtype=np.float64)
 
     def rate(key: str) -> float:
         return float(np.mean([bool(getattr(r, key)) for r in results])) if n else math.nan
@@ -276,6 +280,8 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "latency_ms_p50": pct(50),
         "latency_ms_p99": pct(99),
         "latency_ms_max": float(lat.max()) if lat.size else math.nan,
+        "compute_ms_p50": float(np.percentile(comp, 50)) if comp.size else math.nan,
+        "compute_ms_p99": float(np.percentile(comp, 99)) if comp.size else math.nan,
         "commands": int(lat.size),
         "mean_episode_wall_time": float(np.mean([r.wall_time for r in results])) if n else math.nan,
     }

@@ -19,6 +19,13 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("deterministic", True, "use the mean action (tanh(mu)) instead of sampling"),
     ParamSpec("seed", 0, "seed of the action sampler when deterministic is false", (0, 2**31 - 1)),
     ParamSpec("torch_threads", 1, "torch intra-op threads of the actor (1: lowest latency)", (1, 64)),
+    ParamSpec(
+        "sched_priority",
+        0,
+        "SCHED_FIFO priority of the node's process (0: normal scheduling); needs CAP_SYS_NICE. "
+        "Keeps other processes from delaying a decision (the p99 latency on a busy machine)",
+        (0, 99),
+    ),
     ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML ('' = defaults): step size, bounds"),
     # timing
     ParamSpec(

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import time
 from collections import deque
 from typing import Any
@@ -119,6 +120,7 @@ class PolicyNode(Node):
         import torch
 
         torch.set_num_threads(int(p["torch_threads"]))
+        self._set_priority(int(p["sched_priority"]))
         if policy is None:
             if not p["checkpoint"]:
                 raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
@@ -179,6 +181,16 @@ class PolicyNode(Node):
         )
 
     # -- configuration ---------------------------------------------------------------------
+    def _set_priority(self, priority: int) -> None:
+        if priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as err:
+            self._log.warning(f"sched_priority {priority}: SCHED_FIFO not available ({err}); normal scheduling")
+        else:
+            self._log.info(f"running with SCHED_FIFO priority {priority}")
+
     def _make_rules(self, p: dict[str, Any]) -> dict[str, InputRule]:
         timeout_ns = int(float(p["input_timeout"]) * 1e9)
         exact = self._lockstep
@@ -339,6 +351,7 @@ class PolicyNode(Node):
         self._decide(joints.value, values, stamp_ns, received_ns)
 
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
+        ready_ns = time.perf_counter_ns()
         g_fk = gripper_centre(q)
         g = values["gripper"] if "gripper" in values else g_fk
         obstacles = values.get("obstacles") if self._obstacles else None
@@ -375,7 +388,9 @@ class PolicyNode(Node):
             else:
                 reason = "command_interface:none"
         sent = reason == ""
-        latency_ms = (time.perf_counter_ns() - received_ns) * 1e-6
+        done_ns = time.perf_counter_ns()
+        latency_ms = (done_ns - received_ns) * 1e-6
+        compute_ms = (done_ns - ready_ns) * 1e-6
         self.latencies_ms.append(latency_ms)
         if sent:
             self.sent += 1
@@ -387,7 +402,7 @@ class PolicyNode(Node):
             self._log.info(f"increment clamped by {', '.join(result.clamped)}", throttle_duration_sec=self._throttle)
         self._cmd_pub.publish(
             joint_increment_msg(
-                JointIncrement, stamp, obs, action, result.delta, result.target, sent, reason, latency_ms
+                JointIncrement, stamp, obs, action, result.delta, result.target, sent, reason, latency_ms, compute_ms
             )
         )
 

@@ -3,7 +3,7 @@
 ==================================  ==================================  =========================
 topic / service                     type                                QoS
 ==================================  ==================================  =========================
-``/<w>/klsac/transitions`` (sub)    klsac_interfaces/Transition         reliable, keep-last 10000
+``/<w>/klsac/transitions`` (sub)    klsac_interfaces/Transition         reliable, keep-last 100000
 ``/klsac/policy/weights`` (pub)     klsac_interfaces/PolicyWeights      reliable, transient_local,
                                                                         depth 1
 ``/klsac/trainer/progress`` (pub)   klsac_interfaces/TrainerProgress    reliable, transient_local,
@@ -87,6 +87,7 @@ from klsac_ros.training.qos import (
     worker_topic,
 )
 from klsac_ros.training.resume import load_latest
+from klsac_ros.training.task_metrics import final_distances
 from klsac_ros.training.threads import limit_threads
 
 __all__ = ["TRAINER_PARAMETERS", "TrainerNode", "main", "resolve_path", "take_pending"]
@@ -237,6 +238,7 @@ class TrainerNode(Node):
             ),
             run_state=state,
             checkpoint_dir=ckpt_dir,
+            episode_metrics=final_distances,
         )
 
         group = MutuallyExclusiveCallbackGroup()
@@ -259,11 +261,11 @@ class TrainerNode(Node):
     # ------------------------------------------------------------------ ingestion
     def _make_callback(self, worker: str) -> Callable[[bytes], None]:
         def callback(msg: bytes) -> None:
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             self._ingest(worker, msg)
             for m in take_pending(self._subs[worker], self._drain_limit):
                 self._ingest(worker, m)
-            self._ingest_cpu_s += time.perf_counter() - t0
+            self._ingest_cpu_s += time.thread_time() - t0
 
         return callback
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -208,6 +208,7 @@ class EpisodeResult:
         complete: every transition of the episode reached the trainer (no gap, started at
             step 0).
         policy_version: actor version that chose the last action.
+        metrics: task metrics of the final state (e.g. the final distances).
     """
 
     worker_id: str
@@ -220,6 +221,7 @@ class EpisodeResult:
     terminated: bool
     complete: bool
     policy_version: int
+    metrics: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -239,9 +241,12 @@ class EpisodeTracker:
 
     Attributes:
         window: recent episodes kept for the running means of the diagnostics.
+        metrics: task metrics of an episode's last transition (running means are reported
+            as ``<name>_mean``).
     """
 
     window: int = 20
+    metrics: Callable[[TransitionRecord], Mapping[str, float]] | None = None
     episodes: int = 0
     history: list[EpisodeResult] = field(default_factory=list)
     _open: dict[str, _Open] = field(default_factory=dict)
@@ -274,6 +279,7 @@ class EpisodeTracker:
             terminated=rec.terminated,
             complete=cur.complete,
             policy_version=rec.policy_version,
+            metrics=dict(self.metrics(rec)) if self.metrics is not None else {},
         )
         self.episodes += 1
         self.history.append(res)
@@ -287,11 +293,14 @@ class EpisodeTracker:
         recent = self.recent()
         if not recent:
             return {"return_mean": math.nan, "success_rate": math.nan, "length_mean": math.nan}
-        return {
+        out = {
             "return_mean": float(np.mean([r.episode_return for r in recent])),
             "success_rate": float(np.mean([r.success for r in recent])),
             "length_mean": float(np.mean([r.length for r in recent])),
         }
+        for key in recent[-1].metrics:
+            out[f"{key}_mean"] = float(np.mean([r.metrics.get(key, math.nan) for r in recent]))
+        return out
 
     # -- persistence (JSON-able) ---------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -301,8 +310,13 @@ class EpisodeTracker:
         }
 
     @classmethod
-    def from_state(cls, state: Mapping[str, Any], window: int = 20) -> EpisodeTracker:
-        out = cls(window=window)
+    def from_state(
+        cls,
+        state: Mapping[str, Any],
+        window: int = 20,
+        metrics: Callable[[TransitionRecord], Mapping[str, float]] | None = None,
+    ) -> EpisodeTracker:
+        out = cls(window=window, metrics=metrics)
         out.episodes = int(state.get("episodes", 0))
         out.history = [EpisodeResult(**r) for r in state.get("history", [])]
         return out

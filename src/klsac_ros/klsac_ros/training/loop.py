@@ -125,6 +125,7 @@ class TrainerLoop:
         run_state: trainer state (``new_run_state()`` or the one of a checkpoint).
         checkpoint_dir: where generations go (None: no checkpoints).
         clock: monotonic clock [s].
+        episode_metrics: task metrics of an episode's final transition (diagnostics).
     """
 
     def __init__(
@@ -136,6 +137,7 @@ class TrainerLoop:
         run_state: Mapping[str, Any] | None = None,
         checkpoint_dir: str | Path | None = None,
         clock: Callable[[], float] = time.monotonic,
+        episode_metrics: Callable[[TransitionRecord], Mapping[str, float]] | None = None,
     ) -> None:
         self.agent = agent
         self.cfg = cfg
@@ -147,7 +149,9 @@ class TrainerLoop:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
         self._clock = clock
         self.worker_next_seq: dict[str, int] = {k: int(v) for k, v in state.get("worker_next_seq", {}).items()}
-        self.episodes = EpisodeTracker.from_state(state.get("episodes", {}), window=cfg.stats_window)
+        self.episodes = EpisodeTracker.from_state(
+            state.get("episodes", {}), window=cfg.stats_window, metrics=episode_metrics
+        )
         self.updates_skipped = int(state.get("updates_skipped", 0))
         self.update_errors = int(state.get("update_errors", 0))
         self.checkpoints = int(state.get("checkpoints", 0))
@@ -404,6 +408,7 @@ class TrainerLoop:
             "return_mean": summary["return_mean"],
             "success_rate": summary["success_rate"],
             "episode_length_mean": summary["length_mean"],
+            **{k: v for k, v in summary.items() if k not in ("return_mean", "success_rate", "length_mean")},
             "last_return": self.episodes.history[-1].episode_return if self.episodes.history else math.nan,
             "backlog": len(self.queue),
             "updates_skipped": self.updates_skipped,

@@ -11,9 +11,10 @@ topic                                   type                                 QoS
 ``/diagnostics``                        diagnostic_msgs/DiagnosticArray      reliable, depth 10
 ======================================  ===================================  ======================
 
-Transitions are reliable with a deep keep-last history on both ends: a burst of
-``TRANSITION_DEPTH`` transitions (about a second at the 10k/s ingestion goal, hours of
-acting at 24 Hz) is buffered by DDS instead of dropped while the trainer is busy. Every
+Transitions are reliable with a deep keep-last history on both ends: a backlog of up to
+``TRANSITION_DEPTH`` transitions (10 s at the 10k/s ingestion goal, over half an hour of
+two workers acting at 24 Hz) is buffered by DDS instead of dropped while the trainer is
+busy (with depth 10,000 a 30,000-message burst at full publisher speed lost ~1 %). Every
 transition carries a per-worker ``seq``, so any loss would still be counted, never silent.
 """
 
@@ -39,8 +40,10 @@ WEIGHTS_TOPIC = "/klsac/policy/weights"
 PROGRESS_TOPIC = "/klsac/trainer/progress"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
-#: Keep-last depth of the transition topic (publisher and subscription).
-TRANSITION_DEPTH = 10_000
+#: Keep-last depth of the transition topic (publisher and subscription). Memory grows with
+#: the backlog only (FastDDS allocates history entries on demand): ~0.4 KB per queued
+#: 15-D transition.
+TRANSITION_DEPTH = 100_000
 
 
 def transition_qos(depth: int = TRANSITION_DEPTH) -> QoSProfile:

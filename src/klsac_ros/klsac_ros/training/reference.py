@@ -35,6 +35,7 @@ from .config import TrainerConfig
 from .conversions import TransitionRecord
 from .ingest import EpisodeResult, IngestQueue
 from .loop import LoopCallbacks, TrainerLoop
+from .task_metrics import final_distances
 
 __all__ = ["ReferenceRun", "train_reference"]
 
@@ -85,7 +86,11 @@ def train_reference(
     agent = KLSAC(env.observation_space, env.action_space, klsac_cfg, seed=cfg.seed)
     holder = PolicyHolder(seed=actor_seed)
     loop = TrainerLoop(
-        agent, cfg, IngestQueue(), LoopCallbacks(publish_weights=holder.offer, on_episode=run.episodes.append)
+        agent,
+        cfg,
+        IngestQueue(),
+        LoopCallbacks(publish_weights=holder.offer, on_episode=run.episodes.append),
+        episode_metrics=final_distances,
     )
     loop.publish_weights(force=True)
     asm = TransitionAssembler(worker_id)

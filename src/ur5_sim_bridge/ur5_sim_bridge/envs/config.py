@@ -32,8 +32,8 @@ class EnvConfig:
     #: Episode length (Section 4.1: 20 steps); reaching it sets ``truncated``.
     max_episode_steps: int = 20
     #: Joint increment [rad] for an action component of +-1. 0.12 rad: the scripted expert
-    #: grasps the cube after 4-8 steps and finishes pick-and-place after at most 13 (with
-    #: obstacles 17) of the 20 steps, and 0.12 rad per 41.7 ms control step is 2.9 rad/s,
+    #: grasps the cube after at most 7 steps (mean 5.5) and has placed it after at most 13
+    #: (with obstacles 17) of the 20 steps, and 0.12 rad per 41.7 ms control step is 2.9 rad/s,
     #: below the UR5 velocity limit of pi rad/s (validated against
     #: ``substeps * physics_time_step``).
     max_joint_step: float = 0.12
@@ -74,7 +74,7 @@ class EnvConfig:
     gripper_open_width: float = 0.085
     #: Finger motor force [N] (RG2: 3-40 N).
     gripper_force: float = 40.0
-    #: Finger speed [m/s] per finger.
+    #: Finger speed [m/s] per finger (open -> holding the 4 cm cube in 45 ms).
     gripper_speed: float = 0.5
     #: Physics steps spent closing (arm held still) when the grasp triggers.
     grasp_substeps: int = 16

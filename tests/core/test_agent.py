@@ -1,0 +1,214 @@
+"""KLSAC agent (Algorithm 2): inputs, determinism, checkpoints, inference policy."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from klsac_core.agent import KLSAC, UpdateStats
+from klsac_core.errors import CheckpointError
+from klsac_core.policy import ActorPolicy
+from klsac_core.training import train
+from point_env import PointReachEnv
+
+from klsac_core.config import config_from_dict
+
+SMALL = {
+    "kernel": {"sigma": 1.0, "mu": 0.1, "max_size": 200, "grow_interval": 40},
+    "critic": {"batch_size": 64, "gamma": 0.9},
+    "actor": {"hidden_sizes": [32, 32], "batch_size": 64, "update_delay": 2},
+    "buffer": {"capacity": 5000},
+    "agent": {"warmup_steps": 60},
+}
+
+
+def _agent(seed: int = 0, **over: dict) -> KLSAC:
+    cfg = {k: dict(v) for k, v in SMALL.items()}
+    for k, v in over.items():
+        cfg[k].update(v)
+    env = PointReachEnv()
+    return KLSAC(env.observation_space, env.action_space, config_from_dict(cfg), seed=seed)
+
+
+def _params(agent: KLSAC) -> list[np.ndarray]:
+    return [p.detach().numpy().copy() for p in agent.actor.parameters()]
+
+
+def test_predict_shapes_and_range() -> None:
+    agent = _agent()
+    a = agent.predict(np.zeros(4))
+    assert a.shape == (2,) and np.all(np.abs(a) <= 1)
+    b = agent.predict(np.zeros((5, 4)), deterministic=False)
+    assert b.shape == (5, 2) and np.all(np.abs(b) <= 1)
+
+
+@pytest.mark.parametrize(
+    "obs,match", [(np.zeros(3), "obs"), (np.zeros((2, 5)), "obs"), (np.array([0, np.nan, 0, 0]), "NaN"),
+                  (np.zeros((1, 2, 4)), "obs")])
+def test_predict_bad_input(obs: np.ndarray, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _agent().predict(obs)
+
+
+def test_observe_bad_input_and_early_update() -> None:
+    agent = _agent()
+    with pytest.raises(ValueError, match="action"):
+        agent.observe(np.zeros(4), np.array([2.0, 0.0]), 0.0, np.zeros(4), False, False)
+    with pytest.raises(ValueError, match="reward"):
+        agent.observe(np.zeros(4), np.zeros(2), float("nan"), np.zeros(4), False, False)
+    with pytest.raises(ValueError, match="next_obs"):
+        agent.observe(np.zeros(4), np.zeros(2), 0.0, np.zeros(3), False, False)
+    with pytest.raises(ValueError, match="dictionary"):
+        agent.update()
+    with pytest.raises(ValueError, match="observation_space"):
+        KLSAC(gym.spaces.Discrete(3), gym.spaces.Box(-1, 1, (2,)))
+    with pytest.raises(ValueError, match="action_space"):
+        KLSAC(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-np.inf, np.inf, (2,)))
+
+
+def test_train_twice_same_seed_is_identical() -> None:
+    runs = []
+    for _ in range(2):
+        agent = _agent(seed=3)
+        stats = train(PointReachEnv(), agent, 8, seed=11)
+        runs.append((stats, agent))
+    (s1, a1), (s2, a2) = runs
+    assert [(s.episode_return, s.critic_residual, s.dictionary_size, s.alpha) for s in s1] == \
+           [(s.episode_return, s.critic_residual, s.dictionary_size, s.alpha) for s in s2]
+    assert a1.actor_updates > 0 and len(a1.dictionary) > 0
+    for w1, w2 in zip(a1.w + a1.w_bar, a2.w + a2.w_bar):
+        np.testing.assert_array_equal(w1, w2)
+    for p1, p2 in zip(_params(a1), _params(a2)):
+        np.testing.assert_array_equal(p1, p2)
+    np.testing.assert_array_equal(a1.predict(np.ones(4) * 0.3, deterministic=False),
+                                  a2.predict(np.ones(4) * 0.3, deterministic=False))
+    # a different seed gives a different run
+    other = _agent(seed=4)
+    train(PointReachEnv(), other, 8, seed=11)
+    assert not np.array_equal(other.w[0][:5], a1.w[0][:5]) or len(other.w[0]) != len(a1.w[0])
+
+
+def _script(n: int, seed: int) -> list[tuple]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        o, o2 = rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4)
+        out.append((o, rng.uniform(-1, 1, 2), float(rng.random()), o2, False, (i + 1) % 20 == 0))
+    return out
+
+
+def _continue(agent: KLSAC, script: list[tuple]) -> list:
+    trace = []
+    for t in script:
+        st = agent.observe(*t)
+        if st is not None:  # NaN-free fingerprint (NaN != NaN)
+            vals = (st.critic_residual, st.q_mean, st.actor_loss, st.alpha, st.dictionary_size)
+            trace.append(tuple(None if isinstance(v, float) and np.isnan(v) else v for v in vals))
+        trace.append(tuple(agent.predict(t[0], deterministic=False)))
+    return trace
+
+
+@pytest.mark.parametrize("data", ["batch", "buffer"])
+def test_checkpoint_round_trip_resumes_identically(tmp_path: Path, data: str) -> None:
+    agent = _agent(seed=5, critic={"data": data, "buffer_solve_interval": 3})
+    train(PointReachEnv(), agent, 6, seed=1)
+    agent.save(tmp_path / "ck")
+    agent.save(tmp_path / "ck")  # overwriting an existing checkpoint is atomic too
+    loaded = KLSAC.load(tmp_path / "ck")
+    assert loaded.env_steps == agent.env_steps and len(loaded.buffer) == len(agent.buffer)
+    np.testing.assert_array_equal(loaded.dictionary.atoms, agent.dictionary.atoms)
+    np.testing.assert_array_equal(loaded.dictionary.kernel_inverse, agent.dictionary.kernel_inverse)
+    script = _script(70, seed=9)
+    assert _continue(agent, script) == _continue(loaded, script)
+    for w1, w2 in zip(agent.w + agent.w_bar, loaded.w + loaded.w_bar):
+        np.testing.assert_array_equal(w1, w2)
+    for p1, p2 in zip(_params(agent), _params(loaded)):
+        np.testing.assert_array_equal(p1, p2)
+
+
+def test_corrupted_and_missing_checkpoint(tmp_path: Path) -> None:
+    agent = _agent()
+    train(PointReachEnv(), agent, 4, seed=0)
+    ck = agent.save(tmp_path / "ck")
+    with pytest.raises(CheckpointError, match="not found"):
+        KLSAC.load(tmp_path / "nothing")
+    data = bytearray((ck / "arrays.safetensors").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (ck / "arrays.safetensors").write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match=r"arrays\.safetensors is corrupted"):
+        KLSAC.load(ck)
+    (ck / "buffer.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="missing"):
+        KLSAC.load(ck)
+    (ck / "manifest.json").write_text("{broken")
+    with pytest.raises(CheckpointError, match="manifest"):
+        ActorPolicy.from_checkpoint(ck)
+
+
+def test_actor_policy_matches_agent_and_serialises(tmp_path: Path) -> None:
+    agent = _agent()
+    train(PointReachEnv(), agent, 6, seed=2)
+    agent.save(tmp_path / "ck")
+    pol = ActorPolicy.from_checkpoint(tmp_path / "ck")
+    assert pol.version == agent.actor_updates > 0
+    obs = np.random.default_rng(0).uniform(-1, 1, (10, 4))
+    np.testing.assert_allclose(pol.predict(obs), agent.predict(obs), atol=1e-6)
+    back = ActorPolicy.from_state_bytes(pol.state_bytes())
+    np.testing.assert_array_equal(back.predict(obs), pol.predict(obs))
+    assert back.version == pol.version
+    with pytest.raises(ValueError, match="policy bytes"):
+        ActorPolicy.from_state_bytes(b"garbage-bytes")
+    with pytest.raises(ValueError, match="obs"):
+        pol.predict(np.zeros(5))
+
+
+def test_single_obs_predict_is_fast() -> None:
+    agent = _agent(actor={"hidden_sizes": [128, 256, 256]})
+    pol = ActorPolicy.from_state_bytes(agent._policy_bytes())
+    obs = np.zeros(4)
+    for fn in (lambda: agent.predict(obs), lambda: pol.predict(obs)):
+        for _ in range(20):
+            fn()
+        best = np.inf
+        for _ in range(5):
+            t = time.perf_counter()
+            for _ in range(100):
+                fn()
+            best = min(best, (time.perf_counter() - t) / 100)
+        assert best < 1e-3, f"predict took {best * 1e6:.0f} us"
+
+
+def test_truncation_bootstraps_termination_does_not() -> None:
+    agent = _agent(critic={"gamma": 0.9})
+    script = _script(60, seed=1)
+    for t in script:
+        agent.observe(*t)
+    agent.buffer.terminated[:] = False
+    agent.buffer.truncated[:] = True
+    agent.buffer.terminated[0] = True
+    phi, m, y = agent._critic_terms(np.array([0, 1]), 0)
+    np.testing.assert_array_equal(m[0], phi[0])  # terminated: no gamma * phi(c') term
+    assert np.abs(m[1] - phi[1]).max() > 1e-6  # truncated: bootstraps
+    np.testing.assert_allclose(y[0], 0.0 + agent.buffer.reward[0] * agent.config.critic.reward_scale)
+
+
+def test_grow_mode_pads_and_resolves() -> None:
+    agent = _agent(kernel={"grow_interval": 20, "max_size": 500, "mu": 0.05})
+    sizes = []
+    for t in _script(200, seed=4):
+        st = agent.observe(*t)
+        if isinstance(st, UpdateStats):
+            sizes.append(st.dictionary_size)
+            assert all(len(w) == st.dictionary_size for w in agent.w + agent.w_bar)
+    assert sizes[-1] > sizes[0]
+    once = _agent(kernel={"dictionary": "once", "mu": 0.05, "max_size": 500})
+    for t in _script(200, seed=4):
+        once.observe(*t)
+    assert len(once.dictionary) == sizes[0]
+    x = torch.zeros(3, 4)
+    q1, q2 = agent.q_values_torch(x, torch.zeros(3, 2))
+    assert q1.shape == (3,) and torch.isfinite(q2).all()
