@@ -257,7 +257,11 @@ def write_md(res: dict) -> str:
                   f"({a['naive_prefix_seconds']} s); for the rest its per-candidate cost was measured at "
                   f"d in {a['naive_cost_grid_d']} ({a['naive_cost_grid_seconds']} s) and integrated over the "
                   "dictionary-size trajectory of the real build (extrapolation, not a full run). "
-                  f"||K K^-1 - I||_F after the build: {a['incremental_inverse_error']:.2e}.", ""]
+                  f"||K K^-1 - I||_F after the build: {a['incremental_inverse_error']:.2e}. "
+                  "Like-for-like on that prefix without block screening (one candidate at a time, "
+                  f"incremental inverse): {a['incremental_prefix_seconds_sequential']} s, i.e. "
+                  f"{a['naive_prefix_seconds'] / max(a['incremental_prefix_seconds_sequential'], 1e-9):.0f}x "
+                  "faster than naive while the dictionary is still small.", ""]
     c = res.get("critic")
     if c:
         lines += ["## LS²BR critic solve (Eq. 19), batch 256", "",
@@ -284,6 +288,11 @@ def write_md(res: dict) -> str:
                   f"{r['final_eval_success']} | {r['dictionary_size']} | {r['eval_return_curve_every_20_episodes']} | "
                   f"{r['wall_seconds']} |" for r in learn]
         lines.append("")
+        by: dict[str, list[float]] = {}
+        for r in learn:
+            by.setdefault(r["name"], []).append(r["final_eval_return_50ep"])
+        lines += ["Mean final evaluation return over seeds: " + "; ".join(
+            f"{k}: {np.mean(v):.2f}" for k, v in by.items()) + ".", ""]
     return "\n".join(lines)
 
 
@@ -292,6 +301,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
     parser.add_argument("--skip-learning", action="store_true")
     parser.add_argument("--only-learning", action="store_true")
+    parser.add_argument("--render-only", action="store_true", help="rewrite core.md from core.json")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--ald-sigma", type=float, default=2.45, help="kernel width for the 21-D ALD build")
@@ -306,6 +316,9 @@ def main() -> None:
         out_json.write_text(json.dumps(res, indent=1))
         (RESULTS / "core.md").write_text(write_md(res))
 
+    if args.render_only:
+        (RESULTS / "core.md").write_text(write_md(json.loads(out_json.read_text())))
+        return
     if not args.only_learning:
         if args.quick:
             res["ald"] = bench_ald(5000, 21, args.ald_sigma, 0.3, prefix=300)

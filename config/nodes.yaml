@@ -78,4 +78,5 @@ profiles:
         use_status: false
         velocity_scale: 0.5
         min_trajectory_duration: 0.1
+        sched_priority: 20            # SCHED_FIFO if permitted (p99 latency), else a warning
         workspace_min: [-0.9, -0.9, 0.005]

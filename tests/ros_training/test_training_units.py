@@ -459,3 +459,17 @@ def test_final_distances_use_the_task_layout() -> None:
     assert m["dist_object_gripper"] == pytest.approx(np.linalg.norm(b - g), abs=1e-6)
     assert m["dist_object_target"] == pytest.approx(np.linalg.norm(b - y), abs=1e-6)
     assert EnvConfig().max_episode_steps == 20
+
+
+def test_worker_remappings_move_every_absolute_name(workspace: Path) -> None:
+    from klsac_ros.training.graph import worker_names, worker_remappings, worker_ros_args
+    from klsac_ros.training.qos import PROGRESS_TOPIC, WEIGHTS_TOPIC
+
+    names = worker_names()
+    for n in ("/joint_states", "/klsac/task/status", "/klsac/sim/reset", "/clock",
+              "/scaled_joint_trajectory_controller/joint_trajectory", "/klsac/sim/object_pose"):
+        assert n in names
+    assert WEIGHTS_TOPIC not in names and PROGRESS_TOPIC not in names and "/diagnostics" not in names
+    assert worker_remappings("w1")["/joint_states"] == "/w1/joint_states"
+    args = worker_ros_args("w1")
+    assert args[:2] == ["-r", "__ns:=/w1"] and "/clock:=/w1/clock" in args

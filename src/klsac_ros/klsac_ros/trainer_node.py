@@ -215,6 +215,7 @@ class TrainerNode(Node):
         self.accepted = 0
         self.rejected = {r: 0 for r in REJECT_REASONS}
         self.lost_since_resume = 0
+        self.acting_version: dict[str, int] = {}
         self._first_accept_t = math.nan
         self._last_accept_t = math.nan
         self._ingest_cpu_s = 0.0
@@ -310,6 +311,7 @@ class TrainerNode(Node):
                 throttle_duration_sec=self._throttle,
             )
         self.accepted += 1
+        self.acting_version[worker] = rec.policy_version
         self.queue.put(rec)
         now = time.monotonic()
         if self.accepted == 1:
@@ -367,6 +369,8 @@ class TrainerNode(Node):
         }
         for w, n in self.seq.received().items():
             out[f"received_{w}"] = n
+        for w, v in self.acting_version.items():
+            out[f"acting_version_{w}"] = v  # policy version of the worker's latest transition
         return out
 
     def _publish_diagnostics(self) -> None:

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 
 from .conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
 
-__all__ = ["LockstepGate", "PolicyHolder", "TransitionAssembler", "reset_seed"]
+__all__ = ["LockstepGate", "PolicyHolder", "SamplingPolicy", "TransitionAssembler", "reset_seed"]
 
 
 def reset_seed(episode_index: int, first_seed: int) -> int:
@@ -49,6 +49,11 @@ class PolicyHolder:
         self._lock = threading.Lock()
         self.swaps = 0
         self.rejected = 0
+
+    @property
+    def obs_dim(self) -> int | None:
+        """Observation size of the policy in use (None: none yet)."""
+        return None if self.policy is None else int(self.policy.obs_dim)
 
     @property
     def version(self) -> int:
@@ -113,6 +118,21 @@ class PolicyHolder:
         if self.policy is None:
             raise RuntimeError("no policy weights received yet")
         return self.policy.predict(np.asarray(obs), deterministic=deterministic)
+
+
+class SamplingPolicy:
+    """``predict`` that always samples from ``holder`` (training explores whatever the
+    caller asks for; ``policy_node`` passes its ``deterministic`` parameter)."""
+
+    def __init__(self, holder: PolicyHolder) -> None:
+        self.holder = holder
+
+    @property
+    def obs_dim(self) -> int | None:
+        return self.holder.obs_dim
+
+    def predict(self, obs: ArrayLike, deterministic: bool = False) -> np.ndarray:
+        return self.holder.predict(obs, deterministic=False)
 
 
 @dataclass

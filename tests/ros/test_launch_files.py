@@ -1,0 +1,33 @@
+"""The launch files for real ROS installs (``launch`` is not installable here, so they are
+checked statically: they parse, define generate_launch_description, and read the same
+config/nodes.yaml profiles as ``klsac_ros bringup``)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+from klsac_ros.nodes_config import load_profile
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCH = ROOT / "src" / "klsac_ros" / "launch"
+
+
+@pytest.mark.parametrize(("name", "profile"), [("sim.launch.py", "sim"), ("real.launch.py", "real")])
+def test_launch_file_structure(name: str, profile: str) -> None:
+    tree = ast.parse((LAUNCH / name).read_text())
+    funcs = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    assert "generate_launch_description" in funcs
+    text = (LAUNCH / name).read_text()
+    assert "load_profile" in text and "nodes.yaml" in text and "Shutdown" in text
+    assert load_profile(ROOT / "config" / "nodes.yaml", profile).nodes
+
+
+def test_real_launch_uses_the_drivers_topics() -> None:
+    text = (LAUNCH / "real.launch.py").read_text()
+    assert "ur_robot_driver" in text and "ur_control.launch.py" in text and '"ur_type": "ur5"' in text
+    assert "realsense2_camera" in text and '"align_depth.enable": "true"' in text
+    real = {n.key: n for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
+    assert set(real) == {"object_localizer", "policy_node"}
+    assert real["policy_node"].parameters["mode"] == "realtime"
