@@ -169,7 +169,7 @@ def bench_ingestion(tmp: Path, counts: list[int], repeats: int) -> list[dict[str
                 for p in pubs:
                     p.wait(600)
                 total = sum(layout)
-                wait_until(lambda total=total: diag(mon).get("accepted") == str(total)
+                wait_until(lambda total=total, mon=mon: diag(mon).get("accepted") == str(total)
                            and diag(mon).get("transitions") == str(total), 120)
                 time.sleep(0.6)
                 d = diag(mon)

@@ -39,6 +39,7 @@ setup(
             "trainer_node = klsac_ros.trainer_node:main",
             "bringup = klsac_ros.bringup:main",
             "demo = klsac_ros.demo:main",
+            "bag = klsac_ros.bag.__main__:main",
         ]
     },
 )

@@ -124,7 +124,7 @@ def test_two_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
                         "--actor-seed", str(i), "--step-delay", "0.03", "--out", str(tmp_path / f"{w}.json"))
         for i, w in enumerate(("w0", "w1"))
     }
-    for w, a in actors.items():
+    for a in actors.values():
         assert a.wait(300) == 0, a.tail() + "\n" + trainer.tail()
     res = {w: read_json(tmp_path / f"{w}.json") for w in actors}
     total = sum(r["sent"] for r in res.values())

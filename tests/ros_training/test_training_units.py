@@ -84,10 +84,10 @@ def test_transition_message_round_trip(workspace: Path) -> None:
 @pytest.mark.parametrize(("n_obs", "n_act"), [(15, 6), (21, 6), (0, 0), (1, 3)])
 def test_cdr_parser_matches_rclpy_serialization(workspace: Path, frame: str, worker: str, n_obs: int,
                                                 n_act: int) -> None:
-    from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import record_from_cdr, transition_msg
     from rclpy.serialization import serialize_message
 
-    from klsac_ros.training.conversions import record_from_cdr, transition_msg
+    from klsac_interfaces.msg import Transition
 
     rng = np.random.default_rng(n_obs + len(worker) + len(frame))
     r = TransitionRecord(worker, 2**40 + 3, 7, 9, 19, -5, rng.normal(size=n_obs), rng.uniform(-1, 1, n_act),
@@ -105,10 +105,10 @@ def test_cdr_parser_matches_rclpy_serialization(workspace: Path, frame: str, wor
 
 
 def test_cdr_parser_rejects_damaged_bytes(workspace: Path) -> None:
-    from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import CdrError, record_from_cdr, transition_msg
     from rclpy.serialization import serialize_message
 
-    from klsac_ros.training.conversions import CdrError, record_from_cdr, transition_msg
+    from klsac_interfaces.msg import Transition
 
     data = serialize_message(transition_msg(Transition, rec()))
     for cut in (0, 3, 10, 40, len(data) // 2, len(data) - 3):
@@ -446,10 +446,9 @@ def test_transition_assembler_and_gate() -> None:
 
 
 def test_final_distances_use_the_task_layout() -> None:
+    from klsac_ros.training.task_metrics import final_distances
     from ur5_sim_bridge.envs import EnvConfig
     from ur5_sim_bridge.envs.task import build_observation, distances
-
-    from klsac_ros.training.task_metrics import final_distances
 
     q, g, b, y = np.zeros(6), np.array([0.4, 0.1, 0.3]), np.array([0.5, 0.0, 0.02]), np.array([0.4, 0.2, 0.02])
     obs = build_observation(q, g, b, y).astype(np.float64)
@@ -473,3 +472,31 @@ def test_worker_remappings_move_every_absolute_name(workspace: Path) -> None:
     assert worker_remappings("w1")["/joint_states"] == "/w1/joint_states"
     args = worker_ros_args("w1")
     assert args[:2] == ["-r", "__ns:=/w1"] and "/clock:=/w1/clock" in args
+
+
+def test_uniform_warmup_is_acted_by_the_holder_and_ends_with_the_warmup() -> None:
+    cfg = {"klsac": {**TINY["klsac"], "agent": {"warmup_steps": 30, "warmup_policy": "uniform"}}}
+    sink = _Sink()
+    agent = _agent(cfg)
+    loop = TrainerLoop(agent, TrainerConfig(max_backlog=None), IngestQueue(), sink.callbacks())
+    loop.publish_weights(force=True)
+    assert sink.weights[-1].explore_uniform and loop.progress_info().explore_uniform
+    h = PolicyHolder(seed=1)
+    h.offer(sink.weights[-1])
+    h.swap()
+    a = h.predict(np.zeros(OBS))
+    assert a.shape == (ACT,) and np.array_equal(a, np.random.default_rng(1).uniform(-1, 1, ACT))
+    loop.process(_stream(30))  # warm-up ends: same version, flag off -> published again
+    assert agent.warmed_up and not sink.weights[-1].explore_uniform
+    assert sink.weights[-1].version == 0 or sink.weights[-2].explore_uniform is False
+
+
+def test_reference_runs_are_deterministic() -> None:
+    from klsac_ros.training.reference import train_reference
+    from ur5_sim_bridge.envs import UR5GraspEnv
+
+    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", TINY)
+    klsac_cfg = replace(klsac_cfg, agent=replace(klsac_cfg.agent, warmup_steps=40))
+    runs = [train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, 3, 5, 6) for _ in range(2)]
+    assert [e.episode_return for e in runs[0].episodes] == [e.episode_return for e in runs[1].episodes]
+    assert runs[0].agent is not None and runs[0].agent.critic_updates > 0

@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--env-module", action="append", default=[])
+    from .bench.cli import add_bench_commands  # the comparison harness (Tables 3-4)
+
+    bench = sub.add_parser("bench", help="KLSAC vs SB3 baselines comparison (docs/benchmark.md)")
+    add_bench_commands(bench.add_subparsers(dest="bench_command", required=True))
     return parser
 
 
@@ -145,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "train":
             return _train(args)
+        if args.command == "bench":
+            return int(args.func(args))
         return _eval(args)
     except (ValueError, FileNotFoundError, CheckpointError) as err:
         print(f"klsac: error: {err}", file=sys.stderr)

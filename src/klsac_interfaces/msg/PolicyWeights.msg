@@ -12,3 +12,4 @@ uint8[] data            # klsac_core ActorPolicy.state_bytes()
 uint64 transitions      # transitions in the replay buffer's history when produced
 uint64 critic_updates   # LS2BR critic solves so far (Eq. (19))
 uint64 actor_updates    # actor gradient steps so far (Eq. (22))
+bool explore_uniform    # warm-up with klsac agent.warmup_policy "uniform": act uniformly at random

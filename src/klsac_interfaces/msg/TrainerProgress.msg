@@ -9,6 +9,7 @@ string run_id              # same as PolicyWeights.run_id
 string phase               # warmup | training
 uint64 transitions         # transitions processed (stored, and the updates they call for done)
 uint32 version             # current PolicyWeights.version
+bool explore_uniform       # current PolicyWeights.explore_uniform
 uint64 critic_updates
 uint64 actor_updates
 string[] worker_ids

@@ -36,6 +36,10 @@ def reset_seed(episode_index: int, first_seed: int) -> int:
 class PolicyHolder:
     """Current acting policy with hot-swap between control steps (thread-safe ``offer``).
 
+    While the weights say ``explore_uniform`` (warm-up with ``agent.warmup_policy:
+    uniform``) stochastic predictions are uniform in ``[-1, 1]`` from the holder's own
+    seeded numpy generator, as ``KLSAC.predict`` does in process.
+
     Args:
         seed: seed of the action sampler (kept across swaps).
         policy: initial policy (None: wait for the first weights).
@@ -45,6 +49,8 @@ class PolicyHolder:
         self.seed = int(seed)
         self.policy: ActorPolicy | None = policy
         self.run_id = ""
+        self.explore_uniform = False
+        self._uniform_rng = np.random.default_rng(int(seed))
         self._pending: tuple[WeightsInfo, ActorPolicy] | None = None
         self._lock = threading.Lock()
         self.swaps = 0
@@ -106,6 +112,7 @@ class PolicyHolder:
         else:
             self.policy = new
         self.run_id = info.run_id
+        self.explore_uniform = bool(info.explore_uniform)
         self.swaps += 1
         return True
 
@@ -117,6 +124,8 @@ class PolicyHolder:
         """
         if self.policy is None:
             raise RuntimeError("no policy weights received yet")
+        if self.explore_uniform and not deterministic:
+            return self._uniform_rng.uniform(-1.0, 1.0, size=self.policy.act_dim)
         return self.policy.predict(np.asarray(obs), deterministic=deterministic)
 
 
@@ -253,4 +262,6 @@ class LockstepGate:
         p = self.progress
         if p is None or self.processed() < sent:
             return False
-        return holder.version >= p.version
+        return holder.version > p.version or (
+            holder.version == p.version and holder.explore_uniform == p.explore_uniform
+        )

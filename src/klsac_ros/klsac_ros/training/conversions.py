@@ -224,6 +224,7 @@ class WeightsInfo:
     transitions: int
     critic_updates: int
     actor_updates: int
+    explore_uniform: bool = False
 
 
 def weights_msg(msg_type: Any, info: WeightsInfo, stamp: Any | None = None) -> Any:
@@ -238,6 +239,7 @@ def weights_msg(msg_type: Any, info: WeightsInfo, stamp: Any | None = None) -> A
     msg.transitions = int(info.transitions)
     msg.critic_updates = int(info.critic_updates)
     msg.actor_updates = int(info.actor_updates)
+    msg.explore_uniform = bool(info.explore_uniform)
     return msg
 
 
@@ -253,6 +255,7 @@ def weights_from_msg(msg: Any) -> WeightsInfo:
         transitions=int(msg.transitions),
         critic_updates=int(msg.critic_updates),
         actor_updates=int(msg.actor_updates),
+        explore_uniform=bool(msg.explore_uniform),
     )
 
 
@@ -267,6 +270,7 @@ class ProgressInfo:
     critic_updates: int
     actor_updates: int
     worker_next_seq: Mapping[str, int]
+    explore_uniform: bool = False
 
 
 def progress_msg(msg_type: Any, info: ProgressInfo, stamp: Any | None = None) -> Any:
@@ -282,6 +286,7 @@ def progress_msg(msg_type: Any, info: ProgressInfo, stamp: Any | None = None) ->
     msg.actor_updates = int(info.actor_updates)
     msg.worker_ids = [str(k) for k in info.worker_next_seq]
     msg.worker_next_seq = [int(v) for v in info.worker_next_seq.values()]
+    msg.explore_uniform = bool(info.explore_uniform)
     return msg
 
 
@@ -295,6 +300,7 @@ def progress_from_msg(msg: Any) -> ProgressInfo:
         critic_updates=int(msg.critic_updates),
         actor_updates=int(msg.actor_updates),
         worker_next_seq=dict(zip((str(w) for w in msg.worker_ids), (int(s) for s in msg.worker_next_seq))),
+        explore_uniform=bool(msg.explore_uniform),
     )
 
 

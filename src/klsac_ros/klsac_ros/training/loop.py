@@ -162,6 +162,7 @@ class TrainerLoop:
         self.checkpoint_time = _Timing(50)
         self.last: UpdateStats | None = None
         self._published_version = -1
+        self._published_uniform = False
         self._last_weights_t = -math.inf
         self._last_progress_t = -math.inf
         self._last_ckpt_t = clock()
@@ -214,7 +215,8 @@ class TrainerLoop:
                 self.process(self.queue.drain(self.cfg.drain_batch))
             now = self._clock()
             self._publish_progress()
-            if self._published_version != self.agent.actor_updates:
+            if (self._published_version != self.agent.actor_updates
+                    or self._published_uniform != self._explore_uniform):
                 self.publish_weights()  # a rate-limited version still pending
             if self.checkpoint_dir is not None and (
                 self._ckpt_requested.is_set()
@@ -305,18 +307,26 @@ class TrainerLoop:
             transitions=int(agent.env_steps),
             critic_updates=int(agent.critic_updates),
             actor_updates=int(agent.actor_updates),
+            explore_uniform=self._explore_uniform,
         )
 
+    @property
+    def _explore_uniform(self) -> bool:
+        """Warm-up with ``agent.warmup_policy: uniform`` (what ``KLSAC.predict`` does in process)."""
+        return not self.agent.warmed_up and self.agent.config.agent.warmup_policy == "uniform"
+
     def publish_weights(self, force: bool = False) -> bool:
-        """Publish the weights if their version changed (rate limit ``weights_min_interval``)."""
+        """Publish the weights if their version (or the uniform warm-up flag) changed
+        (rate limit ``weights_min_interval``)."""
         version = self.agent.actor_updates
-        if not force and version == self._published_version:
+        if not force and version == self._published_version and self._explore_uniform == self._published_uniform:
             return False
         now = self._clock()
         if not force and now - self._last_weights_t < self.cfg.weights_min_interval:
             return False
         self.cb.publish_weights(self.weights_info())
         self._published_version = version
+        self._published_uniform = self._explore_uniform
         self._last_weights_t = now
         return True
 
@@ -330,6 +340,7 @@ class TrainerLoop:
             critic_updates=int(a.critic_updates),
             actor_updates=int(a.actor_updates),
             worker_next_seq=dict(self.worker_next_seq),
+            explore_uniform=self._published_uniform,
         )
 
     def _publish_progress(self, force: bool = False) -> None:
