@@ -17,9 +17,10 @@ Usage (repository root, after ``make build``)::
    on the grasping env (``rt_actor``): the node's own timing of the LS²BR critic update
    (Eq. (19), both twins), of an update that also steps the actor (Eq. (22)), of the
    dictionary build (Algorithm 1) and of a checkpoint.
-3. **Workers.** The same short training run with 1 and with 2 acting workers (separate
-   processes, one trainer, ``trainer.mode: async``): wall-clock and episodes until the
-   running mean return over 10 episodes reaches a threshold, and throughput.
+3. **Workers.** The same training budget (100 episodes in total) with 1 and with 2 acting
+   workers (separate processes acting at 25 Hz, one asynchronous trainer doing one update
+   per transition): wall-clock for the budget, throughput, and the wall-clock until the
+   running mean return over 10 episodes reaches a threshold (if it does).
 
 Writes ``trainer.json`` and ``trainer.md``. Other jobs may share the two cores: the load
 average is recorded, and wall-clock numbers are pessimistic.
@@ -41,6 +42,8 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Control period of a benchmark worker [s]: 25 Hz, close to the simulator's real-time 24 Hz.
+WORKER_STEP_DELAY = 0.04
 KLSAC_RUN = ROOT / "bin" / "klsac-run"
 HELPERS = ROOT / "tests" / "ros_training"
 
@@ -319,8 +322,10 @@ def write_report(res: dict[str, Any], out: Path) -> None:
         lines += [
             "## 3. One vs two acting workers (async trainer)",
             "",
-            f"Threshold: running mean return over the last 10 episodes >= {wk['threshold']}. "
-            f"Config: {wk['config_note']}",
+            f"{wk['episodes']} episodes in total, workers acting at {1 / wk['step_delay']:.0f} Hz (test-side acting "
+            "loop `rt_actor`: the grasping env + the acting code of policy_node), one update per transition. "
+            f"Threshold: running mean return over the last 10 episodes >= {wk['threshold']:.0f} (the untrained "
+            f"policy scores ~1500, the scripted expert ~11200). Config: {wk['config_note']}.",
             "",
             "| workers | episodes | transitions | wall [s] | transitions/s | reached threshold | "
             "updates skipped | final mean return |",
@@ -362,7 +367,8 @@ def main() -> None:
     counts = [10000, 5000] if args.quick else [50000, 25000]
     res["ingestion"] = bench_ingestion(args.tmp, counts, 1 if args.quick else 2)
 
-    upd_cfg = {"klsac": {"agent": {"warmup_steps": 400}}, "trainer": {"diagnostics_period": 0.5}}
+    upd_cfg = {"klsac": {"agent": {"warmup_steps": 400}},
+               "trainer": {"diagnostics_period": 0.5, "max_backlog": None}}
     res["updates"] = train_run(args.tmp, "updates", 1, 30 if args.quick else 50, upd_cfg, None, 0.0, 1800)
     print(f"updates: critic p50 {res['updates']['critic_update_ms_p50']:.1f} ms", flush=True)
 
@@ -373,11 +379,13 @@ def main() -> None:
 
         sys.path.insert(0, str(HELPERS))
         learn = import_module("training_configs")
-        wcfg = learn.LEARN
+        wcfg = {**learn.LEARN, "trainer": {**learn.LEARN["trainer"], "max_backlog": None, "stats_window": 10}}
         threshold = learn.LEARN_THRESHOLD
-        episodes = 60 if args.quick else 150
-        runs = [train_run(args.tmp, f"workers_{n}", n, episodes // n, wcfg, threshold, 0.0, 3600) for n in (1, 2)]
-        res["workers"] = {"threshold": threshold, "config_note": learn.LEARN_NOTE, "runs": runs}
+        episodes = 40 if args.quick else 100
+        runs = [train_run(args.tmp, f"workers_{n}", n, episodes // n, wcfg, threshold, WORKER_STEP_DELAY, 3600)
+                for n in (1, 2)]
+        res["workers"] = {"threshold": threshold, "config_note": learn.LEARN_NOTE, "episodes": episodes,
+                          "step_delay": WORKER_STEP_DELAY, "runs": runs}
     res["load_end"] = _load()
     write_report(res, args.out)
     print(f"wrote {args.out / 'trainer.md'}")

@@ -20,6 +20,129 @@ nodes:
     executable: policy_node
     params_files: [policy_node.yaml]
 
+  # --- training over topics (klsac_ros.training): one trainer, acting workers w0, w1, each a
+  # sim_node + policy_node pair in its own namespace. Every absolute name of the pair is
+  # remapped into the namespace (klsac_ros.training.graph.worker_remappings; a test keeps
+  # these lists equal to it); weights, progress and /diagnostics stay global.
+  trainer_node:
+    package: klsac_ros
+    executable: trainer_node
+    parameters: {config_file: config/trainer.yaml, checkpoint_dir: runs/trainer, workers: [w0]}
+  sim_w0:
+    package: ur5_sim_bridge
+    executable: sim_node
+    params_files: [sim_node.yaml]
+    parameters: {lockstep: true, publish_camera: false, seed: 0}
+    remappings: {
+        __ns: /w0,
+        /camera/camera/aligned_depth_to_color/camera_info: /w0/camera/camera/aligned_depth_to_color/camera_info,
+        /camera/camera/aligned_depth_to_color/image_raw: /w0/camera/camera/aligned_depth_to_color/image_raw,
+        /camera/camera/color/camera_info: /w0/camera/camera/color/camera_info,
+        /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
+        /clock: /w0/clock,
+        /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /joint_states: /w0/joint_states,
+        /klsac/object_pose: /w0/klsac/object_pose,
+        /klsac/policy/command: /w0/klsac/policy/command,
+        /klsac/sim/object_pose: /w0/klsac/sim/object_pose,
+        /klsac/sim/reset: /w0/klsac/sim/reset,
+        /klsac/task/obstacles: /w0/klsac/task/obstacles,
+        /klsac/task/status: /w0/klsac/task/status,
+        /klsac/task/target_pose: /w0/klsac/task/target_pose,
+        /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
+        /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
+        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose}
+  policy_w0:
+    package: klsac_ros
+    executable: policy_node
+    params_files: [policy_node.yaml]
+    parameters:
+      training: true
+      mode: lockstep
+      object_source: ground_truth
+      use_status: true
+      use_sim_time: true
+      input_timeout: 5.0
+      deterministic: false
+      seed: 0
+      episode_seed: 0
+    remappings: {
+        __ns: /w0,
+        /camera/camera/aligned_depth_to_color/camera_info: /w0/camera/camera/aligned_depth_to_color/camera_info,
+        /camera/camera/aligned_depth_to_color/image_raw: /w0/camera/camera/aligned_depth_to_color/image_raw,
+        /camera/camera/color/camera_info: /w0/camera/camera/color/camera_info,
+        /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
+        /clock: /w0/clock,
+        /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /joint_states: /w0/joint_states,
+        /klsac/object_pose: /w0/klsac/object_pose,
+        /klsac/policy/command: /w0/klsac/policy/command,
+        /klsac/sim/object_pose: /w0/klsac/sim/object_pose,
+        /klsac/sim/reset: /w0/klsac/sim/reset,
+        /klsac/task/obstacles: /w0/klsac/task/obstacles,
+        /klsac/task/status: /w0/klsac/task/status,
+        /klsac/task/target_pose: /w0/klsac/task/target_pose,
+        /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
+        /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
+        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose}
+  sim_w1:
+    package: ur5_sim_bridge
+    executable: sim_node
+    params_files: [sim_node.yaml]
+    parameters: {lockstep: true, publish_camera: false, seed: 100}
+    remappings: {
+        __ns: /w1,
+        /camera/camera/aligned_depth_to_color/camera_info: /w1/camera/camera/aligned_depth_to_color/camera_info,
+        /camera/camera/aligned_depth_to_color/image_raw: /w1/camera/camera/aligned_depth_to_color/image_raw,
+        /camera/camera/color/camera_info: /w1/camera/camera/color/camera_info,
+        /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
+        /clock: /w1/clock,
+        /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /joint_states: /w1/joint_states,
+        /klsac/object_pose: /w1/klsac/object_pose,
+        /klsac/policy/command: /w1/klsac/policy/command,
+        /klsac/sim/object_pose: /w1/klsac/sim/object_pose,
+        /klsac/sim/reset: /w1/klsac/sim/reset,
+        /klsac/task/obstacles: /w1/klsac/task/obstacles,
+        /klsac/task/status: /w1/klsac/task/status,
+        /klsac/task/target_pose: /w1/klsac/task/target_pose,
+        /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
+        /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
+        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose}
+  policy_w1:
+    package: klsac_ros
+    executable: policy_node
+    params_files: [policy_node.yaml]
+    parameters:
+      training: true
+      mode: lockstep
+      object_source: ground_truth
+      use_status: true
+      use_sim_time: true
+      input_timeout: 5.0
+      deterministic: false
+      seed: 1
+      episode_seed: 100
+    remappings: {
+        __ns: /w1,
+        /camera/camera/aligned_depth_to_color/camera_info: /w1/camera/camera/aligned_depth_to_color/camera_info,
+        /camera/camera/aligned_depth_to_color/image_raw: /w1/camera/camera/aligned_depth_to_color/image_raw,
+        /camera/camera/color/camera_info: /w1/camera/camera/color/camera_info,
+        /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
+        /clock: /w1/clock,
+        /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /joint_states: /w1/joint_states,
+        /klsac/object_pose: /w1/klsac/object_pose,
+        /klsac/policy/command: /w1/klsac/policy/command,
+        /klsac/sim/object_pose: /w1/klsac/sim/object_pose,
+        /klsac/sim/reset: /w1/klsac/sim/reset,
+        /klsac/task/obstacles: /w1/klsac/task/obstacles,
+        /klsac/task/status: /w1/klsac/task/status,
+        /klsac/task/target_pose: /w1/klsac/task/target_pose,
+        /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
+        /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
+        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose}
+
 profiles:
   sim:
     description: >-
@@ -80,3 +203,15 @@ profiles:
         min_trajectory_duration: 0.1
         sched_priority: 20            # SCHED_FIFO if permitted (p99 latency), else a warning
         workspace_min: [-0.9, -0.9, 0.005]
+  train:
+    description: >-
+      Training over topics: trainer_node plus one acting worker (/w0: sim_node + policy_node
+      in training mode, lock-step, ground-truth object). Checkpoints in runs/trainer; a
+      restart resumes from the newest one.
+    nodes: [trainer_node, sim_w0, policy_w0]
+  train_2workers:
+    description: >-
+      Training over topics with two acting workers (/w0, /w1) feeding one trainer.
+    nodes: [trainer_node, sim_w0, policy_w0, sim_w1, policy_w1]
+    parameters:
+      trainer_node: {workers: [w0, w1]}

@@ -12,7 +12,8 @@ CORE = ROOT / "src" / "klsac_core" / "klsac_core"
 BANNED = {
     "rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "builtin_interfaces",
     "diagnostic_msgs", "visualization_msgs", "std_srvs", "rosgraph_msgs", "klsac_interfaces",
-    "rosidl_runtime_py", "klsac_ros", "rosbags",
+    "rosidl_runtime_py", "rosidl_parser", "klsac_ros", "rosbags", "rosbag2_py", "launch",
+    "launch_ros", "ament_index_python", "control_msgs", "tf2_ros",
 }
 
 

@@ -166,7 +166,7 @@ def _increment_bag(path: Path, observations: np.ndarray, actions: np.ndarray) ->
                     stamp=types["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id=""),
                 name=["j"] * 6, observation=np.asarray(obs, float), action=np.asarray(act, float),
                 delta=np.asarray(act, float) * 0.12, position=np.zeros(6), sent=True,
-                blocked_reason="", latency_ms=1.0)
+                blocked_reason="", latency_ms=1.0, compute_ms=0.5)
             writer.write(tid, 1000 + i, bytes(store.serialize_cdr(msg, msgtype)))
 
 

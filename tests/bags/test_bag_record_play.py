@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from bag_procs import Child, Children
 from bag_testutil import make_bag
-from conftest import Child, Children
 from geometry_msgs.msg import PoseStamped
 from klsac_ros.bag.errors import BagCorruptError
 from klsac_ros.bag.reader import BagReader

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from klsac_core.training import scale_action
 from klsac_ros.training.acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
 from klsac_ros.training.conversions import progress_from_msg, transition_msg, weights_from_msg
 from klsac_ros.training.qos import (
@@ -100,7 +101,7 @@ def main() -> None:
             action = holder.predict(obs, deterministic=False)
             versions_used.append(holder.version)
             asm.decide(obs, action, holder.version, ep + 1, step, seed)
-            next_obs, reward, terminated, truncated, info = env.step(action)
+            next_obs, reward, terminated, truncated, info = env.step(scale_action(action, env.action_space))
             rec = asm.outcome(next_obs, float(reward), terminated, truncated, bool(info.get("success")))
             pub.publish(transition_msg(Transition, rec, node.get_clock().now().to_msg()))
             ret += float(reward)

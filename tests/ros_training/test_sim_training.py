@@ -62,13 +62,13 @@ def test_sim_policy_trainer_short_run(procs: Procs, tmp_path: Path) -> None:
     trainer.wait_for("trainer_node: run", 90)
     mon = tmp_path / "monitor.json"
     procs.script("monitor", "rt_monitor", "--out", str(mon))
-    policy = _worker(procs, "w0", 10, 0, 0)
+    policy = _worker(procs, "w0", 25, 0, 0)
     policy.wait_for("training episodes done", 400)  # type: ignore[attr-defined]
     sent = _done(policy)
     assert wait_until(lambda: _diag(mon).get("transitions") == str(sent), 30), _diag(mon)
     d = _diag(mon)
     assert d["received_w0"] == str(sent) and d["lost"] == "0" and d["rejected"] == "0"
-    assert d["episodes"] == "10"
+    assert d["episodes"] == "25"
     assert int(d["dictionary_size"]) > 0 and d["critic_weights_finite"] == "true"
     assert math.isfinite(float(d["critic_residual"]))
     assert int(d["acting_version_w0"]) > 0  # trained weights reached the acting node

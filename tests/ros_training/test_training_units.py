@@ -291,13 +291,20 @@ def test_crash_leftovers_do_not_matter(tmp_path: Path) -> None:
     # the next save replaces the leftover
     save_generation(tmp_path, agent, {"run_id": "x"})
     assert latest_generation(tmp_path) == tmp_path / "gen-000002"
-    # a damaged generation is reported, not silently replaced by a fresh run
+    # a generation damaged after the fact: the older kept one is used, and the skip is reported
     (tmp_path / "gen-000002" / "trainer" / "trainer.json").write_text("{}")
+    r = load_latest(tmp_path)
+    assert r is not None and r.path.name == "gen-000001" and "gen-000002" in r.skipped[0]
+    assert "Unreadable newer generations skipped" in r.summary()
     with pytest.raises(CheckpointError, match="trainer.json"):
-        load_latest(tmp_path)
+        load_latest(tmp_path, fallback=False)
     (tmp_path / LATEST).write_text("gen-000009\n")
     with pytest.raises(CheckpointError, match="LATEST"):
-        load_latest(tmp_path)
+        load_latest(tmp_path, fallback=False)
+    assert load_latest(tmp_path) is not None  # falls back to the generations on disk
+    (tmp_path / "gen-000001" / "agent" / "agent.json").write_text("{}")
+    with pytest.raises(CheckpointError, match="no readable generation"):
+        load_latest(tmp_path)  # nothing readable: never silently a fresh run
 
 
 # ------------------------------------------------------------------------------ loop
@@ -500,3 +507,28 @@ def test_reference_runs_are_deterministic() -> None:
     runs = [train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, 3, 5, 6) for _ in range(2)]
     assert [e.episode_return for e in runs[0].episodes] == [e.episode_return for e in runs[1].episodes]
     assert runs[0].agent is not None and runs[0].agent.critic_updates > 0
+
+
+def test_training_profiles_of_nodes_yaml(workspace: Path) -> None:
+    from klsac_ros.nodes_config import load_profile
+    from klsac_ros.params import POLICY_PARAMETERS
+    from klsac_ros.trainer_node import TRAINER_PARAMETERS
+    from klsac_ros.training.graph import worker_remappings
+    from klsac_ros.training.worker import TRAINING_PARAMETERS
+    from ur5_sim_bridge.sim_node import SIM_PARAMETERS
+
+    tables = {
+        "policy_node": {s.name for s in (*POLICY_PARAMETERS, *TRAINING_PARAMETERS)},
+        "sim_node": {s.name for s in SIM_PARAMETERS},
+        "trainer_node": {s.name for s in TRAINER_PARAMETERS},
+    }
+    for profile, workers in (("train", ["w0"]), ("train_2workers", ["w0", "w1"])):
+        prof = load_profile(ROOT / "config" / "nodes.yaml", profile)
+        by_key = {n.key: n for n in prof.nodes}
+        assert list(by_key["trainer_node"].parameters["workers"]) == workers
+        for spec in prof.nodes:
+            assert set(spec.parameters) <= tables[spec.executable] | {"use_sim_time"}, spec.key
+        for w in workers:
+            for key in (f"sim_{w}", f"policy_{w}"):
+                assert dict(by_key[key].remappings) == {"__ns": f"/{w}", **worker_remappings(w)}, key
+            assert by_key[f"policy_{w}"].parameters["training"] is True

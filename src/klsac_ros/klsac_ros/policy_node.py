@@ -26,6 +26,12 @@ gives ``a in [-1, 1]^6``, the increment ``a * max_joint_step`` passes the safety
 ``/forward_position_controller/commands``. Every decision is also published as a
 ``klsac_interfaces/JointIncrement`` on ``/klsac/policy/command``.
 
+Training mode (``training:=true``, lock-step against ``sim_node``): the actor's weights
+come from ``trainer_node`` on ``/klsac/policy/weights`` and are swapped in between control
+steps, actions are sampled, every step is published as a ``klsac_interfaces/Transition``
+on ``klsac/transitions`` and episodes are reset through the sim bridge's reset service;
+see :mod:`klsac_ros.training.worker`.
+
 No command is sent when an input is missing, stale (watchdog ``input_timeout``), NaN, in an
 unknown frame, when the episode is over, or with ``dry_run``. Malformed messages are logged
 (throttled) and dropped. Everything in the callbacks is fast (the actor forward pass is a
@@ -121,6 +127,18 @@ class PolicyNode(Node):
 
         torch.set_num_threads(int(p["torch_threads"]))
         self._set_priority(int(p["sched_priority"]))
+        from klsac_ros.training.worker import TRAINING_PARAMETERS, wait_for_first_weights
+
+        tp = declare_parameters(self, TRAINING_PARAMETERS)
+        self._training: Any = None
+        holder = None
+        if tp["training"]:
+            if p["mode"] != "lockstep" or not p["use_status"]:
+                raise ValueError("training mode needs mode:=lockstep and use_status:=true (sim_node in lock-step)")
+            from klsac_ros.training.acting import SamplingPolicy
+
+            holder = wait_for_first_weights(self, float(tp["weights_wait"]))
+            policy = SamplingPolicy(holder)
         if policy is None:
             if not p["checkpoint"]:
                 raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
@@ -173,6 +191,10 @@ class PolicyNode(Node):
             self.create_subscription(TaskStatus, str(p["status_topic"]), self._on_status, reliable)
         self.create_timer(0.02, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        if holder is not None:
+            from klsac_ros.training.worker import TrainingWorker
+
+            self._training = TrainingWorker(self, holder, tp, str(p["status_topic"]))
         self._log.info(
             f"policy_node: {p['mode']}, {'21-D obstacle' if self._obstacles else '15-D grasp'} task, "
             f"object from {object_topic}, gripper from {p['gripper_source']}, commands -> "
@@ -336,6 +358,13 @@ class PolicyNode(Node):
         result = pair_inputs(self._cache, self._rules, stamp_ns, received_ns, now_ns)
         if result.verdict is Pairing.WAIT:
             return
+        if self._training is not None and result.verdict is Pairing.READY and result.values is not None:
+            todo = self._training.step(self._observation(joints.value, result.values), stamp_ns)
+            if todo == "wait":
+                return  # lock-step training: stays pending until the trainer caught up
+            if todo == "skip":
+                self._pending = None  # episode over / reset on its way: a re-sent state retries
+                return
         self._pending = None
         self._last_decision_ns = received_ns
         if result.verdict is Pairing.STALE:
@@ -350,6 +379,13 @@ class PolicyNode(Node):
             return
         self._decide(joints.value, values, stamp_ns, received_ns)
 
+    def _observation(self, q: np.ndarray, values: Any) -> np.ndarray:
+        """The state vector of a paired set of inputs, as ``_decide`` builds it."""
+        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        obstacles = values.get("obstacles") if self._obstacles else None
+        return build_observation(q, g, values["object"], values["target"], obstacles,
+                                 low=self._obs_low, high=self._obs_high)
+
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
         ready_ns = time.perf_counter_ns()
         g_fk = gripper_centre(q)
@@ -361,6 +397,7 @@ class PolicyNode(Node):
             )
             action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
             action = action.reshape(6)
+            raw_action = action  # what a training transition stores (as klsac_core.training does)
             if not np.all(np.isfinite(action)):
                 raise ValueError(f"actor returned non-finite action {action.tolist()}")
             # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
@@ -388,6 +425,8 @@ class PolicyNode(Node):
             else:
                 reason = "command_interface:none"
         sent = reason == ""
+        if self._training is not None and sent:
+            self._training.on_decision(obs, raw_action)
         done_ns = time.perf_counter_ns()
         latency_ms = (done_ns - received_ns) * 1e-6
         compute_ms = (done_ns - ready_ns) * 1e-6

@@ -190,14 +190,7 @@ class TrainerNode(Node):
                 )
             if agent.obs_dim != obs_space.shape[0]:
                 raise ValueError(f"checkpoint has obs_dim {agent.obs_dim}, the task has {obs_space.shape[0]}")
-            interval = float(state.get("checkpoint_interval", trainer_cfg.checkpoint_interval))
-            self._log.warning(
-                f"resumed run {state['run_id']} from {resumed.path}: {agent.env_steps} transitions, "
-                f"{state.get('episodes', {}).get('episodes', 0)} episodes, policy v{agent.actor_updates}, "
-                f"dictionary {len(agent.dictionary)} atoms; checkpoint written {resumed.age:.1f} s ago "
-                f"(interval {interval:.0f} s). Transitions received after it are lost: at most one "
-                f"checkpoint interval; the exact count per worker is logged when each reconnects."
-            )
+            self._log.warning(resumed.summary())
         else:
             agent = KLSAC(obs_space, act_space, klsac_cfg, seed=trainer_cfg.seed)
             state = new_run_state()

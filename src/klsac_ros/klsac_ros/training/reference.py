@@ -7,8 +7,10 @@ graph (``sim_node`` + ``policy_node`` in training mode + ``trainer_node`` with
 
 1. the actor swaps in the newest weights (:class:`~.acting.PolicyHolder`) and samples
    ``a_t ~ pi(.|s_t)`` with its own seeded generator;
-2. the environment steps (``env.step``; the sim bridge runs ``env.set_joint_targets``
-   with the same absolute target);
+2. the environment steps with ``scale_action(a_t)`` (the mapping of
+   ``klsac_core.training.train`` and of ``policy_node``; the sim bridge runs
+   ``env.set_joint_targets`` with the same absolute target), the transition stores the
+   actor's own ``a_t`` (as ``klsac_core.training.train`` does);
 3. the transition goes to :meth:`~.loop.TrainerLoop.process`, which calls
    ``KLSAC.observe`` (Algorithm 2) and publishes new weights;
 4. the first reset is seeded, later ones continue the env's stream (``reset_seed``).
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 from klsac_core.agent import KLSAC
+from klsac_core.training import scale_action
 
 from klsac_core.config import KLSACConfig
 
@@ -94,6 +97,8 @@ def train_reference(
     )
     loop.publish_weights(force=True)
     asm = TransitionAssembler(worker_id)
+    space = env.action_space
+    assert isinstance(space, gym.spaces.Box)
     for ep in range(episodes):
         seed = reset_seed(ep, first_seed)
         obs, _ = env.reset(seed=seed if seed >= 0 else None)
@@ -103,7 +108,7 @@ def train_reference(
             holder.swap()
             action = holder.predict(obs, deterministic=False)
             asm.decide(obs, action, holder.version, ep + 1, step, seed)
-            next_obs, reward, terminated, truncated, info = env.step(action)
+            next_obs, reward, terminated, truncated, info = env.step(scale_action(action, space))
             rec = asm.outcome(next_obs, float(reward), bool(terminated), bool(truncated), bool(info.get("success")))
             if keep_transitions:
                 run.transitions.append(rec)

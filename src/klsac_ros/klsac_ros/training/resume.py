@@ -23,6 +23,7 @@ the time the trainer was down); the per-worker ``seq`` numbers make the loss exa
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import shutil
@@ -140,28 +141,78 @@ class Resumed:
         state: the trainer state saved with it (``trainer.json``).
         path: the generation directory.
         age: seconds between the save and now (wall clock).
+        skipped: newer generations that could not be read (``name: error``).
     """
 
     agent: KLSAC
     state: dict[str, Any]
     path: Path
     age: float
+    skipped: tuple[str, ...] = ()
+
+    def summary(self) -> str:
+        """What a restart says about the resume (and the bound on what was lost)."""
+        interval = float(self.state.get("checkpoint_interval", math.nan))
+        episodes = self.state.get("episodes", {}).get("episodes", 0)
+        text = (
+            f"resumed run {self.state['run_id']} from {self.path}: {self.agent.env_steps} transitions "
+            f"(replay buffer {len(self.agent.buffer)}), {episodes} episodes, policy v{self.agent.actor_updates}, "
+            f"dictionary {len(self.agent.dictionary)} atoms; checkpoint written {self.age:.1f} s ago "
+            f"(interval {interval:g} s). Transitions received after it are lost: at most one checkpoint "
+            "interval of data (plus the downtime); the exact count per worker is logged when each reconnects."
+        )
+        if self.skipped:
+            text += f" Unreadable newer generations skipped: {'; '.join(self.skipped)}."
+        return text
 
 
-def load_latest(checkpoint_dir: str | Path) -> Resumed | None:
-    """Restore the newest generation, or None if there is none.
-
-    Raises:
-        CheckpointError: ``LATEST`` names a missing, truncated or corrupted generation.
-    """
-    gen = latest_generation(checkpoint_dir)
-    if gen is None:
-        return None
+def _load_generation(gen: Path) -> Resumed:
     agent = KLSAC.load(gen / "agent")
     raw = read_checkpoint(gen / "trainer", [TRAINER_FILE])[TRAINER_FILE]
     try:
         state = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise CheckpointError(f"checkpoint {gen}: {TRAINER_FILE} is corrupted ({err})") from err
+    if not isinstance(state, dict) or "run_id" not in state:
+        raise CheckpointError(f"checkpoint {gen}: {TRAINER_FILE} has no run_id")
     age = max(0.0, time.time() - float(state.get("saved_wall_time", time.time())))
     return Resumed(agent, state, gen, age)
+
+
+def load_latest(checkpoint_dir: str | Path, fallback: bool = True) -> Resumed | None:
+    """Restore the newest generation, or None if there is none.
+
+    Args:
+        checkpoint_dir: the run's checkpoint directory.
+        fallback: if the generation ``LATEST`` names cannot be read (damaged after the
+            fact: atomic writes never leave it half-written), try the older kept ones.
+
+    Raises:
+        CheckpointError: no generation can be read (or ``fallback`` is off and the newest
+            cannot).
+    """
+    root = Path(checkpoint_dir)
+    try:
+        gen = latest_generation(root)
+    except CheckpointError:
+        if not fallback:
+            raise
+        gen = None
+        candidates = sorted((p for p in root.iterdir() if _GEN.match(p.name)), reverse=True) if root.is_dir() else []
+        if not candidates:
+            raise
+    else:
+        if gen is None:
+            return None
+        candidates = [gen] + sorted(
+            (p for p in root.iterdir() if _GEN.match(p.name) and p.name < gen.name), reverse=True
+        )
+    skipped: list[str] = []
+    for cand in candidates if fallback else candidates[:1]:
+        try:
+            res = _load_generation(cand)
+        except CheckpointError as err:
+            skipped.append(f"{cand.name}: {err}")
+            continue
+        return Resumed(res.agent, res.state, res.path, res.age, tuple(skipped))
+    raise CheckpointError(f"checkpoint {root}: no readable generation ({'; '.join(skipped)})")

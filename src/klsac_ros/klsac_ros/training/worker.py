@@ -148,6 +148,7 @@ class TrainingWorker:
         if len(self._status) > 64:
             for k in sorted(self._status)[:-32]:
                 del self._status[k]
+        self._retry()
 
     def _retry(self) -> None:
         retry = getattr(self.node, "_maybe_retry", None)
@@ -164,14 +165,14 @@ class TrainingWorker:
         through the reset service and applies the lock-step gate.
 
         Returns:
-            ``"act"`` (decide now), ``"wait"`` (lock-step: keep the state pending, retry
-            when progress/weights arrive) or ``"skip"`` (no command for this state: the
+            ``"act"`` (decide now), ``"wait"`` (keep the state pending: its TaskStatus has
+            not arrived yet, or, in lock-step, the trainer has not caught up; retried when
+            they arrive) or ``"skip"`` (no command for this state: the
             episode ended, a reset is on its way, or the training budget is spent).
         """
         status = self._status.get(stamp_ns)
         if status is None:
-            self.log.warning(f"no TaskStatus with stamp {stamp_ns}: not acting", throttle_duration_sec=5.0)
-            return "skip"
+            return "wait"  # this node's full TaskStatus copy is still on its way (retried on arrival)
         episode, step, ended = int(status.episode), int(status.step), bool(status.terminated or status.truncated)
         if stamp_ns != self._closed_stamp:
             self._closed_stamp = stamp_ns
