@@ -36,13 +36,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
 sys.path.insert(0, str(ROOT / "tests" / "core"))
 
+from point_env import PointReachEnv  # noqa: E402
+
 from klsac_core.agent import KLSAC  # noqa: E402
+from klsac_core.config import config_from_dict  # noqa: E402
 from klsac_core.critic import fixed_point_terms, solve_ridge_system  # noqa: E402
 from klsac_core.kernel import ALDDictionary, gaussian_kernel  # noqa: E402
 from klsac_core.training import evaluate, train  # noqa: E402
-from point_env import PointReachEnv  # noqa: E402
-
-from klsac_core.config import config_from_dict  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 

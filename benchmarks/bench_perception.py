@@ -38,6 +38,7 @@ for p in (ROOT / "src" / "perception", ROOT / "src" / "ur5_sim_bridge", TESTS):
         sys.path.insert(0, str(p))
 
 import cv2  # noqa: E402
+
 from perception.conversions import (  # noqa: E402
     CameraIntrinsics,
     depth_to_metres,

@@ -60,6 +60,7 @@ def _checkpoint(tmp: Path) -> tuple[Path, str]:
     if (demo / "policy.safetensors").is_file():
         return demo, "trained demo checkpoint"
     import torch
+
     from klsac_core.actor import SquashedGaussianActor
     from klsac_core.checkpoint import write_checkpoint
     from klsac_core.policy import POLICY_FILE, ActorPolicy
@@ -75,15 +76,15 @@ def _checkpoint(tmp: Path) -> tuple[Path, str]:
 def bench_latency(checkpoint: Path, messages: int, logs: Path, priority: int = 0) -> dict[str, Any]:
     import rclpy
     from geometry_msgs.msg import PoseStamped
-    from klsac_ros.bringup import Supervisor
-    from klsac_ros.nodes_config import load_profile
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-    from ur5_sim_bridge.conversions import joint_state_msg, ns_to_time, pose_msg
-    from ur5_sim_bridge.envs.kinematics import HOME_Q
 
     from klsac_interfaces.msg import JointIncrement
+    from klsac_ros.bringup import Supervisor
+    from klsac_ros.nodes_config import load_profile
+    from ur5_sim_bridge.conversions import joint_state_msg, ns_to_time, pose_msg
+    from ur5_sim_bridge.envs.kinematics import HOME_Q
 
     prof = load_profile(
         ROOT / "config" / "nodes.yaml",
@@ -163,10 +164,11 @@ def bench_latency(checkpoint: Path, messages: int, logs: Path, priority: int = 0
 
 
 def bench_lockstep(checkpoint: Path, episodes: int, profile: str, logs: Path) -> dict[str, Any]:
+    from rclpy.executors import SingleThreadedExecutor
+
     from klsac_ros.bringup import Supervisor
     from klsac_ros.evaluation import EpisodeRunner
     from klsac_ros.nodes_config import load_profile
-    from rclpy.executors import SingleThreadedExecutor
 
     prof = load_profile(ROOT / "config" / "nodes.yaml", profile, [("policy_node", "checkpoint", str(checkpoint))])
     runner = EpisodeRunner("bench_lockstep")
@@ -198,6 +200,7 @@ def bench_lockstep(checkpoint: Path, episodes: int, profile: str, logs: Path) ->
 
 def bench_in_process(checkpoint: Path, episodes: int) -> dict[str, Any]:
     import torch
+
     from klsac_core.policy import ActorPolicy
     from klsac_core.training import evaluate
     from ur5_sim_bridge.envs import UR5GraspEnv

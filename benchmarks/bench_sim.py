@@ -30,6 +30,7 @@ except ImportError:  # running from a source checkout without the package instal
     sys.path.insert(0, str(ROOT / "src" / "ur5_sim_bridge"))
 
 import pybullet  # noqa: E402
+
 from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv  # noqa: E402
 
 

@@ -34,6 +34,7 @@ import math
 import os
 import platform
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -93,7 +94,8 @@ class Graph:
 
     def __init__(self, logs: Path) -> None:
         self.logs = logs
-        logs.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(logs, ignore_errors=True)  # a fresh run: no checkpoint of an earlier one to resume
+        logs.mkdir(parents=True)
         self.env = dict(os.environ)
         self.env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(201, 230))
         self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.typesys import Stores, get_typestore
+
 from klsac_ros.bag.storage import BagWriter
 from klsac_ros.bag.typesupport import TypeRegistry
-from rosbags.typesys import Stores, get_typestore
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 REGISTRY = TypeRegistry(TYPESTORE)

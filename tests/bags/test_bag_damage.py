@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from bag_testutil import make_bag
+
 from klsac_ros.bag.__main__ import main
 from klsac_ros.bag.errors import BagCorruptError, BagNotFoundError, UnknownMessageTypeError
 from klsac_ros.bag.info import bag_info

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from klsac_ros.bag.__main__ import main
 from klsac_ros.bag.dataset import TransitionDataset, load_bag_dataset
 from klsac_ros.bag.errors import MissingTopicError, TaskMismatchError
@@ -24,10 +25,9 @@ from klsac_ros.bag.typesupport import TypeRegistry
 pytest.importorskip("pybullet")
 pytest.importorskip("klsac_core.agent")
 
+from klsac_core.config import KLSACConfig  # noqa: E402
 from ur5_sim_bridge.envs import task  # noqa: E402
 from ur5_sim_bridge.envs.config import EnvConfig  # noqa: E402
-
-from klsac_core.config import KLSACConfig  # noqa: E402
 
 CFG = EnvConfig()
 #: Offline KLSAC (behaviour-regularised actor) must beat uniform random actions by this

@@ -22,15 +22,16 @@ import yaml
 from bag_procs import Child, Children
 from bag_testutil import make_bag
 from geometry_msgs.msg import PoseStamped
-from klsac_ros.bag.errors import BagCorruptError
-from klsac_ros.bag.reader import BagReader
-from klsac_ros.bag.repair import repair, salvage
 from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+from klsac_ros.bag.errors import BagCorruptError
+from klsac_ros.bag.reader import BagReader
+from klsac_ros.bag.repair import repair, salvage
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

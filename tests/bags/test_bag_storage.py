@@ -10,6 +10,12 @@ import numpy as np
 import pytest
 import yaml
 from bag_testutil import REGISTRY, make_bag, serialize
+from mcap.reader import make_reader
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import Float64MultiArray
+
 from klsac_ros.bag.__main__ import main
 from klsac_ros.bag.errors import (
     BagNotFoundError,
@@ -21,11 +27,6 @@ from klsac_ros.bag.options import PlayOptions, RecordOptions, load_config
 from klsac_ros.bag.reader import BagReader
 from klsac_ros.bag.storage import BagWriter
 from klsac_ros.bag.typesupport import TypeRegistry, message_class, normalize_type
-from mcap.reader import make_reader
-from rclpy.serialization import deserialize_message
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
-from std_msgs.msg import Float64MultiArray
 
 REPO = Path(__file__).resolve().parents[2]
 FLOATS = "std_msgs/msg/Float64MultiArray"

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 from bench_helpers import dev_config
+
 from klsac_core.bench.config import BenchConfig
 
 

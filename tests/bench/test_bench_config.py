@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 from bench_helpers import ROOT
+
 from klsac_core.bench.config import bench_config_from_dict, load_bench_config
 from klsac_core.bench.errors import BenchConfigError
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from bench_helpers import ROOT, dev_config
+
 from klsac_core.bench.cli import main
 from klsac_core.bench.config import load_bench_config
 from klsac_core.bench.report import build_report

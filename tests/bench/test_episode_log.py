@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
+
 from klsac_core.bench.episode_log import EpisodeRecord, RunLog, episode_record_from_info
 from klsac_core.bench.errors import RunLogError
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bench_helpers import dev_config
+
 from klsac_core.bench.config import WindowSpec
 from klsac_core.bench.episode_log import EpisodeRecord, RunLog
 from klsac_core.bench.metrics import (

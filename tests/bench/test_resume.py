@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 from bench_helpers import ROOT, dev_config
+
 from klsac_core.bench.config import BenchConfig
 from klsac_core.bench.context import InjectedCrash
 from klsac_core.bench.episode_log import RunLog

@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 from klsac_core.bench.config import AlgoSpec, TaskSpec, TransferSpec
 from klsac_core.bench.episode_log import RunLog
 from klsac_core.bench.runner import Job, run_job

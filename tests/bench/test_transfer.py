@@ -6,9 +6,10 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import klsac_core.bench.devenv  # noqa: F401 - registers the dev ids
 import numpy as np
 import pytest
+
+import klsac_core.bench.devenv  # noqa: F401 - registers the dev ids
 from klsac_core.bench.adapters import resolve_expert
 from klsac_core.bench.devenv import DEV_GRASP_ID, OBJECT_OBS_SLICE
 from klsac_core.bench.transfer import (

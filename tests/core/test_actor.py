@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from klsac_core.actor import SquashedGaussianActor, squashed_gaussian_log_prob
 from torch.distributions import Normal, TransformedDistribution
 from torch.distributions.transforms import TanhTransform
+
+from klsac_core.actor import SquashedGaussianActor, squashed_gaussian_log_prob
 
 
 def test_log_prob_matches_torch_distributions() -> None:

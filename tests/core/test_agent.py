@@ -9,13 +9,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from point_env import PointReachEnv
+
 from klsac_core.agent import KLSAC, UpdateStats
+from klsac_core.config import config_from_dict
 from klsac_core.errors import CheckpointError
 from klsac_core.policy import ActorPolicy
 from klsac_core.training import train
-from point_env import PointReachEnv
-
-from klsac_core.config import config_from_dict
 
 SMALL = {
     "kernel": {"sigma": 1.0, "mu": 0.1, "max_size": 200, "grow_interval": 40},

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from klsac_core.buffer import ReplayBuffer
 from klsac_core.errors import CheckpointError
 

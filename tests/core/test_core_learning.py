@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from klsac_core.agent import KLSAC
-from klsac_core.training import evaluate, train
 from point_env import PointReachEnv
 
+from klsac_core.agent import KLSAC
 from klsac_core.config import config_from_dict
+from klsac_core.training import evaluate, train
 
 THRESHOLD = 5.0
 RANDOM_POLICY_RETURN = 2.8

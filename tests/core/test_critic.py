@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+
 from klsac_core.critic import (
     LS2BRAccumulator,
     ema_update,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+
 from klsac_core.kernel import ALDDictionary, gaussian_kernel, gaussian_kernel_torch
 
 

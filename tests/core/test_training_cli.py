@@ -9,13 +9,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
-from klsac_core.agent import KLSAC
-from klsac_core.cli import main
-from klsac_core.policy import ActorPolicy
-from klsac_core.training import evaluate, scale_action, train
 from point_env import ENV_ID, PointReachEnv
 
+from klsac_core.agent import KLSAC
+from klsac_core.cli import main
 from klsac_core.config import config_from_dict
+from klsac_core.policy import ActorPolicy
+from klsac_core.training import evaluate, scale_action, train
 
 TINY = {
     "kernel": {"sigma": 1.0, "mu": 0.1, "max_size": 100},

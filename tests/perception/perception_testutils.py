@@ -64,8 +64,9 @@ def ros_env(domain_id: int) -> dict[str, str]:
 
 def image_msg(array: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "camera_color_optical_frame",
               is_bigendian: bool = False) -> Any:
-    from perception.conversions import numpy_to_image_fields
     from sensor_msgs.msg import Image
+
+    from perception.conversions import numpy_to_image_fields
 
     f = numpy_to_image_fields(array, encoding, is_bigendian)
     msg = Image()

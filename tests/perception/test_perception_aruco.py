@@ -13,6 +13,8 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 import pytest
+from perception_testutils import LegacyArucoShim
+
 from perception.aruco import (
     ArucoMarkerDetector,
     MarkerDetection,
@@ -20,7 +22,6 @@ from perception.aruco import (
     select_aruco_api,
 )
 from perception.synthetic import SyntheticScene, render
-from perception_testutils import LegacyArucoShim
 
 
 @pytest.fixture(scope="module")

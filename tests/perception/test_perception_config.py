@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from perception_testutils import ROOT, add_sim_path
+
 from perception.geometry import pose_to_transform
 from perception.params import DYNAMIC, PARAMETERS
-from perception_testutils import ROOT, add_sim_path
 
 PACKAGE_YAML = ROOT / "src" / "perception" / "config" / "object_localizer.yaml"
 WORKCELL_YAML = ROOT / "config" / "perception.yaml"

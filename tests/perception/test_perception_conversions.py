@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from perception.conversions import (
     ENCODINGS,
     camera_info_to_intrinsics,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from perception_testutils import LegacyArucoShim, yaw_error_deg
+
 from perception.conversions import CameraIntrinsics, depth_to_metres
 from perception.errors import DepthUnavailableError, MarkerNotFoundError
 from perception.geometry import (
@@ -22,7 +24,6 @@ from perception.localization import (
     estimate_marker_pose,
 )
 from perception.synthetic import SyntheticScene, render
-from perception_testutils import LegacyArucoShim, yaw_error_deg
 
 
 def _localizer(scene: SyntheticScene, **kw: object) -> ObjectLocalizer:

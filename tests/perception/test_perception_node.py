@@ -20,12 +20,13 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from perception.geometry import make_transform  # noqa: E402
-from perception.object_localizer_node import ObjectLocalizerNode  # noqa: E402
-from perception.synthetic import SyntheticScene, render  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
+
+from perception.geometry import make_transform  # noqa: E402
+from perception.object_localizer_node import ObjectLocalizerNode  # noqa: E402
+from perception.synthetic import SyntheticScene, render  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -25,6 +25,7 @@ from perception_testutils import ROOT, add_sim_path, random_domain_id, ros_env, 
 rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+
 from perception.geometry import quaternion_to_rotation, yaw_of  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

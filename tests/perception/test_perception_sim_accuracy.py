@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from perception_testutils import LegacyArucoShim, add_sim_path, yaw_error_deg
+
 from perception.conversions import CameraIntrinsics, depth_to_metres, to_bgr
 from perception.errors import PerceptionError
 from perception.localization import CameraCalibrator, ObjectLocalizer
-from perception_testutils import LegacyArucoShim, add_sim_path, yaw_error_deg
 
 add_sim_path()
 envs = pytest.importorskip("ur5_sim_bridge.envs", reason="simulator not available")

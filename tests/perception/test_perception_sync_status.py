@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from perception.status import CONDITIONS, ConditionTracker
 from perception.sync import StampSynchronizer
 

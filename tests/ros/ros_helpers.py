@@ -41,6 +41,7 @@ def logs_of(sup: Any) -> str:
 def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0) -> Path:
     """A klsac_core policy checkpoint with an untrained actor (for node plumbing tests)."""
     import torch
+
     from klsac_core.actor import SquashedGaussianActor
     from klsac_core.checkpoint import write_checkpoint
     from klsac_core.policy import POLICY_FILE, ActorPolicy

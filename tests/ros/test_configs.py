@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
+
 from klsac_ros.params import POLICY_PARAMETERS
 from ur5_sim_bridge.envs.config import EnvConfig
 

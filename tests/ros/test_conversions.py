@@ -7,6 +7,9 @@ import array
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseArray, PoseStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
 from klsac_ros.conversions import (
     forward_command_msg,
     obstacles_from_msg,
@@ -15,8 +18,6 @@ from klsac_ros.conversions import (
     trajectory_msg,
 )
 from klsac_ros.state import FrameError
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     CommandError,

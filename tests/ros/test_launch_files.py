@@ -8,6 +8,7 @@ import ast
 from pathlib import Path
 
 import pytest
+
 from klsac_ros.nodes_config import load_profile
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -30,10 +30,9 @@ SEEDS = list(range(3000, 3006))
 def trained(tmp_path_factory: pytest.TempPathFactory, workspace: Path) -> Path:
     """A small KLSAC checkpoint trained here (12 episodes, tiny dictionary and actor)."""
     from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict
     from klsac_core.training import train
     from ur5_sim_bridge.envs import UR5GraspEnv
-
-    from klsac_core.config import config_from_dict
 
     cfg = config_from_dict({
         "kernel": {"max_size": 64},

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from ros_helpers import logs_of, spin_for, spin_until, write_random_checkpoint
+
 from ur5_sim_bridge.envs.kinematics import HOME_Q, JOINT_NAMES
 
 TIMEOUT = 0.3  # policy_node input_timeout in these tests [s]

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from klsac_ros.bringup import Supervisor
 from klsac_ros.nodes_config import (
     ConfigError,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from klsac_ros.safety import SafetyLimits, box_violation, clamp_increment, trajectory_duration
 from ur5_sim_bridge.envs.kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, gripper_centre
 

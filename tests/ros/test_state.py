@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from klsac_ros.state import InputCache, InputRule, Pairing, pair_inputs, to_base_link
 
 MS = 1_000_000

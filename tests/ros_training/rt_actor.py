@@ -16,7 +16,10 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
 from klsac_core.training import scale_action
+from klsac_interfaces.msg import PolicyWeights, TrainerProgress, Transition
 from klsac_ros.training.acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
 from klsac_ros.training.conversions import progress_from_msg, transition_msg, weights_from_msg
 from klsac_ros.training.qos import (
@@ -28,10 +31,7 @@ from klsac_ros.training.qos import (
     transition_qos,
 )
 from klsac_ros.training.threads import limit_threads
-from rclpy.executors import SingleThreadedExecutor
 from ur5_sim_bridge.envs import UR5GraspEnv
-
-from klsac_interfaces.msg import PolicyWeights, TrainerProgress, Transition
 
 
 def main() -> None:

@@ -17,6 +17,8 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+
+from klsac_interfaces.msg import PolicyWeights, TrainerProgress
 from klsac_ros.training.conversions import progress_from_msg, weights_from_msg
 from klsac_ros.training.qos import (
     DIAGNOSTICS_TOPIC,
@@ -25,8 +27,6 @@ from klsac_ros.training.qos import (
     WEIGHTS_QOS,
     WEIGHTS_TOPIC,
 )
-
-from klsac_interfaces.msg import PolicyWeights, TrainerProgress
 
 
 def main() -> None:

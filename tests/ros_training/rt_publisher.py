@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+
+from klsac_interfaces.msg import Transition
 from klsac_ros.training.conversions import TransitionRecord, transition_msg
 from klsac_ros.training.qos import transition_qos, worker_topic
 from ur5_sim_bridge.envs import EnvConfig, observation_bounds
-
-from klsac_interfaces.msg import Transition
 
 #: kind -> expected reject reason of trainer_node
 MALFORMED = {

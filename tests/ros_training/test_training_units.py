@@ -16,6 +16,8 @@ import pytest
 import torch
 from conftest import ROOT
 from gymnasium import spaces
+from training_configs import TINY
+
 from klsac_ros.training.acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
 from klsac_ros.training.config import TrainerConfig, load_training_config, trainer_config_from_dict
 from klsac_ros.training.conversions import (
@@ -39,7 +41,6 @@ from klsac_ros.training.resume import (
     load_latest,
     save_generation,
 )
-from training_configs import TINY
 
 OBS, ACT = 15, 6
 
@@ -64,9 +65,8 @@ def _agent(cfg: dict[str, Any] | None = None, seed: int = 0) -> Any:
 
 # ------------------------------------------------------------------------------ conversions
 def test_transition_message_round_trip(workspace: Path) -> None:
-    from klsac_ros.training.conversions import record_from_msg, transition_msg
-
     from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import record_from_msg, transition_msg
 
     r = replace(rec(7, step=3, episode=2, done=True, success=True), policy_version=4, episode_seed=42)
     msg = transition_msg(Transition, r)
@@ -84,10 +84,10 @@ def test_transition_message_round_trip(workspace: Path) -> None:
 @pytest.mark.parametrize(("n_obs", "n_act"), [(15, 6), (21, 6), (0, 0), (1, 3)])
 def test_cdr_parser_matches_rclpy_serialization(workspace: Path, frame: str, worker: str, n_obs: int,
                                                 n_act: int) -> None:
-    from klsac_ros.training.conversions import record_from_cdr, transition_msg
     from rclpy.serialization import serialize_message
 
     from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import record_from_cdr, transition_msg
 
     rng = np.random.default_rng(n_obs + len(worker) + len(frame))
     r = TransitionRecord(worker, 2**40 + 3, 7, 9, 19, -5, rng.normal(size=n_obs), rng.uniform(-1, 1, n_act),
@@ -105,10 +105,10 @@ def test_cdr_parser_matches_rclpy_serialization(workspace: Path, frame: str, wor
 
 
 def test_cdr_parser_rejects_damaged_bytes(workspace: Path) -> None:
-    from klsac_ros.training.conversions import CdrError, record_from_cdr, transition_msg
     from rclpy.serialization import serialize_message
 
     from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import CdrError, record_from_cdr, transition_msg
 
     data = serialize_message(transition_msg(Transition, rec()))
     for cut in (0, 3, 10, 40, len(data) // 2, len(data) - 3):
@@ -124,6 +124,8 @@ def test_cdr_parser_rejects_damaged_bytes(workspace: Path) -> None:
 
 def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from klsac_interfaces.msg import PolicyWeights, TrainerProgress
     from klsac_ros.training.conversions import (
         diagnostics_msg,
         progress_from_msg,
@@ -131,8 +133,6 @@ def test_weights_progress_and_diagnostics_messages(workspace: Path) -> None:
         weights_from_msg,
         weights_msg,
     )
-
-    from klsac_interfaces.msg import PolicyWeights, TrainerProgress
 
     blob = bytes(range(256)) * 100
     w = WeightsInfo("run", 3, WEIGHTS_FORMAT, blob, 100, 50, 3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
+
 from ur5_sim_bridge.envs import UR5GraspEnv
 
 

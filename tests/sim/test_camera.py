@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from ur5_sim_bridge.envs import EnvConfig, UR5GraspEnv
 from ur5_sim_bridge.envs.camera import (
     depth_buffer_to_metres,

@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+
 from ur5_sim_bridge.envs import (
     GRASP_ID,
     GRASP_OBSTACLES_ID,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from ur5_sim_bridge.envs import EnvConfig, load_env_config
 
 YAML = Path(__file__).resolve().parents[2] / "src" / "ur5_sim_bridge" / "config" / "ur5_env.yaml"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
 
 # The benchmark runs 100 episodes per task; the test uses fewer (issue: >= 95 % / >= 85 %).

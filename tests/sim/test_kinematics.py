@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pytest
+
 from ur5_sim_bridge.envs import kinematics as kin
 from ur5_sim_bridge.envs.assets import ROBOT_URDF, write_robot_urdf
 

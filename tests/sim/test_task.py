@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from ur5_sim_bridge.envs import EnvConfig, task
 
 CFG = EnvConfig()

@@ -17,6 +17,8 @@ from builtin_interfaces.msg import Time
 from numpy.typing import ArrayLike, NDArray
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from klsac_ros.state import gripper_from_tool_pose, to_base_link
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     float64_array,
@@ -25,8 +27,6 @@ from ur5_sim_bridge.conversions import (
     sec_to_duration,
     stamp_to_ns,
 )
-
-from klsac_ros.state import gripper_from_tool_pose, to_base_link
 
 __all__ = [
     "STATUS_FIELDS",

@@ -75,12 +75,12 @@ def train_checkpoint(
 
     Stops early (after a whole episode) once ``max_seconds`` have passed.
     """
-    from klsac_core.agent import KLSAC
-    from klsac_core.training import train
     from tqdm import tqdm
-    from ur5_sim_bridge.envs import UR5GraspEnv
 
+    from klsac_core.agent import KLSAC
     from klsac_core.config import load_config
+    from klsac_core.training import train
+    from ur5_sim_bridge.envs import UR5GraspEnv
 
     _single_threaded()
     env = UR5GraspEnv(str(env_config) if env_config else None, obstacles=obstacles)
@@ -120,6 +120,7 @@ def evaluate_in_process(
     """Run the checkpoint's actor in-process (ground truth) on ``seeds`` with
     ``klsac_core.training.evaluate``; one dict per episode."""
     import torch
+
     from klsac_core.policy import ActorPolicy
     from klsac_core.training import evaluate
     from ur5_sim_bridge.envs import UR5GraspEnv

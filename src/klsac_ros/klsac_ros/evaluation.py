@@ -26,6 +26,9 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+
+from klsac_interfaces.msg import JointIncrement, TaskStatus
+from klsac_interfaces.srv import ResetEpisode
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     joint_positions_by_name,
@@ -33,9 +36,6 @@ from ur5_sim_bridge.conversions import (
     stamp_to_ns,
 )
 from ur5_sim_bridge.envs.kinematics import gripper_centre
-
-from klsac_interfaces.msg import JointIncrement, TaskStatus
-from klsac_interfaces.srv import ResetEpisode
 
 __all__ = ["EpisodeResult", "EpisodeRunner", "summarize"]
 

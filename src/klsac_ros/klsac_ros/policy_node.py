@@ -51,7 +51,6 @@ import gymnasium as gym
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray, PoseStamped
-from klsac_core.training import scale_action
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -60,17 +59,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
-from ur5_sim_bridge.conversions import (
-    JOINT_NAMES,
-    declare_parameters,
-    joint_positions_by_name,
-    ns_to_time,
-    stamp_to_ns,
-)
-from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
-from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
-from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
 
+from klsac_core.training import scale_action
 from klsac_interfaces.msg import JointIncrement, TaskStatus
 from klsac_ros.conversions import (
     forward_command_msg,
@@ -84,6 +74,16 @@ from klsac_ros.conversions import (
 from klsac_ros.params import POLICY_PARAMETERS
 from klsac_ros.safety import SafetyLimits, clamp_increment, trajectory_duration
 from klsac_ros.state import InputCache, InputRule, Pairing, pair_inputs
+from ur5_sim_bridge.conversions import (
+    JOINT_NAMES,
+    declare_parameters,
+    joint_positions_by_name,
+    ns_to_time,
+    stamp_to_ns,
+)
+from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
+from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
 
 __all__ = ["PolicyNode", "load_policy", "main"]
 

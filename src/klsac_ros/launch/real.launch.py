@@ -22,13 +22,14 @@ Arguments:
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from klsac_ros.nodes_config import load_profile
 from launch import LaunchDescription  # type: ignore[attr-defined]
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction, Shutdown  # type: ignore[attr-defined]
 from launch.conditions import IfCondition  # type: ignore[attr-defined]
 from launch.launch_description_sources import PythonLaunchDescriptionSource  # type: ignore[attr-defined]
 from launch.substitutions import LaunchConfiguration  # type: ignore[attr-defined]
 from launch_ros.actions import Node  # type: ignore[attr-defined]
+
+from klsac_ros.nodes_config import load_profile
 
 
 def _nodes(context, *args, **kwargs):

@@ -15,11 +15,12 @@ Arguments:
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from klsac_ros.nodes_config import load_profile
 from launch import LaunchDescription  # type: ignore[attr-defined]
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown  # type: ignore[attr-defined]
 from launch.substitutions import LaunchConfiguration  # type: ignore[attr-defined]
 from launch_ros.actions import Node  # type: ignore[attr-defined]
+
+from klsac_ros.nodes_config import load_profile
 
 
 def _nodes(context, *args, **kwargs):

@@ -173,6 +173,7 @@ def train_offline(
         BagError: empty dataset or one larger than the buffer.
     """
     import gymnasium as gym
+
     from klsac_core.agent import KLSAC
 
     if not len(dataset):

@@ -19,8 +19,9 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
-from klsac_core.policy import ActorPolicy
 from numpy.typing import ArrayLike
+
+from klsac_core.policy import ActorPolicy
 
 from .conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
 

@@ -17,9 +17,8 @@ __all__ = ["worker_names", "worker_remappings", "worker_ros_args"]
 
 def worker_names() -> list[str]:
     """Every absolute topic/service name the sim bridge or the policy node uses."""
-    from ur5_sim_bridge.sim_node import TOPICS
-
     from klsac_ros.params import POLICY_PARAMETERS
+    from ur5_sim_bridge.sim_node import TOPICS
 
     names = set(TOPICS.values())
     names.update(str(p.default) for p in POLICY_PARAMETERS if p.name.endswith("_topic") and str(p.default).startswith("/"))

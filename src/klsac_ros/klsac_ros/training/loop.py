@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from klsac_core.agent import KLSAC, UpdateStats
 
 from .config import TrainerConfig

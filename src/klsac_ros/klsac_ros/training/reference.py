@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
-from klsac_core.agent import KLSAC
-from klsac_core.training import scale_action
 
+from klsac_core.agent import KLSAC
 from klsac_core.config import KLSACConfig
+from klsac_core.training import scale_action
 
 from .acting import PolicyHolder, TransitionAssembler, reset_seed
 from .config import TrainerConfig
