@@ -296,7 +296,9 @@ def write_report(res: dict[str, Any], out: Path) -> None:
         "",
         "The trainer rate is measured from its first to its last accepted transition of the burst; "
         "the callback CPU time per message (parse, validate, sequence check, queue) bounds what one "
-        "executor thread could take: 1e6 / (us per message) transitions per second.",
+        "executor thread could take: 1e6 / (us per message) transitions per second. With two "
+        "publishers, three busy Python processes (plus other jobs) share the two cores, so the "
+        "two-worker rate is CPU-bound by the publishers, not by the trainer's callback.",
         "",
     ]
     upd = res.get("updates")
