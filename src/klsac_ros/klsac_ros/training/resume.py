@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from klsac_core.agent import KLSAC
-from klsac_core.checkpoint import read_checkpoint, write_checkpoint
+from klsac_core.checkpoint import fsync_dir, read_checkpoint, write_checkpoint
 from klsac_core.errors import CheckpointError
 
 __all__ = [
@@ -52,19 +52,6 @@ TRAINER_FILE = "trainer.json"
 _GEN = re.compile(r"^gen-(\d{6,})$")
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _write_latest(root: Path, name: str) -> None:
     tmp = root / f".{LATEST}.tmp-{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as fh:
@@ -72,7 +59,7 @@ def _write_latest(root: Path, name: str) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, root / LATEST)
-    _fsync_dir(root)
+    fsync_dir(root)
 
 
 def latest_generation(checkpoint_dir: str | Path) -> Path | None:
@@ -123,7 +110,7 @@ def save_generation(
     state = dict(trainer_state)
     state["saved_wall_time"] = time.time()
     write_checkpoint(gen / "trainer", {TRAINER_FILE: json.dumps(state, indent=1, allow_nan=True).encode()})
-    _fsync_dir(gen)
+    fsync_dir(gen)
     _write_latest(root, gen.name)
     for p in root.iterdir():
         m = _GEN.match(p.name)
