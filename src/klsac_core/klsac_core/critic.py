@@ -172,6 +172,11 @@ def solve_ridge_system(
             pass
     # primal LU (also the fallback of an inaccurate dual solve, e.g. for a tiny ridge)
     a, _ = ls2br_system(phi, m, y, ridge)
+    return _solve_primal(a, b)
+
+
+def _solve_primal(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, SolveInfo]:
+    """``w* = A^-1 b`` (Eq. (19)) by LU; least squares when LU fails or is inaccurate."""
     try:
         w = np.linalg.solve(a, b)
         if np.all(np.isfinite(w)):
@@ -205,17 +210,7 @@ class LS2BRAccumulator:
             raise ValueError("LS2BRAccumulator: no samples accumulated")
         a = self.a_sum / self.count
         a[np.diag_indices(self.d)] += ridge
-        b = self.b_sum / self.count
-        try:
-            w = np.linalg.solve(a, b)
-            if np.all(np.isfinite(w)):
-                rel = _relative_residual(a @ w, b)
-                if rel <= _RESIDUAL_TOL:
-                    return w, SolveInfo("primal", rel)
-        except np.linalg.LinAlgError:
-            pass
-        w = np.linalg.lstsq(a, b, rcond=None)[0]
-        return w, SolveInfo("lstsq", _relative_residual(a @ w, b))
+        return _solve_primal(a, self.b_sum / self.count)
 
 
 def soft_bellman_residual(m: np.ndarray, y: np.ndarray, w: np.ndarray) -> float:
