@@ -134,6 +134,7 @@ def main() -> None:
     tmp.replace(args.out)
     print(f"rt_actor {args.worker}: done, {sent} transitions sent", flush=True)
     executor.shutdown()
+    spinner.join(timeout=5.0)  # still inside the C++ wait set at exit -> std::terminate
     node.destroy_node()
     rclpy.try_shutdown()
 

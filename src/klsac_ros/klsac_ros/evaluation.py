@@ -40,6 +40,9 @@ from ur5_sim_bridge.envs.kinematics import gripper_centre
 __all__ = ["EpisodeResult", "EpisodeRunner", "summarize"]
 
 
+#: Longest wait, after an episode ends, for the commands of its last states [s].
+_COMMAND_GRACE_S = 2.0
+
 @dataclass
 class EpisodeResult:
     """One episode run over topics.
@@ -207,6 +210,16 @@ class EpisodeRunner(Node):
         end_deadline = time.monotonic() + 0.2
         while time.monotonic() < end_deadline:
             executor.spin_once(timeout_sec=0.02)
+
+        def answered() -> bool:
+            """Every state but the terminal one has its command (same stamp): the command
+            topic can lag the status topic, and late commands would be dropped unseen."""
+            states = sorted({stamp_to_ns(s.header.stamp) for s in episode_status()})[:-1]
+            have = {stamp_to_ns(c.header.stamp) for c in self._commands}
+            return all(k in have for k in states)
+
+        if not result.stalled:
+            self.spin_until(answered, _COMMAND_GRACE_S, executor)
         result.wall_time = time.monotonic() - t0
         statuses = {stamp_to_ns(s.header.stamp): s for s in episode_status()}
         ordered = [statuses[k] for k in sorted(statuses)]

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -31,6 +32,7 @@ __all__ = ["PlayStats", "BagPlayer", "run_play"]
 
 _NS = 1_000_000_000
 _SPIN_BELOW_NS = 1_000_000  # sleep until 1 ms before a deadline, then spin
+_DRAIN_TIMEOUT_S = 2.0  # at the end, wait this long for reliable subscribers to acknowledge
 
 
 @dataclass
@@ -175,7 +177,25 @@ class BagPlayer(Node):
             self.stats.loops += 1
             if not opts.loop:
                 break
+        self.drain(_DRAIN_TIMEOUT_S)
         return self.stats
+
+    def drain(self, timeout_s: float) -> bool:
+        """Wait until every reliable subscriber has acknowledged what was published.
+
+        Without this, destroying the node right after the last ``publish`` can drop the
+        messages still in flight (seen: the last of 120 lost at rate 2). Best-effort
+        publishers return at once.
+
+        Returns:
+            True when everything was acknowledged within ``timeout_s``.
+        """
+        deadline = time.monotonic() + timeout_s
+        ok = True
+        for pub in self._replay_publishers.values():
+            left = max(0.0, deadline - time.monotonic())
+            ok = pub.wait_for_all_acked(Duration(nanoseconds=int(left * _NS))) and ok
+        return ok
 
 
 def run_play(options: PlayOptions, *, args: list[str] | None = None) -> PlayStats:
