@@ -28,7 +28,11 @@ bench:
     klsac:
       kind: klsac
       label: KLSAC
-      kwargs: {}                             # overrides in the layout of config/klsac.yaml
+      # {} = the KLSACConfig dataclass defaults (kernel sigma 1.0, mu 0.1, reward_scale 1.0),
+      # which is what benchmarks/results/comparison was run with. config/klsac.yaml differs
+      # (sigma 1.5, mu 0.2, reward_scale 1e-3); to benchmark it instead, set
+      # kwargs: {config_file: config/klsac.yaml} (other keys: overrides in its layout).
+      kwargs: {}
     sac:
       kind: sb3
       sb3_class: SAC

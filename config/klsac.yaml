@@ -46,3 +46,4 @@ klsac:
     warmup_policy: initial # Algorithm 2 line 1
     update_every: 1
     obs_bound_margin: 0.1
+    obs_bounds: declared   # declared | data (fit every state bound on the warm-up data)

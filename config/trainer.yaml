@@ -49,6 +49,7 @@ klsac:
     warmup_policy: initial
     update_every: 1
     obs_bound_margin: 0.1
+    obs_bounds: declared   # declared | data (fit every state bound on the warm-up data)
 
 trainer:
   mode: async             # async | lockstep (one worker, bit-for-bit the in-process reference)

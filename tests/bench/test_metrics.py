@@ -18,7 +18,7 @@ from klsac_core.bench.metrics import (
     moving_average,
     window_mean,
 )
-from klsac_core.bench.report import aggregate
+from klsac_core.bench.report import aggregate, render_markdown
 from klsac_core.bench.runner import run_dir_for
 
 
@@ -74,8 +74,9 @@ def test_curve_over_seeds_ragged_matches_naive() -> None:
 
 
 def _write_log(root: Path, task: str, algo: str, seed: int, dist: list[float],
-               ret: list[float], success: list[int]) -> None:
-    log = RunLog(algo, task, seed, target_episodes=len(dist), checkpoint="ckpt_x")
+               ret: list[float], success: list[int], meta: dict | None = None) -> None:
+    log = RunLog(algo, task, seed, target_episodes=len(dist), checkpoint="ckpt_x",
+                 meta=dict(meta or {}))
     for i, (d, r, s) in enumerate(zip(dist, ret, success)):
         log.episodes.append(EpisodeRecord(
             episode=i + 1, ret=r, length=20, dist_object_gripper=d, dist_object_target=0.5,
@@ -112,3 +113,26 @@ def test_aggregate_hand_computed_ragged(tmp_path: Path) -> None:
     algos = res["tasks"]["grasp"]["algorithms"]
     assert algos["bmpo"]["status"] == "placeholder"
     assert algos["random"]["status"] == "missing"
+
+
+def test_provenance_compute_and_hyperparameter_mismatch(tmp_path: Path) -> None:
+    """Compute = sum of the runs' final wall-clock; a seed run with other hyper-parameters
+    is named in the report (its mean over seeds would mix two configurations)."""
+    cfg = dev_config(tmp_path, seeds=[0, 1, 2], episodes=4, checkpoints=[2],
+                     window={"before": 1, "after": 2})
+    root = Path(cfg.runs_dir)
+    same = {"adapter": {"kind": "sb3", "hyperparameters": {"class": "SAC", "gradient_steps": 1}}}
+    other = {"adapter": {"kind": "sb3", "hyperparameters": {"class": "SAC", "gradient_steps": 10}}}
+    for seed, meta in ((0, same), (1, other), (2, same)):
+        _write_log(root, "grasp", "sac", seed, dist=[0.5] * 4, ret=[1.0] * 4, success=[0] * 4,
+                   meta=meta)
+    res = aggregate(cfg, command="python -m klsac_core.bench report --config x.yaml")
+    sac = res["tasks"]["grasp"]["algorithms"]["sac"]
+    assert sac["seeds_with_other_hyperparameters"] == [1]
+    assert sac["compute_seconds"] == pytest.approx(3 * 0.5 * 4)  # 3 runs x 4 episodes x 0.5 s
+    assert res["compute_seconds"] == pytest.approx(6.0)
+    md = render_markdown(res)
+    assert "## Provenance" in md
+    assert "python -m klsac_core.bench report --config x.yaml" in md
+    assert "seeds 1 ran other hyper-parameters" in md
+    assert '"gradient_steps": 1' in md  # the first seed's hyper-parameters are listed

@@ -212,3 +212,49 @@ def test_grow_mode_pads_and_resolves() -> None:
     x = torch.zeros(3, 4)
     q1, q2 = agent.q_values_torch(x, torch.zeros(3, 2))
     assert q1.shape == (3,) and torch.isfinite(q2).all()
+
+
+class _WideBoxPointEnv(PointReachEnv):
+    """The point task declared inside a box 50x wider than the region it visits."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.observation_space = gym.spaces.Box(-50.0, 50.0, shape=(4,), dtype=np.float64)
+
+
+def test_obs_bounds_data_fits_every_dimension_from_warmup(tmp_path: Path) -> None:
+    """``agent.obs_bounds: data``: after warm-up the normaliser spans the warm-up data
+    (min/max widened by the margin, computed here with plain numpy), not the declared box;
+    the bounds survive a checkpoint and the exported policy uses them."""
+    env = _WideBoxPointEnv()
+    cfg = {k: dict(v) for k, v in SMALL.items()}
+    cfg["agent"].update(obs_bounds="data", obs_bound_margin=0.25)
+    agent = KLSAC(env.observation_space, env.action_space, config_from_dict(cfg), seed=0)
+    declared = _agent()  # same data, declared bounds
+    train(env, agent, 4, seed=1)
+    assert agent.warmed_up
+    n = agent.config.agent.warmup_steps
+    data = np.concatenate([agent.buffer.obs[:n], agent.buffer.next_obs[:n]])
+    lo, hi = data.min(axis=0), data.max(axis=0)
+    span = hi - lo
+    np.testing.assert_allclose(agent.obs_normalizer.low, lo - 0.25 * span)
+    np.testing.assert_allclose(agent.obs_normalizer.high, hi + 0.25 * span)
+    assert np.all(agent.obs_normalizer.high - agent.obs_normalizer.low < 10.0)  # not +-50
+    # a state at the data's centre maps to 0, its edge to +-1/(1 + 2 * margin)
+    mid = 0.5 * (lo + hi)
+    np.testing.assert_allclose(agent._norm_obs(mid[None]), 0.0, atol=1e-12)
+    np.testing.assert_allclose(agent._norm_obs(hi[None]), 1.0 / 1.5, atol=1e-12)
+    agent.save(tmp_path / "ck")
+    back = KLSAC.load(tmp_path / "ck")
+    np.testing.assert_array_equal(back.obs_normalizer.low, agent.obs_normalizer.low)
+    pol = ActorPolicy.from_checkpoint(tmp_path / "ck")
+    obs = np.random.default_rng(3).uniform(-1, 1, (8, 4))
+    np.testing.assert_allclose(pol.predict(obs), agent.predict(obs), atol=1e-6)
+    # the declared mode keeps the declared box
+    train(PointReachEnv(), declared, 4, seed=1)
+    np.testing.assert_array_equal(declared.obs_normalizer.low, -np.ones(4))
+
+
+def test_obs_bounds_rejects_unknown_mode() -> None:
+    with pytest.raises(ValueError, match="agent.obs_bounds"):
+        config_from_dict({"agent": {"obs_bounds": "tight"}})

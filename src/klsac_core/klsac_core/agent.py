@@ -265,7 +265,8 @@ class KLSAC:
         return self.update(atoms_added=added, t0=t0)
 
     def build_dictionary(self) -> int:
-        """Algorithm 2 lines 1-2: fit infinite observation bounds on the warm-up data, then
+        """Algorithm 2 lines 1-2: fit infinite observation bounds (every bound with
+        ``agent.obs_bounds: data``) on the warm-up data, then
         build the dictionary with Algorithm 1 over every stored ``(s, a)``.
 
         Returns:
@@ -274,9 +275,10 @@ class KLSAC:
         if len(self.buffer) == 0:
             raise ValueError("buffer: is empty; collect warm-up transitions before building the dictionary")
         idx = self.buffer.ordered_indices()
-        if not self.obs_normalizer.is_fitted:
+        from_data = self.config.agent.obs_bounds == "data" and len(self.dictionary) == 0
+        if from_data or not self.obs_normalizer.is_fitted:
             self.obs_normalizer.fit(np.concatenate([self.buffer.obs[idx], self.buffer.next_obs[idx]]),
-                                    self.config.agent.obs_bound_margin)
+                                    self.config.agent.obs_bound_margin, replace_finite=from_data)
             self._sync_predict_cache()
         stats = self.dictionary.update(self._sa(self.buffer.obs[idx], self.buffer.action[idx]))
         self._ald_mark = self.buffer.total_added

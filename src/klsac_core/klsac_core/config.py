@@ -233,20 +233,27 @@ class AgentConfig:
         warmup_policy: ``"initial"`` (the untrained actor, as in Algorithm 2) or
             ``"uniform"`` (uniform random actions).
         update_every: env steps between critic updates once warm-up is over.
-        obs_bound_margin: relative margin added to data-fitted bounds when the
-            observation space has infinite bounds.
+        obs_bound_margin: relative margin added to data-fitted bounds.
+        obs_bounds: how states are normalised to ``[-1, 1]`` before the kernel:
+            ``"declared"`` uses the observation space's finite bounds (infinite ones are
+            fitted from the warm-up data); ``"data"`` fits every dimension from the warm-up
+            data (min/max widened by ``obs_bound_margin``), for spaces whose declared box is
+            much wider than the region the task visits. Fitted bounds are frozen and stored
+            in checkpoints and exported policies.
     """
 
     warmup_steps: int = 1000
     warmup_policy: Literal["initial", "uniform"] = "initial"
     update_every: int = 1
     obs_bound_margin: float = 0.1
+    obs_bounds: Literal["declared", "data"] = "declared"
 
     def __post_init__(self) -> None:
         _check_int("agent.warmup_steps", self.warmup_steps, 1)
         _check_choice("agent.warmup_policy", self.warmup_policy, ("initial", "uniform"))
         _check_int("agent.update_every", self.update_every, 1)
         _check_finite("agent.obs_bound_margin", self.obs_bound_margin)
+        _check_choice("agent.obs_bounds", self.obs_bounds, ("declared", "data"))
         if self.obs_bound_margin < 0:
             _fail("agent.obs_bound_margin", f"must be >= 0, got {self.obs_bound_margin!r}")
 

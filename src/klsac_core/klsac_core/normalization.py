@@ -56,10 +56,12 @@ class BoxNormalizer:
     def is_finite_mask(self) -> np.ndarray:
         return np.isfinite(self.low) & np.isfinite(self.high)
 
-    def fit(self, data: np.ndarray, margin: float = 0.1) -> None:
+    def fit(self, data: np.ndarray, margin: float = 0.1, replace_finite: bool = False) -> None:
         """Replace infinite bounds by the data range widened by ``margin`` (relative).
 
-        Finite declared bounds are kept as declared.
+        Finite declared bounds are kept as declared, unless ``replace_finite``: then every
+        dimension gets the data range (for spaces whose declared box is much wider than the
+        region the task visits).
         """
         data = as_float_array(data, self.name, trailing=(self.dim,))
         data = data.reshape(-1, self.dim)
@@ -68,7 +70,7 @@ class BoxNormalizer:
         lo, hi = data.min(axis=0), data.max(axis=0)
         span = np.maximum(hi - lo, 1e-6)
         lo, hi = lo - margin * span, hi + margin * span
-        mask = ~self.is_finite_mask()
+        mask = np.ones(self.dim, dtype=bool) if replace_finite else ~self.is_finite_mask()
         self.low = np.where(mask, lo, self.low)
         self.high = np.where(mask, hi, self.high)
         self._update()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -38,6 +39,14 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - BenchConfig, imported laz
     return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
+def _command() -> str:
+    """The invocation, for the report's provenance (``python -m klsac_core.bench ...``)."""
+    prog = Path(sys.argv[0]).name if sys.argv else "klsac"
+    if prog in ("__main__.py", "-m", "-c", ""):
+        prog = "python -m klsac_core.bench"
+    return " ".join([prog, shlex.join(sys.argv[1:])])
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from klsac_core.bench.report import build_report
     from klsac_core.bench.runner import run_all
@@ -56,7 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"{len(ran)} runs done, {len(results) - len(ran) - len(failed)} skipped "
           f"(already complete), {len(failed)} failed")
     if not args.no_report:
-        for p in build_report(cfg, args.out):
+        for p in build_report(cfg, args.out, command=_command()):
             print(p)
     return 1 if failed else 0
 
@@ -65,7 +74,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from klsac_core.bench.report import build_report
 
     cfg = _load(args) if args.config else None
-    for p in build_report(cfg, args.out):
+    for p in build_report(cfg, args.out, command=_command()):
         print(p)
     return 0
 

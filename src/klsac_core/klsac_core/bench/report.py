@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import platform
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -114,6 +116,11 @@ def _algo_results(cfg: BenchConfig, algo: AlgoSpec, logs: Sequence[RunLog | None
     out["status"] = "ok" if present else "missing"
     out["episodes_per_seed"] = [lg.n_episodes if lg else 0 for lg in logs]
     out["hyperparameters"] = present[0].meta.get("adapter") if present else None
+    # every seed must have run the same hyper-parameters, or the mean over seeds is meaningless
+    out["seeds_with_other_hyperparameters"] = [
+        seed for seed, lg in zip(cfg.seeds, logs)
+        if lg is not None and lg.n_episodes > 0 and lg.meta.get("adapter") != out["hyperparameters"]
+    ]
     table: dict[str, dict[str, Any]] = {}
     for e in cfg.reached_checkpoints():
         table[str(e)] = {
@@ -133,6 +140,7 @@ def _algo_results(cfg: BenchConfig, algo: AlgoSpec, logs: Sequence[RunLog | None
 
     steps = [last(lg, "env_steps") for lg in logs]
     wall = [last(lg, "wall_time") for lg in logs]
+    out["compute_seconds"] = float(sum(w for w in wall if math.isfinite(w)))
     out["totals"] = {
         "episodes": across_seeds([lg.n_episodes if lg else math.nan for lg in logs], ddof).to_dict(),
         "env_steps": across_seeds(steps, ddof).to_dict(),
@@ -174,8 +182,34 @@ def _algo_results(cfg: BenchConfig, algo: AlgoSpec, logs: Sequence[RunLog | None
     return out
 
 
-def aggregate(cfg: BenchConfig, runs_dir: str | Path | None = None) -> dict[str, Any]:
-    """Compute the full results mapping (what ``results.json`` holds) from the run logs."""
+def machine_description() -> str:
+    """One line naming the CPU, core count, OS and library versions (for the report)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    torch_version: str
+    try:
+        import torch
+
+        torch_version = str(torch.__version__)
+    except ImportError:  # pragma: no cover - torch is a dependency of klsac_core
+        torch_version = "n/a"
+    return (f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}, "
+            f"Python {platform.python_version()}, numpy {np.__version__}, torch {torch_version}")
+
+
+def aggregate(cfg: BenchConfig, runs_dir: str | Path | None = None,
+              command: str | None = None) -> dict[str, Any]:
+    """Compute the full results mapping (what ``results.json`` holds) from the run logs.
+
+    ``command`` (the invocation that wrote the report) is recorded with the machine.
+    """
     root = Path(runs_dir if runs_dir is not None else cfg.runs_dir)
     tasks: dict[str, Any] = {}
     for task in cfg.tasks:
@@ -195,6 +229,10 @@ def aggregate(cfg: BenchConfig, runs_dir: str | Path | None = None) -> dict[str,
         "window": {"before": cfg.window.before, "after": cfg.window.after},
         "std_ddof": cfg.std_ddof,
         "plot_smooth": cfg.plot_smooth,
+        "command": command,
+        "machine": machine_description(),
+        "compute_seconds": float(sum(a.get("compute_seconds", 0.0)
+                                     for t in tasks.values() for a in t["algorithms"].values())),
         "tasks": tasks,
     }
 
@@ -298,7 +336,55 @@ def render_markdown(results: Mapping[str, Any]) -> str:
     ]
     for label, note in notes.items():
         lines += [f"- **{label}**: {note}"]
+    lines += ["", *_provenance_lines(results)]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _hyperparameter_summary(hp: Mapping[str, Any] | None) -> str:
+    if not hp:
+        return "n/a"
+    if hp.get("kind") == "klsac":
+        c = hp.get("hyperparameters") or {}
+        k, cr, ac = c.get("kernel", {}), c.get("critic", {}), c.get("actor", {})
+        overrides = hp.get("overrides") or {}
+        src = (f"config file {overrides['config_file']}" if "config_file" in overrides
+               else "KLSACConfig dataclass defaults (not config/klsac.yaml)")
+        return (f"{src}, overrides {json.dumps(overrides)}: kernel sigma "
+                f"{k.get('sigma')}, mu {k.get('mu')}, max_size {k.get('max_size')}, "
+                f"dictionary {k.get('dictionary')}; critic {cr.get('form')}/{cr.get('data')}, "
+                f"batch {cr.get('batch_size')}, ridge {cr.get('ridge')}, reward_scale "
+                f"{cr.get('reward_scale')}; actor update_delay {ac.get('update_delay')}")
+    inner = hp.get("hyperparameters") or {}
+    keep = {k: v for k, v in inner.items() if k not in ("stable_baselines3", "torch")}
+    return json.dumps(keep, sort_keys=True)
+
+
+def _provenance_lines(results: Mapping[str, Any]) -> list[str]:
+    """How the numbers were produced: command, machine, compute, hyper-parameters per run."""
+    hours = float(results.get("compute_seconds") or 0.0) / 3600.0
+    lines = [
+        "## Provenance",
+        "",
+        f"- Report written by: `{results.get('command') or 'n/a'}`",
+        f"- Machine: {results.get('machine') or 'n/a'}",
+        f"- Compute: {hours:.1f} core-hours summed over all runs (each run is one process "
+        "with one torch/BLAS thread).",
+    ]
+    seen: set[str] = set()
+    for task in results["tasks"].values():
+        for r in task["algorithms"].values():
+            if r.get("status") != "ok" or r.get("reference") or r["label"] in seen:
+                continue
+            seen.add(r["label"])
+            lines.append(f"- {r['label']} hyper-parameters: {_hyperparameter_summary(r.get('hyperparameters'))}")
+    for task in results["tasks"].values():
+        for r in task["algorithms"].values():
+            bad = r.get("seeds_with_other_hyperparameters") or []
+            if bad:
+                lines.append(f"- **WARNING** ({task['label']}, {r['label']}): seeds "
+                             f"{', '.join(map(str, bad))} ran other hyper-parameters than the "
+                             "first seed; their mean over seeds mixes configurations.")
+    return lines
 
 
 def render_plots(results: Mapping[str, Any], out_dir: Path) -> list[Path]:
@@ -353,7 +439,7 @@ def render(results: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
 
 
 def build_report(cfg: BenchConfig | None, out_dir: str | Path,
-                 runs_dir: str | Path | None = None) -> list[Path]:
+                 runs_dir: str | Path | None = None, command: str | None = None) -> list[Path]:
     """Aggregate the logs (when ``cfg`` is given) into ``results.json``, then render.
 
     With ``cfg=None`` the existing ``results.json`` in ``out_dir`` is re-rendered.
@@ -361,7 +447,7 @@ def build_report(cfg: BenchConfig | None, out_dir: str | Path,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if cfg is not None:
-        results = aggregate(cfg, runs_dir)
+        results = aggregate(cfg, runs_dir, command)
         atomic_write_text(out / RESULTS_JSON, json.dumps(results, indent=1, allow_nan=False))
     else:
         results = json.loads((out / RESULTS_JSON).read_text())
