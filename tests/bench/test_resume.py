@@ -92,3 +92,57 @@ def test_sigkill_then_rerun_via_cli(tmp_path: Path) -> None:
     final = RunLog.load(log_path)
     assert final.column("episode").tolist() == list(range(1, 15))
     assert final.episodes[: killed.n_episodes] == killed.episodes
+
+
+def test_killing_only_the_parent_ends_its_workers(tmp_path: Path) -> None:
+    """``kill -9 <bench run pid>`` (not its process group): the spawned worker notices at
+    the next episode and exits instead of writing the run directory on its own; the rerun
+    then resumes the run to the exact episode count."""
+    cfg = dev_config(tmp_path, episodes=400, checkpoint_every=2, transfer={"enabled": False})
+    data = {
+        "bench": {
+            "name": "orphan", "runs_dir": cfg.runs_dir, "env_imports": list(cfg.env_imports),
+            "tasks": [{"name": "grasp", "env_id": "klsac_bench/PendulumGraspDev-v0"}],
+            "seeds": [0], "episodes": 400, "reference_episodes": 400, "checkpoints": [3],
+            "window": {"before": 1, "after": 2}, "checkpoint_every": 2, "workers": 1,
+            "transfer": {"enabled": False},
+            "algorithms": {"random": {"kind": "random"}},
+        }
+    }
+    conf = tmp_path / "orphan.yaml"
+    conf.write_text(yaml.safe_dump(data, sort_keys=False))
+    cmd = [sys.executable, "-m", "klsac_core.bench", "run", "--config", str(conf),
+           "--out", str(tmp_path / "out"), "--no-progress", "--no-report"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
+    log_path = Path(cfg.runs_dir) / "grasp" / "random" / "seed_0" / "log.json"
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if log_path.exists() and RunLog.load(log_path).n_episodes >= 2:
+                break
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only
+        proc.wait()
+        # every process of the group (worker, resource tracker) must be gone soon
+        deadline = time.monotonic() + 30
+        alive = True
+        while alive and time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+                time.sleep(0.1)
+            except ProcessLookupError:
+                alive = False
+        assert not alive, "a bench worker outlived its killed parent"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    killed = RunLog.load(log_path)
+    assert 2 <= killed.n_episodes < 400
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    episodes = RunLog.load(log_path).column("episode")
+    np.testing.assert_array_equal(episodes, np.arange(1, 401))

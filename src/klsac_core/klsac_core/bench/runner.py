@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import queue as queue_mod
 import time
 import traceback
@@ -186,11 +187,23 @@ def run_job(
 # -- parallel execution --------------------------------------------------------------------
 
 _QUEUE: Any = None
+_PARENT_PID: int | None = None
 
 
-def _init_worker(q: Any) -> None:
-    global _QUEUE
+def _init_worker(q: Any, parent_pid: int | None = None) -> None:
+    global _QUEUE, _PARENT_PID
     _QUEUE = q
+    _PARENT_PID = parent_pid
+
+
+def _exit_if_orphaned() -> None:
+    """End a worker whose ``bench run`` process is gone (``kill <pid>`` of the parent
+    alone, or a scheduler killing it): left running it would keep writing its run
+    directory, and a rerun would start a second writer on the same run. Called between
+    episodes, where the log on disk always matches a complete checkpoint (the same state
+    a SIGKILL leaves), so the next ``bench run`` resumes it cleanly."""
+    if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
+        os._exit(3)
 
 
 class _Batched:
@@ -200,6 +213,7 @@ class _Batched:
         self.key, self.period, self.pending, self.last = key, period, 0, time.monotonic()
 
     def __call__(self, n: int) -> None:
+        _exit_if_orphaned()
         self.pending += n
         now = time.monotonic()
         if now - self.last >= self.period:
@@ -266,7 +280,7 @@ def run_all(
         q = ctx.Queue()
         workers = min(cfg.n_workers, max(1, len(pending)))
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(q,)) as pool:
+                                 initargs=(q, os.getpid())) as pool:
             futures: list[Future[JobResult]] = [pool.submit(_worker, j) for j in pending]
             while True:
                 _drain(q, bar, timeout=0.2)
