@@ -123,16 +123,20 @@ def test_provenance_compute_and_hyperparameter_mismatch(tmp_path: Path) -> None:
     root = Path(cfg.runs_dir)
     same = {"adapter": {"kind": "sb3", "hyperparameters": {"class": "SAC", "gradient_steps": 1}}}
     other = {"adapter": {"kind": "sb3", "hyperparameters": {"class": "SAC", "gradient_steps": 10}}}
-    for seed, meta in ((0, same), (1, other), (2, same)):
+    newer = {"adapter": {"kind": "sb3", "hyperparameters": {"class": "SAC", "gradient_steps": 1,
+                                                            "new_field": "x"}}}
+    for seed, meta in ((0, same), (1, other), (2, newer)):
         _write_log(root, "grasp", "sac", seed, dist=[0.5] * 4, ret=[1.0] * 4, success=[0] * 4,
                    meta=meta)
     res = aggregate(cfg, command="python -m klsac_core.bench report --config x.yaml")
     sac = res["tasks"]["grasp"]["algorithms"]["sac"]
-    assert sac["seeds_with_other_hyperparameters"] == [1]
+    assert sac["seeds_with_other_hyperparameters"] == [1]  # seed 2 only recorded an extra key
+    assert sac["hyperparameter_keys_not_in_every_seed"] == {"2": ["hyperparameters.new_field"]}
     assert sac["compute_seconds"] == pytest.approx(3 * 0.5 * 4)  # 3 runs x 4 episodes x 0.5 s
     assert res["compute_seconds"] == pytest.approx(6.0)
     md = render_markdown(res)
     assert "## Provenance" in md
     assert "python -m klsac_core.bench report --config x.yaml" in md
     assert "seeds 1 ran other hyper-parameters" in md
+    assert "seeds 2 and the first seed did not record the same keys (hyperparameters.new_field" in md
     assert '"gradient_steps": 1' in md  # the first seed's hyper-parameters are listed

@@ -101,6 +101,23 @@ def _cell_values(log: RunLog | None, metric: str, episode: int, cfg: BenchConfig
     return float(col[episode - 1]) if episode <= col.size else math.nan
 
 
+def _dict_diff(a: Any, b: Any, prefix: str = "") -> tuple[list[str], list[str]]:
+    """Dotted keys whose values differ, and keys present on one side only (recursive)."""
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        diff: list[str] = []
+        extra: list[str] = []
+        for k in sorted(set(a) | set(b), key=str):
+            name = f"{prefix}{k}"
+            if k not in a or k not in b:
+                extra.append(name)
+                continue
+            d, e = _dict_diff(a[k], b[k], name + ".")
+            diff += d
+            extra += e
+        return diff, extra
+    return ([prefix.rstrip(".")] if a != b else []), []
+
+
 def _algo_results(cfg: BenchConfig, algo: AlgoSpec, logs: Sequence[RunLog | None]) -> dict[str, Any]:
     ddof = cfg.std_ddof
     out: dict[str, Any] = {
@@ -116,11 +133,21 @@ def _algo_results(cfg: BenchConfig, algo: AlgoSpec, logs: Sequence[RunLog | None
     out["status"] = "ok" if present else "missing"
     out["episodes_per_seed"] = [lg.n_episodes if lg else 0 for lg in logs]
     out["hyperparameters"] = present[0].meta.get("adapter") if present else None
-    # every seed must have run the same hyper-parameters, or the mean over seeds is meaningless
-    out["seeds_with_other_hyperparameters"] = [
-        seed for seed, lg in zip(cfg.seeds, logs)
-        if lg is not None and lg.n_episodes > 0 and lg.meta.get("adapter") != out["hyperparameters"]
-    ]
+    # every seed must have run the same hyper-parameters, or the mean over seeds is
+    # meaningless; a key only some seeds recorded (a field added to the code between runs)
+    # cannot be compared and is listed apart
+    changed: list[int] = []
+    unmatched: dict[str, list[str]] = {}
+    for seed, lg in zip(cfg.seeds, logs):
+        if lg is None or lg.n_episodes == 0:
+            continue
+        diff, extra = _dict_diff(out["hyperparameters"], lg.meta.get("adapter"))
+        if diff:
+            changed.append(seed)
+        if extra:
+            unmatched[str(seed)] = extra
+    out["seeds_with_other_hyperparameters"] = changed
+    out["hyperparameter_keys_not_in_every_seed"] = unmatched
     table: dict[str, dict[str, Any]] = {}
     for e in cfg.reached_checkpoints():
         table[str(e)] = {
@@ -384,6 +411,13 @@ def _provenance_lines(results: Mapping[str, Any]) -> list[str]:
                 lines.append(f"- **WARNING** ({task['label']}, {r['label']}): seeds "
                              f"{', '.join(map(str, bad))} ran other hyper-parameters than the "
                              "first seed; their mean over seeds mixes configurations.")
+            extra = r.get("hyperparameter_keys_not_in_every_seed") or {}
+            if extra:
+                keys = sorted({k for ks in extra.values() for k in ks})
+                lines.append(f"- {task['label']}, {r['label']}: seeds "
+                             f"{', '.join(sorted(extra))} and the first seed did not record the "
+                             f"same keys ({', '.join(keys)}: a field added to the code between "
+                             "runs); every key both recorded is equal.")
     return lines
 
 
