@@ -25,6 +25,15 @@ def _job(cfg: BenchConfig, algo: str, task: str = "grasp") -> Job:
     return next(j for j in plan_jobs(cfg) if j.algo.name == algo and j.task.name == task)
 
 
+def _cli(tmp_path: Path, data: dict) -> tuple[list[str], dict[str, str]]:
+    """``bench run`` command line and environment for the bench config ``data``."""
+    conf = tmp_path / f"{data['bench']['name']}.yaml"
+    conf.write_text(yaml.safe_dump(data, sort_keys=False))
+    cmd = [sys.executable, "-m", "klsac_core.bench", "run", "--config", str(conf),
+           "--out", str(tmp_path / "out"), "--no-progress", "--no-report"]
+    return cmd, {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
+
+
 @pytest.mark.parametrize("algo", ["sac", "random"])
 def test_crash_then_resume_reaches_same_count(tmp_path: Path, algo: str) -> None:
     cfg = dev_config(tmp_path, episodes=6, reference_episodes=6, checkpoint_every=2)
@@ -68,11 +77,7 @@ def test_sigkill_then_rerun_via_cli(tmp_path: Path) -> None:
                                    "kwargs": {"learning_starts": 0, "batch_size": 32}}},
         }
     }
-    conf = tmp_path / "kill.yaml"
-    conf.write_text(yaml.safe_dump(data, sort_keys=False))
-    cmd = [sys.executable, "-m", "klsac_core.bench", "run", "--config", str(conf),
-           "--out", str(tmp_path / "out"), "--no-progress", "--no-report"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
+    cmd, env = _cli(tmp_path, data)
     log_path = Path(cfg.runs_dir) / "grasp" / "sac" / "seed_0" / "log.json"
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
@@ -109,11 +114,7 @@ def test_killing_only_the_parent_ends_its_workers(tmp_path: Path) -> None:
             "algorithms": {"random": {"kind": "random"}},
         }
     }
-    conf = tmp_path / "orphan.yaml"
-    conf.write_text(yaml.safe_dump(data, sort_keys=False))
-    cmd = [sys.executable, "-m", "klsac_core.bench", "run", "--config", str(conf),
-           "--out", str(tmp_path / "out"), "--no-progress", "--no-report"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
+    cmd, env = _cli(tmp_path, data)
     log_path = Path(cfg.runs_dir) / "grasp" / "random" / "seed_0" / "log.json"
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)

@@ -30,6 +30,7 @@ import torch
 
 from .critic import LS2BRAccumulator, fixed_point_terms, solve_ridge_system
 from .kernel import ALDDictionary
+from .normalization import BoxNormalizer
 
 if TYPE_CHECKING:
     from .agent import KLSAC
@@ -195,15 +196,11 @@ def critic_quality(
             return agent._norm_obs(x)
         dictionary = agent.dictionary
     else:
-        if obs_bounds == "data":
-            both = np.concatenate([obs[~test], nxt[~test]]).astype(np.float64)
-            lo, hi = both.min(axis=0), both.max(axis=0)
-            span = np.maximum(hi - lo, 1e-6)
-            margin = cfg.agent.obs_bound_margin
-            centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo) + margin * span
-
-            def norm(x: np.ndarray) -> np.ndarray:
-                return np.clip((np.asarray(x, dtype=np.float64) - centre) / half, -1.0, 1.0)
+        if obs_bounds == "data":  # as agent.obs_bounds: data, fitted on the training split
+            fitted = BoxNormalizer(agent.observation_space.low, agent.observation_space.high, "obs")
+            fitted.fit(np.concatenate([obs[~test], nxt[~test]]), cfg.agent.obs_bound_margin,
+                       replace_finite=True)
+            norm = fitted.normalize
         else:
             def norm(x: np.ndarray) -> np.ndarray:
                 return agent._norm_obs(x)
