@@ -34,6 +34,15 @@ def _cli(tmp_path: Path, data: dict) -> tuple[list[str], dict[str, str]]:
     return cmd, {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
 
 
+def _wait_for_episodes(proc: subprocess.Popen, log_path: Path, n: int, timeout: float = 60) -> None:
+    """Poll until the run log holds ``n`` committed episodes (or the process ends)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log_path.exists() and RunLog.load(log_path).n_episodes >= n:
+            return
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize("algo", ["sac", "random"])
 def test_crash_then_resume_reaches_same_count(tmp_path: Path, algo: str) -> None:
     cfg = dev_config(tmp_path, episodes=6, reference_episodes=6, checkpoint_every=2)
@@ -82,11 +91,7 @@ def test_sigkill_then_rerun_via_cli(tmp_path: Path) -> None:
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            if log_path.exists() and RunLog.load(log_path).n_episodes >= 2:
-                break
-            time.sleep(0.05)
+        _wait_for_episodes(proc, log_path, 2)
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
@@ -119,11 +124,7 @@ def test_killing_only_the_parent_ends_its_workers(tmp_path: Path) -> None:
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            if log_path.exists() and RunLog.load(log_path).n_episodes >= 2:
-                break
-            time.sleep(0.05)
+        _wait_for_episodes(proc, log_path, 2)
         os.kill(proc.pid, signal.SIGKILL)  # the parent only
         proc.wait()
         # every process of the group (worker, resource tracker) must be gone soon
