@@ -117,3 +117,54 @@ def test_critic_quality_on_a_trained_agent() -> None:
     for q in own + rebuilt:
         assert np.isfinite(q.heldout_residual) and q.atoms > 0
     assert own[1].corr_q_return > 0.3
+
+
+def test_q_action_gradient_matches_finite_differences() -> None:
+    """The actor's critic term d min(Q1, Q2)/da against central differences of the numpy
+    features (``dictionary.features`` @ ``w_bar``, an independent code path)."""
+    import gymnasium as gym
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict
+    from klsac_core.diagnostics import q_action_gradient
+
+    obs_space = gym.spaces.Box(-1.0, 1.0, (3,))
+    act_space = gym.spaces.Box(-1.0, 1.0, (2,))
+    cfg = config_from_dict({"kernel": {"sigma": 0.8, "mu": 0.05, "max_size": 150},
+                            "critic": {"batch_size": 64, "gamma": 0.9},
+                            "actor": {"hidden_sizes": [16], "batch_size": 32},
+                            "agent": {"warmup_steps": 200}})
+    agent = KLSAC(obs_space, act_space, cfg, seed=3)
+    rng = np.random.default_rng(5)
+    for _ in range(260):
+        s = rng.uniform(-1, 1, 3)
+        a = rng.uniform(-1, 1, 2)
+        s2 = np.clip(s + 0.2 * np.r_[a, 0.0], -1, 1)
+        agent.observe(s, a, float(-np.sum(s2[:2] ** 2)), s2, False, False)
+    assert agent.warmed_up and np.any(agent.w_bar[0]) and np.any(agent.w_bar[1])
+    obs = rng.uniform(-1, 1, (20, 3))
+    act = rng.uniform(-0.9, 0.9, (20, 2))
+
+    def q_min(a: np.ndarray) -> np.ndarray:
+        phi = agent.dictionary.features(agent._sa(obs, a))
+        return np.minimum(phi @ agent.w_bar[0], phi @ agent.w_bar[1])
+
+    h = 1e-6
+    fd = np.stack([(q_min(act + h * e) - q_min(act - h * e)) / (2 * h) for e in np.eye(2)], axis=1)
+    grad = q_action_gradient(agent, obs, act)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-7)
+    assert np.abs(grad).max() > 1e-3  # a non-trivial critic
+    with pytest.raises(ValueError, match="action"):
+        q_action_gradient(agent, obs, act[:3])
+
+
+def test_row_cosines_hand_values() -> None:
+    from klsac_core.diagnostics import row_cosines
+
+    a = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 0.0], [2.0, 0.0]])
+    b = np.array([[0.0, 3.0], [2.0, 2.0], [1.0, 0.0], [-1.0, 0.0]])
+    out = row_cosines(a, b)
+    np.testing.assert_allclose(out[[0, 1, 3]], [0.0, 1.0, -1.0])
+    assert np.isnan(out[2])
+    with pytest.raises(ValueError, match="shape"):
+        row_cosines(a, b[:2])

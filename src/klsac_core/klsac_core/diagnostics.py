@@ -13,6 +13,10 @@ held-out episodes, with
   held-out episodes and with the immediate reward (is the ranking of state-actions right?);
 * the mean ``Q`` of terminal (e.g. collision) versus non-terminal transitions.
 
+``q_action_gradient`` returns the gradient the actor follows, ``d min(Q1, Q2) / d a`` (the
+Q-term of Eq. (21)), and ``row_cosines`` compares it with a task's known improvement
+direction (``benchmarks/critic_gradient.py`` uses the UR5 Jacobian).
+
 ``critic_quality`` runs this for an agent's replay buffer with either the agent's own
 dictionary and normaliser, or a rebuilt representation (other kernel width, bounds fitted
 to the data, other dictionary size), so representation choices can be compared on the
@@ -42,7 +46,9 @@ __all__ = [
     "evaluate_weights",
     "heldout_mask",
     "lstd_weights",
+    "q_action_gradient",
     "returns_to_go",
+    "row_cosines",
 ]
 
 
@@ -232,3 +238,49 @@ def critic_quality(
             w, _ = solve_ridge_system(phi[rows], m[rows], y[rows], ridge)
             out.append(score(f"one batch of {rows.size}, ridge {ridge:g}", w))
     return out
+
+
+def q_action_gradient(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
+                      which: Literal["online", "target"] = "target") -> np.ndarray:
+    """``d min(Q1, Q2)(s, a) / d a`` for every row: the critic term of the actor gradient
+    (Eq. (21), before the chain rule through the reparameterised action of Eq. (23)).
+
+    Args:
+        agent: a KLSAC agent with a built dictionary and solved critics.
+        obs: ``(n, obs_dim)`` raw observations.
+        action: ``(n, act_dim)`` actions in ``[-1, 1]``.
+        which: ``"target"`` (``w_bar``) or ``"online"`` (``w``) critic weights.
+
+    Returns:
+        ``(n, act_dim)`` float64 gradients (in scaled-reward units per unit action).
+
+    Raises:
+        ValueError: no dictionary yet, or wrong shapes.
+    """
+    if not agent.warmed_up:
+        raise ValueError("dictionary: is empty; build it before differentiating the critic")
+    o = np.asarray(obs, dtype=np.float64)
+    a = np.asarray(action, dtype=np.float64)
+    if o.ndim != 2 or o.shape[1] != agent.obs_dim:
+        raise ValueError(f"obs: expected shape (n, {agent.obs_dim}), got {o.shape}")
+    if a.shape != (o.shape[0], agent.act_dim):
+        raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
+    s = torch.as_tensor(agent._norm_obs(o), dtype=torch.float64)
+    at = torch.as_tensor(np.clip(a, -1.0, 1.0), dtype=torch.float64).requires_grad_(True)
+    phi = agent.dictionary.features_torch(torch.cat([s, at], dim=-1))
+    src = agent.w if which == "online" else agent.w_bar
+    w1, w2 = (torch.as_tensor(w, dtype=torch.float64) for w in src)
+    torch.minimum(phi @ w1, phi @ w2).sum().backward()
+    assert at.grad is not None
+    return at.grad.numpy().copy()
+
+
+def row_cosines(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cosine of the angle between matching rows of ``a`` and ``b`` (NaN for a zero row)."""
+    x = np.asarray(a, dtype=np.float64)
+    y = np.asarray(b, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 2:
+        raise ValueError(f"a, b: expected two (n, k) arrays of one shape, got {x.shape} and {y.shape}")
+    den = np.linalg.norm(x, axis=1) * np.linalg.norm(y, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, np.sum(x * y, axis=1) / np.where(den > 0, den, 1.0), np.nan)
