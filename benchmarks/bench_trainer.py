@@ -17,10 +17,11 @@ Usage (repository root, after ``make build``)::
    on the grasping env (``rt_actor``): the node's own timing of the LS²BR critic update
    (Eq. (19), both twins), of an update that also steps the actor (Eq. (22)), of the
    dictionary build (Algorithm 1) and of a checkpoint.
-3. **Workers.** The same training budget (100 episodes in total) with 1 and with 2 acting
-   workers (separate processes acting at 25 Hz, one asynchronous trainer doing one update
-   per transition): wall-clock for the budget, throughput, and the wall-clock until the
-   running mean return over 10 episodes reaches a threshold (if it does).
+3. **Workers.** The same training budget (300 episodes in total) with 1 and with 2 acting
+   workers (separate processes acting at 25 Hz, one asynchronous trainer with
+   ``config/trainer.yaml`` as is): wall-clock for the budget, throughput, and the wall-clock
+   until the stated learning success of ``tests/ros_training/test_learning.py``
+   (``training_configs.first_approach``) is met, if it is.
 
 Writes ``trainer.json`` and ``trainer.md``. Other jobs may share the two cores: the load
 average is recorded, and wall-clock numbers are pessimistic.
@@ -200,7 +201,9 @@ def bench_ingestion(tmp: Path, counts: list[int], repeats: int) -> list[dict[str
 
 # ---------------------------------------------------------------------------------- 2, 3
 def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: dict[str, Any],
-              threshold: float | None, step_delay: float, timeout: float) -> dict[str, Any]:
+              criterion: Any, step_delay: float, timeout: float) -> dict[str, Any]:
+    """One async training run; ``criterion(history) -> episode | None`` (over the final
+    checkpoint's episode history) dates the stated success via the diagnostics samples."""
     workers = tuple(f"w{i}" for i in range(n_workers))
     g = Graph(tmp / name)
     try:
@@ -214,7 +217,6 @@ def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: di
                            "--first-seed", str(100 * i), "--actor-seed", str(i), "--step-delay", str(step_delay),
                            "--out", str(g.logs / f"actor_{w}.json"), "--timeout", str(timeout))
                   for i, w in enumerate(workers)]
-        reached: dict[str, float] | None = None
         samples = []
         while any(a.popen.poll() is None for a in actors) and time.monotonic() - t0 < timeout:
             time.sleep(0.5)
@@ -223,14 +225,24 @@ def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: di
                 continue
             samples.append({"t": time.monotonic() - t0, "episodes": fnum(d, "episodes"),
                             "return_mean": fnum(d, "return_mean")})
-            if threshold is not None and reached is None and fnum(d, "episodes") >= 10 \
-                    and fnum(d, "return_mean") >= threshold:
-                reached = {"seconds": time.monotonic() - t0, "episodes": fnum(d, "episodes")}
         wall = time.monotonic() - t0
         results = [read_json(g.logs / f"actor_{w}.json") for w in workers]
         sent = sum(r["sent"] for r in results if r)
         wait_until(lambda: diag(mon).get("transitions") == str(sent), 60)
         d = diag(mon)
+        reached: dict[str, float] | None = None
+        if criterion is not None:
+            for sub in ("klsac_core", "klsac_ros", "ur5_sim_bridge"):
+                if str(ROOT / "src" / sub) not in sys.path:
+                    sys.path.insert(0, str(ROOT / "src" / sub))
+            from klsac_ros.training.resume import load_latest
+
+            tr.stop()
+            final = load_latest(ckpt)
+            hit = criterion(final.state["episodes"]["history"]) if final is not None else None
+            if hit is not None:
+                t_hit = next((s["t"] for s in samples if s["episodes"] >= hit), wall)
+                reached = {"seconds": t_hit, "episodes": float(hit)}
         return {
             "workers": n_workers,
             "episodes": int(fnum(d, "episodes")),
@@ -238,7 +250,6 @@ def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: di
             "sent": sent,
             "wall_s": wall,
             "transitions_per_s": sent / wall if wall else math.nan,
-            "threshold": threshold,
             "reached": reached,
             "final_return_mean": fnum(d, "return_mean"),
             "dictionary_size": int(fnum(d, "dictionary_size")),
@@ -249,6 +260,10 @@ def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: di
             "critic_update_ms_mean": fnum(d, "critic_update_ms_mean"),
             "critic_actor_update_ms_p50": fnum(d, "actor_update_ms_p50"),
             "critic_actor_update_ms_mean": fnum(d, "actor_update_ms_mean"),
+            "critic_solve_ms_p50": fnum(d, "critic_solve_ms_p50"),
+            "critic_solve_ms_mean": fnum(d, "critic_solve_ms_mean"),
+            "critic_solves": int(fnum(d, "critic_solves")),
+            "buffer_size": int(fnum(d, "buffer_size")),
             "dictionary_build_s": fnum(d, "dictionary_build_s"),
             "versions_used": [len(r["versions_used"]) for r in results if r],
             "lost": int(fnum(d, "lost")),
@@ -303,21 +318,23 @@ def write_report(res: dict[str, Any], out: Path) -> None:
     ]
     upd = res.get("updates")
     if upd:
-        actor_ms = upd["critic_actor_update_ms_p50"] - upd["critic_update_ms_p50"]
         lines += [
             "## 2. Update times inside the node (config/trainer.yaml hyper-parameters, warm-up 400)",
             "",
-            f"Dictionary {upd['dictionary_size']} atoms (max 1000), critic batch 256, actor batch 256, "
-            f"128-256-256 actor; {upd['critic_updates']} critic updates, {upd['actor_updates']} actor steps.",
+            f"{upd['transitions']} transitions ({upd['buffer_size']} in the buffer at the end), dictionary "
+            f"{upd['dictionary_size']} atoms; {upd['critic_updates']} critic updates of which "
+            f"{upd['critic_solves']} critic-only solves (critic.data: buffer solves Eq. (19) over the whole "
+            f"buffer every buffer_solve_interval updates), {upd['actor_updates']} actor steps. The node times "
+            "every update; the median of all critic-only updates is the bookkeeping between solves.",
             "",
             "| work | p50 [ms] | mean [ms] |",
             "|---|---|---|",
-            f"| LS2BR critic update (Eq. (19), two twins, incl. K=1 next-action sampling) | "
-            f"{upd['critic_update_ms_p50']:.1f} | {upd['critic_update_ms_mean']:.1f} |",
-            f"| critic update + actor/temperature step (Eqs. (20)-(22)) | {upd['critic_actor_update_ms_p50']:.1f} | "
+            f"| critic-only update (any) | {upd['critic_update_ms_p50']:.1f} | {upd['critic_update_ms_mean']:.1f} |",
+            f"| LS2BR solve (Eq. (19), both twins, incl. next-action sampling) | "
+            f"{upd['critic_solve_ms_p50']:.1f} | {upd['critic_solve_ms_mean']:.1f} |",
+            f"| update with actor/temperature steps (Eqs. (20)-(22)) | {upd['critic_actor_update_ms_p50']:.1f} | "
             f"{upd['critic_actor_update_ms_mean']:.1f} |",
-            f"| actor step alone (difference of the p50s) | {actor_ms:.1f} | |",
-            f"| dictionary build at the end of warm-up (Algorithm 1) + first update | "
+            f"| dictionary build at the end of warm-up (Algorithm 1) + first solve | "
             f"{upd['dictionary_build_s'] * 1e3:.0f} | |",
             "",
         ]
@@ -327,11 +344,13 @@ def write_report(res: dict[str, Any], out: Path) -> None:
             "## 3. One vs two acting workers (async trainer)",
             "",
             f"{wk['episodes']} episodes in total, workers acting at {1 / wk['step_delay']:.0f} Hz (test-side acting "
-            "loop `rt_actor`: the grasping env + the acting code of policy_node), one update per transition. "
-            f"Threshold: running mean return over the last 10 episodes >= {wk['threshold']:.0f} (the untrained "
-            f"policy scores ~1500, the scripted expert ~11200). Config: {wk['config_note']}.",
+            "loop `rt_actor`: the grasping env + the acting code of policy_node), trainer in async mode with "
+            f"config/trainer.yaml as is (the recipe of config/klsac.yaml; above {wk['max_backlog']} waiting "
+            "transitions it stores without updating, counted as skipped). "
+            f"Success: {wk['criterion']}, over the episodes in the order the trainer received them; its "
+            "wall-clock is the first diagnostics sample (every 0.5 s) that counts that many episodes.",
             "",
-            "| workers | episodes | transitions | wall [s] | transitions/s | reached threshold | "
+            "| workers | episodes | transitions | wall [s] | transitions/s | success reached | "
             "updates skipped | final mean return |",
             "|---|---|---|---|---|---|---|---|",
         ]
@@ -383,12 +402,11 @@ def main() -> None:
 
         sys.path.insert(0, str(HELPERS))
         learn = import_module("training_configs")
-        wcfg = {**learn.LEARN, "trainer": {**learn.LEARN["trainer"], "max_backlog": None, "stats_window": 10}}
-        threshold = learn.LEARN_THRESHOLD
-        episodes = 40 if args.quick else 100
-        runs = [train_run(args.tmp, f"workers_{n}", n, episodes // n, wcfg, threshold, WORKER_STEP_DELAY, 3600)
-                for n in (1, 2)]
-        res["workers"] = {"threshold": threshold, "config_note": learn.LEARN_NOTE, "episodes": episodes,
+        wcfg = {"trainer": {"diagnostics_period": 0.5}}
+        episodes = 100 if args.quick else 300
+        runs = [train_run(args.tmp, f"workers_{n}", n, episodes // n, wcfg, learn.approach_from_history,
+                          WORKER_STEP_DELAY, 3600) for n in (1, 2)]
+        res["workers"] = {"criterion": learn.CRITERION_NOTE, "episodes": episodes, "max_backlog": 200,
                           "step_delay": WORKER_STEP_DELAY, "runs": runs}
     res["load_end"] = _load()
     write_report(res, args.out)

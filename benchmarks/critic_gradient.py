@@ -21,11 +21,14 @@ Settings varied (the data are collected once, with the env's default e3 = 1000; 
 values are applied by relabelling the reward of collision steps, which is exact because
 Eq. (27) subtracts e3 once on those steps):
 
-* the kernel (``config/klsac.yaml``; the ``KLSACConfig`` defaults the comparison ran; data-
-  fitted state bounds with wide kernels);
-* the discount ``gamma`` (0 = the critic fits the one-step reward);
-* ``e3`` (1000 = this env's default, a table contact also costs e3; 0 = Eq. (26) of the
-  paper, which has no collision term in the task without obstacles);
+* the configuration (``config/klsac_paper.yaml``: Table 2; the ``KLSACConfig`` defaults the
+  comparison ran; ``config/klsac.yaml``: the recipe that learns), and the recipe with one
+  setting changed: the discount ``gamma`` (0 = the critic fits the one-step reward), the
+  reward scale (at 1e-3 the entropy bonus outweighs the reward in the soft Bellman target),
+  narrow kernels, the declared state bounds;
+* ``e3`` on table contacts (1000 = ``e3_without_obstacles: true``, this package's default
+  before 2026-12-13; 0 = Eq. (26) of the paper, no collision term without obstacles, the
+  default now);
 * the 20-step time limit bootstrapped (``truncated``, the correct treatment and the
   default) or treated as terminal.
 
@@ -64,36 +67,37 @@ from ur5_sim_bridge.envs.kinematics import jacobian_tcp  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 
-#: (label, base config, overrides, e3, truncation)
-DATA_WIDE = {"agent": {"obs_bounds": "data"}, "kernel": {"sigma": 4.0, "mu": 1e-3}}
+#: (label, base config: a YAML under config/ or "defaults", overrides, e3, truncation)
+R = "klsac.yaml"
 VARIANTS: list[tuple[str, str, dict[str, dict[str, Any]], float, str]] = [
-    ("config/klsac.yaml", "yaml", {}, 1000.0, "bootstrap"),
+    ("config/klsac_paper.yaml", "klsac_paper.yaml", {}, 1000.0, "bootstrap"),
+    ("config/klsac_paper.yaml", "klsac_paper.yaml", {}, 0.0, "bootstrap"),
     ("KLSACConfig defaults (the comparison)", "defaults", {}, 1000.0, "bootstrap"),
-    ("data bounds, sigma 1, mu 0.1", "yaml", {"agent": {"obs_bounds": "data"}, "kernel": {"sigma": 1.0, "mu": 0.1}},
-     1000.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3", "yaml", DATA_WIDE, 1000.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3", "yaml", DATA_WIDE, 0.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3", "yaml", DATA_WIDE, 0.0, "terminal"),
-    ("data bounds, sigma 4, mu 1e-3", "yaml", DATA_WIDE, 1000.0, "terminal"),
-    ("data bounds, sigma 4, mu 1e-3, gamma 0.5", "yaml", {**DATA_WIDE, "critic": {"gamma": 0.5}}, 1000.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3, gamma 0.5", "yaml", {**DATA_WIDE, "critic": {"gamma": 0.5}}, 0.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3, gamma 0", "yaml", {**DATA_WIDE, "critic": {"gamma": 0.0}}, 1000.0, "bootstrap"),
-    ("data bounds, sigma 4, mu 1e-3, gamma 0", "yaml", {**DATA_WIDE, "critic": {"gamma": 0.0}}, 0.0, "bootstrap"),
-    ("data bounds, sigma 1, mu 0.1, gamma 0", "yaml",
-     {"agent": {"obs_bounds": "data"}, "kernel": {"sigma": 1.0, "mu": 0.1}, "critic": {"gamma": 0.0}}, 0.0, "bootstrap"),
+    ("config/klsac.yaml (the recipe)", R, {}, 1000.0, "bootstrap"),
+    ("config/klsac.yaml (the recipe)", R, {}, 0.0, "bootstrap"),
+    ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 0.0, "bootstrap"),
+    ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 1000.0, "bootstrap"),
+    ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 0.0, "terminal"),
+    ("recipe, gamma 0.5", R, {"critic": {"gamma": 0.5}}, 0.0, "bootstrap"),
+    ("recipe, gamma 0", R, {"critic": {"gamma": 0.0}}, 0.0, "bootstrap"),
+    ("recipe, gamma 0", R, {"critic": {"gamma": 0.0}}, 1000.0, "bootstrap"),
+    ("recipe, reward_scale 1e-3", R, {"critic": {"reward_scale": 1e-3}}, 0.0, "bootstrap"),
+    ("recipe, sigma 1, mu 0.1", R, {"kernel": {"sigma": 1.0, "mu": 0.1}}, 0.0, "bootstrap"),
+    ("recipe, declared bounds", R, {"agent": {"obs_bounds": "declared"}}, 0.0, "bootstrap"),
 ]
 
 
 def collect(episodes: int, seed: int) -> dict[str, np.ndarray]:
-    """Uniform-random episodes on the default grasp env (reset seeds ``seed + i``)."""
-    env = UR5GraspEnv(EnvConfig())
+    """Uniform-random episodes on the grasp env with e3 on table contacts (reset seeds
+    ``seed + i``); ``fit_and_score`` relabels e3."""
+    env = UR5GraspEnv(EnvConfig(e3_without_obstacles=True))
     rng = np.random.default_rng(seed)
     cols: dict[str, list[Any]] = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated",
                                                   "truncated", "collision", "episode")}
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
         while True:
-            a = rng.uniform(-1.0, 1.0, env.action_space.shape)
+            a = rng.uniform(-1.0, 1.0, env.action_space.shape[0])
             nxt, r, term, trunc, info = env.step(a)
             for k, v in (("obs", obs), ("action", a), ("reward", r), ("next_obs", nxt), ("terminated", term),
                          ("truncated", trunc), ("collision", bool(info["collision"])), ("episode", ep)):
@@ -106,7 +110,7 @@ def collect(episodes: int, seed: int) -> dict[str, np.ndarray]:
 
 
 def _config(base: str, over: dict[str, dict[str, Any]]) -> KLSACConfig:
-    d = config_to_dict(load_config(ROOT / "config" / "klsac.yaml") if base == "yaml" else KLSACConfig())
+    d = config_to_dict(KLSACConfig() if base == "defaults" else load_config(ROOT / "config" / base))
     for sec, kv in over.items():
         d[sec].update(kv)
     d["critic"]["data"] = "buffer"
@@ -200,9 +204,9 @@ def main() -> int:
         "rows": rows, "machine": machine(),
         "command": " ".join([".venv/bin/python benchmarks/critic_gradient.py", *sys.argv[1:]]),
     }
-    _atomic_write(args.out.with_suffix(".json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(args.out.with_suffix(".md"), render(res))
-    print(args.out.with_suffix(".md"))
+    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
+    _atomic_write(Path(f"{args.out}.md"), render(res))
+    print(Path(f"{args.out}.md"))
     return 0
 
 

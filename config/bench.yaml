@@ -6,7 +6,10 @@ bench:
   runs_dir: runs/bench/ur5_comparison        # logs + checkpoints (large, git-ignored)
   env_imports: [ur5_sim_bridge.envs]         # registers the klsac/UR5* ids
   tasks:
-    - {name: grasp, env_id: klsac/UR5Grasp-v0, label: "Grasping without obstacles (Table 3)"}
+    # e3_without_obstacles: true = e3 on table contacts, the env default when
+    # benchmarks/results/comparison was run (now off: Eq. (26) has no penalty term).
+    - {name: grasp, env_id: klsac/UR5Grasp-v0, label: "Grasping without obstacles (Table 3)",
+       kwargs: {config: {e3_without_obstacles: true}}}
     - {name: grasp_obstacles, env_id: klsac/UR5GraspObstacles-v0,
        label: "Grasping with obstacle avoidance (Table 4)"}
   seeds: [0, 1, 2, 3, 4]                     # the same for every algorithm
@@ -29,9 +32,11 @@ bench:
       kind: klsac
       label: KLSAC
       # {} = the KLSACConfig dataclass defaults (kernel sigma 1.0, mu 0.1, reward_scale 1.0),
-      # which is what benchmarks/results/comparison was run with. config/klsac.yaml differs
-      # (sigma 1.5, mu 0.2, reward_scale 1e-3); to benchmark it instead, set
-      # kwargs: {config_file: config/klsac.yaml} (other keys: overrides in its layout).
+      # which is what benchmarks/results/comparison was run with. config/klsac_paper.yaml
+      # differs (sigma 1.5, mu 0.2, reward_scale 1e-3), and config/klsac.yaml is the recipe
+      # that learns to approach (gamma 0.7, buffer critic, sigma 4 on data bounds); to
+      # benchmark one, set kwargs: {config_file: config/klsac.yaml} (other keys: overrides
+      # in its layout).
       kwargs: {}
     sac:
       kind: sb3

@@ -160,6 +160,9 @@ profiles:
         input_timeout: 2.0
         object_wait: 1.0
         object_max_lag: 1.0
+        # the gripper hides the cube's marker when it is near it: act on the last pose (the
+        # cube only moves when pushed or grasped) instead of stopping the episode
+        object_hold: 30.0
   sim_ground_truth:
     description: >-
       Simulator without camera; the policy uses the ground-truth object pose. Lock-step: the

@@ -12,6 +12,7 @@
     input_timeout: 0.5                # watchdog [s]
     object_max_lag: 0.5               # perception pose may lag the joint state this much [s]
     object_wait: 0.0                  # wait for a pose of the state's own stamp first [s]
+    object_hold: 0.0                  # act on the last pose this long when the marker is hidden [s] (0: off)
     object_source: perception         # perception | ground_truth
     gripper_source: fk                # fk | tcp_pose
     use_status: false                 # real robot: there is no /klsac/task/status

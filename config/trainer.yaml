@@ -8,36 +8,37 @@
 #
 # ROS parameters of trainer_node only name files and resources (config_file, overrides,
 # checkpoint_dir, resume, workers, env_config, obstacles, torch_threads, blas_threads).
+# The klsac: section is config/klsac.yaml's recipe (a test keeps the two equal); the
+# paper's Table 2 settings are in config/klsac_paper.yaml.
 klsac:
   kernel:
-    sigma: 1.0            # Gaussian width on the normalised [-1, 1] (s, a) vector, Eq. (7)
-    mu: 0.3               # ALD threshold, Algorithm 1
+    sigma: 4.0         # Gaussian width on the [-1,1]-normalised (state, action) vector, Eq. (7)
+    mu: 1.0e-3         # ALD threshold: a sample joins when psi > mu (Algorithm 1)
     max_size: 1000
     jitter: 1.0e-8
-    dictionary: grow      # once (paper: build after warm-up, freeze) | grow
-    grow_interval: 200
+    dictionary: grow   # "once" = paper (build after warm-up); "grow" = keep adding atoms
+    grow_interval: 200 # env steps between growth passes (10 episodes)
   critic:
-    gamma: 0.99           # Table 2
-    ridge: 1.0e-3
-    form: fixed_point     # Eq. (19) w* = A^-1 b
-    data: batch           # a fresh batch per solve (Algorithm 2, line 11)
-    batch_size: 256       # Table 2
+    gamma: 0.7         # Table 2 has 0.99: see above
+    ridge: 1.0e-3      # lambda in A + lambda I
+    form: fixed_point  # Eq. (19) w* = A^-1 b; "target" = regression on r + gamma V(s', w_bar)
+    data: buffer       # Eq. (19) over every stored transition; "batch" = one batch per solve (Algorithm 2)
+    batch_size: 256    # Table 2 (used by data: batch)
     n_action_samples: 1
-    tau: 0.05
-    reward_scale: 1.0
-    buffer_solve_interval: 10
+    tau: 0.05          # target weights: w_bar <- (1 - tau) w_bar + tau w*
+    reward_scale: 0.1
+    buffer_solve_interval: 50  # updates between whole-buffer solves
     chunk_size: 4096
     actor_weights: target
   actor:
-    hidden_sizes: [128, 256, 256]   # Table 1
+    hidden_sizes: [128, 256, 256]  # Table 1
     lr: 3.0e-4
     batch_size: 256
-    update_delay: 10      # Table 2: d
+    update_delay: 10   # Table 2: actor update delay d ...
     delay_unit: updates
-    gradient_steps: 1
+    gradient_steps: 10 # ... with 10 steps each time
     alpha: 0.2
-    auto_alpha: true
-    target_entropy: null  # -|A|
+    auto_alpha: true   # target entropy -|A| = -6
     alpha_lr: 3.0e-4
     grad_clip: null
     log_std_min: -5.0
@@ -45,11 +46,11 @@ klsac:
   buffer:
     capacity: 200000
   agent:
-    warmup_steps: 1000    # Algorithm 2, line 1
-    warmup_policy: initial
+    warmup_steps: 1000     # 50 episodes with the initial policy before the dictionary is built
+    warmup_policy: initial # Algorithm 2 line 1
     update_every: 1
     obs_bound_margin: 0.1
-    obs_bounds: declared   # declared | data (fit every state bound on the warm-up data)
+    obs_bounds: data       # fit every state bound on the warm-up data ("declared": the env's bounds)
 
 trainer:
   mode: async             # async | lockstep (one worker, bit-for-bit the in-process reference)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from typing import Any
 
@@ -49,8 +50,9 @@ def main() -> None:
     while len(arrivals) < args.count and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.01)
     print(json.dumps({"arrivals": arrivals, "clock": clock}), flush=True)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    # The result is out. Skip the DDS teardown: under load destroy_node()/shutdown()
+    # occasionally blocks for minutes (seen once in `make test`: output complete, exit hung).
+    os._exit(0)
 
 
 if __name__ == "__main__":

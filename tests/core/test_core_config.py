@@ -22,9 +22,13 @@ def test_defaults_follow_table2() -> None:
     assert cfg.actor.hidden_sizes == (128, 256, 256)  # Table 1
 
 
-def test_repository_config_loads() -> None:
+def test_repository_configs_load() -> None:
     cfg = load_config(REPO / "config" / "klsac.yaml")
     assert isinstance(cfg, KLSACConfig)
+    paper = load_config(REPO / "config" / "klsac_paper.yaml")
+    # the paper file keeps Table 2: gamma 0.99, batch 256, actor delay 10, one batch per solve
+    assert (paper.critic.gamma, paper.critic.batch_size, paper.actor.update_delay) == (0.99, 256, 10)
+    assert paper.critic.data == "batch" and paper.actor.hidden_sizes == (128, 256, 256)
 
 
 def test_round_trip_through_dict(tmp_path: Path) -> None:

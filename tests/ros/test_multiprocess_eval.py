@@ -108,3 +108,22 @@ def test_perception_in_the_loop_completes_episodes(domain_id: int, trained: Path
     d_ref = np.mean([r["final_gripper_object_distance"] for r in ref])
     assert abs(d_topic - d_ref) < 0.03, (d_topic, d_ref)
     assert report["summary"]["commands"] >= sum(e["length"] for e in episodes) - n
+
+
+def test_republished_states_are_not_progress(workspace: Path) -> None:
+    """The stall watchdog of an episode counts distinct states: the lock-step sim republishes
+    an unanswered state (same stamp) every republish_period, which must not keep an episode
+    that no command advances alive forever."""
+    from klsac_interfaces.msg import TaskStatus
+    from klsac_ros.evaluation import distinct_steps
+    from ur5_sim_bridge.conversions import ns_to_time
+
+    def status(stamp_ns: int) -> Any:
+        msg = TaskStatus()
+        msg.header.stamp = ns_to_time(stamp_ns)
+        return msg
+
+    same = [status(41_666_667)] * 5
+    assert distinct_steps(same) == 1
+    assert distinct_steps([*same, status(83_333_334), status(83_333_334), status(125_000_001)]) == 3
+    assert distinct_steps([]) == 0

@@ -93,6 +93,7 @@ def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-unty
             ("policy_node", "use_status", False),
             ("policy_node", "command_interface", "forward_position"),
             ("policy_node", "input_timeout", TIMEOUT),
+            ("policy_node", "object_hold", 0.0),
             ("policy_node", "log_throttle", 0.0),
         ],
         only=["policy_node"],
@@ -158,6 +159,87 @@ def test_bad_joint_states_send_nothing(policy: Any, case: str, kwargs: dict) -> 
     feeder.step()  # still alive
     feeder.expect_command()
     assert sup.exited() == []
+
+
+@pytest.mark.ros
+def test_object_hold_acts_on_the_last_pose_then_stops(policy: Any, launch_module: Any, checkpoint: Path) -> None:
+    """``object_hold``: a second node keeps commanding on the last object pose while no new
+    one arrives (marker hidden), for at most that long; the module's node (hold 0) stops."""
+    feeder, _ = policy
+    hold = 2.5
+    sup = launch_module(
+        "sim_realtime",
+        [("policy_node", "checkpoint", str(checkpoint)), ("policy_node", "use_sim_time", False),
+         ("policy_node", "use_status", False), ("policy_node", "command_interface", "none"),
+         ("policy_node", "input_timeout", TIMEOUT), ("policy_node", "object_hold", hold),
+         ("policy_node", "object_max_lag", 0.1), ("policy_node", "log_throttle", 0.0)],
+        only=["policy_node"],
+    )
+
+    def decisions_sent() -> int:  # decisions of the holding node (it has no controller topic)
+        return sum(1 for d in feeder.decisions if d.blocked_reason == "command_interface:none")
+
+    # wait until the holding node is up and deciding
+    assert spin_until(feeder.node, lambda: (feeder.step(), decisions_sent() >= 2)[1], 60.0), logs_of(sup)
+    from ur5_sim_bridge.conversions import pose_msg
+
+    def step_without_object() -> None:  # the marker is hidden: target and joints only
+        feeder.stamp_ns += 41_666_667
+        feeder.target.publish(pose_msg([0.40, 0.0, 0.02], feeder._stamp(), "base_link"))
+        spin_for(feeder.node, 0.05)
+        feeder.joints()
+
+    spin_for(feeder.node, TIMEOUT + 0.4)  # no object pose since: stale for hold 0, held for hold 2.5
+    n_fwd, n_dec = len(feeder.forward), decisions_sent()
+    step_without_object()
+    assert spin_until(feeder.node, lambda: decisions_sent() > n_dec, 3.0), "the held pose was not used"
+    spin_for(feeder.node, 0.3)
+    assert len(feeder.forward) == n_fwd  # the node without hold sent nothing
+    spin_for(feeder.node, hold)  # now older than the hold too
+    n_dec = decisions_sent()
+    step_without_object()
+    spin_for(feeder.node, 0.6)
+    assert decisions_sent() == n_dec
+    assert "stale:object" in (Path(sup.log_dir) / "policy_node.log").read_text()
+    sup.shutdown()
+
+
+@pytest.mark.ros
+def test_lockstep_resent_state_keeps_its_wait(policy: Any, launch_module: Any, checkpoint: Path) -> None:
+    """Lock-step: the simulator re-sends an unanswered state every republish_period. While
+    the marker is hidden the node waits ``object_wait`` for a same-stamp pose, then acts on
+    the held one; the re-sends (more often than object_wait) must not restart that wait."""
+    feeder, _ = policy
+    wait = 0.8
+    sup = launch_module(
+        "sim",
+        [("policy_node", "checkpoint", str(checkpoint)), ("policy_node", "use_sim_time", False),
+         ("policy_node", "use_status", False), ("policy_node", "command_interface", "none"),
+         ("policy_node", "input_timeout", 2.0), ("policy_node", "object_wait", wait),
+         ("policy_node", "object_hold", 30.0), ("policy_node", "log_throttle", 0.0)],
+        only=["policy_node"],
+    )
+    from ur5_sim_bridge.conversions import pose_msg
+
+    def decided() -> set[int]:
+        from ur5_sim_bridge.conversions import stamp_to_ns
+
+        return {stamp_to_ns(d.header.stamp) for d in feeder.decisions if d.blocked_reason == "command_interface:none"}
+
+    earlier = decided()  # decisions of other nodes of this module without a controller topic
+    assert spin_until(feeder.node, lambda: (feeder.step(), len(decided() - earlier) >= 1)[1], 60.0), logs_of(sup)
+    feeder.stamp_ns += 41_666_667
+    stamp = feeder.stamp_ns
+    feeder.target.publish(pose_msg([0.40, 0.0, 0.02], feeder._stamp(), "base_link"))  # no object pose
+    t_end = 4 * wait
+    waited = 0.0
+    while stamp not in decided() and waited < t_end:
+        feeder.joints()  # the re-send, every wait / 4
+        spin_for(feeder.node, wait / 4)
+        waited += wait / 4
+    assert stamp in decided(), f"no decision on the re-sent state within {t_end} s"
+    assert waited >= wait * 0.9  # it did wait for a same-stamp pose first
+    sup.shutdown()
 
 
 @pytest.mark.ros

@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -202,3 +203,46 @@ def wait_until(cond: Callable[[], bool], timeout: float, period: float = 0.1) ->
             return True
         time.sleep(period)
     return cond()
+
+
+#: Wide Cartesian workspace: the safety clamp must never alter an action, so that the
+#: command equals ``env.step(action)`` of the in-process run.
+WIDE = ["-p", "workspace_min:=[-5.0, -5.0, -5.0]", "-p", "workspace_max:=[5.0, 5.0, 5.0]"]
+
+
+def sim_worker(procs: Procs, w: str, episodes: int, seed: int, actor_seed: int, lockstep: bool = False) -> object:
+    """Start one worker of the full graph in namespace ``/w``: sim_node (lock-step stepping,
+    no camera) and policy_node in training mode; returns the policy node's process."""
+    from klsac_ros.training.graph import worker_ros_args
+
+    ns = worker_ros_args(w)
+    procs.node(f"sim_{w}", "ur5_sim_bridge", "sim_node", "--params-file", str(ROOT / "config" / "sim_node.yaml"),
+               "-p", "publish_camera:=false", "-p", "lockstep:=true", "-p", f"seed:={seed}", *ns)
+    return procs.node(
+        f"policy_{w}", "klsac_ros", "policy_node", "--params-file", str(ROOT / "config" / "policy_node.yaml"),
+        "-p", "training:=true", "-p", "mode:=lockstep", "-p", "object_source:=ground_truth", "-p", "use_status:=true",
+        "-p", "use_sim_time:=true", "-p", "input_timeout:=5.0", "-p", f"episodes:={episodes}",
+        "-p", f"episode_seed:={seed}", "-p", f"seed:={actor_seed}", "-p", f"training_lockstep:={str(lockstep).lower()}",
+        *WIDE, *ns)
+
+
+def worker_done(policy: object) -> int:
+    """Transitions the policy node reports when its training episodes are done."""
+    m = re.search(r"training episodes done: (\d+), (\d+) transitions", policy.output)  # type: ignore[attr-defined]
+    assert m is not None
+    return int(m.group(2))
+
+
+def run_lockstep_graph(procs: Procs, tmp_path: Path, overrides: dict[str, Any], episodes: int, seed: int,
+                       actor_seed: int, timeout: float) -> tuple[Path, int, Proc]:
+    """trainer_node (lock-step) + one full sim worker for ``episodes``; returns the checkpoint
+    folder, the transitions the worker sent and the (stopped) trainer process."""
+    ckpt = tmp_path / "ckpt"
+    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, overrides))
+    trainer.wait_for("lockstep schedule", 90)
+    policy = sim_worker(procs, "w0", episodes, seed, actor_seed, lockstep=True)
+    policy.wait_for("training episodes done", timeout)  # type: ignore[attr-defined]
+    sent = worker_done(policy)
+    assert wait_until(lambda: "transitions" in trainer.output, 5)
+    trainer.stop()
+    return ckpt, sent, trainer

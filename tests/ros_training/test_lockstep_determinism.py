@@ -49,11 +49,13 @@ def test_lockstep_run_equals_in_process_reference(procs: Procs, tmp_path: Path) 
     assert [e["length"] for e in ros["episodes"]] == [e.length for e in ref.episodes]
     assert ros["versions_used"] == sorted({t.policy_version for t in ref.transitions})
     assert ros["sent"] == len(ref.transitions) and ros["processed"] == ros["sent"]
-    assert ros["final_version"] == ref.agent.actor_updates > 0
+    # the version of the last action (an actor update on the last transition comes after it)
+    assert ros["final_version"] == ref.transitions[-1].policy_version > 0
 
     final = load_latest(ckpt)
     assert final is not None
     agent = final.agent
+    assert agent.actor_updates == ref.agent.actor_updates
     assert agent.env_steps == ref.agent.env_steps and agent.critic_updates == ref.agent.critic_updates
     assert len(agent.dictionary) == len(ref.agent.dictionary) > 0
     for (name, p), q in zip(agent.actor.state_dict().items(), ref.agent.actor.state_dict().values()):

@@ -12,47 +12,29 @@ process, each worker pair in its own namespace.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import pytest
 import torch
-from conftest import ROOT, Procs, read_json, trainer_args, wait_until
+from conftest import (
+    ROOT,
+    Procs,
+    read_json,
+    run_lockstep_graph,
+    sim_worker,
+    trainer_args,
+    wait_until,
+    worker_done,
+)
 from training_configs import TINY, with_trainer
 
 pytestmark = pytest.mark.ros
-
-#: Wide Cartesian workspace: the safety clamp must never alter an action, so that the
-#: command equals ``env.step(action)`` of the in-process run.
-WIDE = ["-p", "workspace_min:=[-5.0, -5.0, -5.0]", "-p", "workspace_max:=[5.0, 5.0, 5.0]"]
-
 
 def _diag(mon: Path) -> dict[str, str]:
     try:
         return read_json(mon)["diagnostics"]
     except (OSError, ValueError):
         return {}
-
-
-def _worker(procs: Procs, w: str, episodes: int, seed: int, actor_seed: int, lockstep: bool = False) -> object:
-    from klsac_ros.training.graph import worker_ros_args
-
-    ns = worker_ros_args(w)
-    procs.node(f"sim_{w}", "ur5_sim_bridge", "sim_node", "--params-file", str(ROOT / "config" / "sim_node.yaml"),
-               "-p", "publish_camera:=false", "-p", "lockstep:=true", "-p", f"seed:={seed}", *ns)
-    return procs.node(
-        f"policy_{w}", "klsac_ros", "policy_node", "--params-file", str(ROOT / "config" / "policy_node.yaml"),
-        "-p", "training:=true", "-p", "mode:=lockstep", "-p", "object_source:=ground_truth", "-p", "use_status:=true",
-        "-p", "use_sim_time:=true", "-p", "input_timeout:=5.0", "-p", f"episodes:={episodes}",
-        "-p", f"episode_seed:={seed}", "-p", f"seed:={actor_seed}", "-p", f"training_lockstep:={str(lockstep).lower()}",
-        *WIDE, *ns)
-
-
-def _done(policy: object) -> int:
-    """Transitions the policy node reports when its training episodes are done."""
-    m = re.search(r"training episodes done: (\d+), (\d+) transitions", policy.output)  # type: ignore[attr-defined]
-    assert m is not None
-    return int(m.group(2))
 
 
 def test_sim_policy_trainer_short_run(procs: Procs, tmp_path: Path) -> None:
@@ -62,9 +44,9 @@ def test_sim_policy_trainer_short_run(procs: Procs, tmp_path: Path) -> None:
     trainer.wait_for("trainer_node: run", 90)
     mon = tmp_path / "monitor.json"
     procs.script("monitor", "rt_monitor", "--out", str(mon))
-    policy = _worker(procs, "w0", 25, 0, 0)
+    policy = sim_worker(procs, "w0", 25, 0, 0)
     policy.wait_for("training episodes done", 400)  # type: ignore[attr-defined]
-    sent = _done(policy)
+    sent = worker_done(policy)
     assert wait_until(lambda: _diag(mon).get("transitions") == str(sent), 30), _diag(mon)
     d = _diag(mon)
     assert d["received_w0"] == str(sent) and d["lost"] == "0" and d["rejected"] == "0"
@@ -78,14 +60,7 @@ def test_sim_policy_trainer_short_run(procs: Procs, tmp_path: Path) -> None:
 def test_sim_lockstep_equals_in_process_reference(procs: Procs, tmp_path: Path) -> None:
     episodes, seed, actor_seed = 6, 4, 2
     cfg = with_trainer(TINY, mode="lockstep", seed=3, checkpoint_interval=0.0)
-    ckpt = tmp_path / "ckpt"
-    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, cfg))
-    trainer.wait_for("lockstep schedule", 90)
-    policy = _worker(procs, "w0", episodes, seed, actor_seed, lockstep=True)
-    policy.wait_for("training episodes done", 600)  # type: ignore[attr-defined]
-    sent = _done(policy)
-    assert wait_until(lambda: "transitions" in trainer.output, 5)
-    trainer.stop()
+    ckpt, sent, _ = run_lockstep_graph(procs, tmp_path, cfg, episodes, seed, actor_seed, 600)
 
     from klsac_ros.training.config import load_training_config
     from klsac_ros.training.reference import train_reference
@@ -113,11 +88,11 @@ def test_two_sim_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
     trainer.wait_for("trainer_node: run", 90)
     mon = tmp_path / "monitor.json"
     procs.script("monitor", "rt_monitor", "--out", str(mon))
-    pols = {w: _worker(procs, w, 5, 10 * i, i) for i, w in enumerate(("w0", "w1"))}
+    pols = {w: sim_worker(procs, w, 5, 10 * i, i) for i, w in enumerate(("w0", "w1"))}
     sent = {}
     for w, p in pols.items():
         p.wait_for("training episodes done", 600)  # type: ignore[attr-defined]
-        sent[w] = _done(p)
+        sent[w] = worker_done(p)
     total = sum(sent.values())
     assert wait_until(lambda: _diag(mon).get("transitions") == str(total), 30), _diag(mon)
     d = _diag(mon)

@@ -243,6 +243,8 @@ def test_trainer_yaml_loads_into_the_core_dataclasses() -> None:
     k2, t2 = load_training_config(ROOT / "config" / "trainer.yaml", {"trainer": {"mode": "lockstep"},
                                                                      "klsac": {"agent": {"warmup_steps": 5}}})
     assert t2.mode == "lockstep" and k2.agent.warmup_steps == 5 and k2.critic == klsac_cfg.critic
+    # training over topics runs the same recipe as in-process training (config/klsac.yaml)
+    assert klsac_cfg == load_config(ROOT / "config" / "klsac.yaml")
 
 
 @pytest.mark.parametrize(
@@ -339,6 +341,24 @@ def test_loop_runs_algorithm_2_and_publishes_versions() -> None:
     assert snap["phase"] == "training" and snap["dictionary_size"] == len(agent.dictionary)
     assert math.isfinite(snap["critic_residual"]) and snap["critic_weights_finite"]
     assert any("warm-up done" in t for _, t in sink.logs)
+
+
+@pytest.mark.parametrize("data, interval", [("batch", 1), ("buffer", 5)])
+def test_loop_times_critic_solves_apart(data: str, interval: int) -> None:
+    """``critic_solves`` counts the critic-only updates that solved Eq. (19): all of them in
+    batch mode, every ``buffer_solve_interval``-th in buffer mode (no actor steps here)."""
+    cfg = {**TINY, "klsac": {**TINY["klsac"], "kernel": {**TINY["klsac"]["kernel"], "dictionary": "once"},
+                             "critic": {**TINY["klsac"]["critic"], "data": data, "buffer_solve_interval": interval},
+                             "actor": {**TINY["klsac"]["actor"], "update_delay": 1000}}}
+    agent = _agent(cfg)
+    loop = TrainerLoop(agent, TrainerConfig(max_backlog=None), IngestQueue(), _Sink().callbacks())
+    loop.process(_stream(160))
+    loop._refresh_snapshot()
+    snap = loop.snapshot()
+    assert agent.actor_updates == 0 and agent.critic_updates == 61
+    # update 0 is the build (its own timing); updates 1..60 follow
+    expected = sum(1 for k in range(1, 61) if k % interval == 0)
+    assert snap["critic_solves"] == expected and math.isfinite(snap["critic_solve_ms_p50"])
 
 
 def test_loop_skips_updates_when_behind_and_respects_the_budget() -> None:

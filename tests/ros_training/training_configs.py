@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 #: A few seconds of training: warm-up of 5 episodes, small dictionary, frequent actor steps.
 TINY: dict[str, Any] = {
     "klsac": {
         "agent": {"warmup_steps": 100},
         "kernel": {"max_size": 150, "grow_interval": 100},
         "critic": {"batch_size": 64},
-        "actor": {"hidden_sizes": [64, 64], "batch_size": 64, "update_delay": 2},
+        # one actor step per actor update (the recipe takes 10): these tests time the graph,
+        # not the learning
+        "actor": {"hidden_sizes": [64, 64], "batch_size": 64, "update_delay": 2, "gradient_steps": 1},
         "buffer": {"capacity": 20000},
     },
     "trainer": {"diagnostics_period": 0.2, "progress_period": 0.1},
@@ -35,8 +39,31 @@ LEARN: dict[str, Any] = {
     },
     "trainer": {"diagnostics_period": 0.5},
 }
-#: Untrained / random-ish policies score ~1,500 per 20-step episode on klsac/UR5Grasp-v0,
-#: the scripted expert ~11,200 (seeds 0-4).
-LEARN_THRESHOLD = 3000.0
-LEARN_NOTE = ("config/trainer.yaml with warm-up 200, dictionary <= 300 atoms, critic/actor batch 128, "
-              "64-64 actor, actor update every 2 critic updates")
+#: The stated learning success on klsac/UR5Grasp-v0 with the recipe of config/trainer.yaml
+#: (tests/ros_training/test_learning.py, benchmarks/bench_trainer.py): some WINDOW
+#: consecutive episodes end on average within APPROACH_DISTANCE [m] of the cube (the
+#: paper's Fig. 2 metric) with at most MAX_COLLISIONS of them ending in a table contact.
+WINDOW = 25
+APPROACH_DISTANCE = 0.22
+MAX_COLLISIONS = 0.25
+CRITERION_NOTE = (f"{WINDOW} consecutive episodes end on average within {APPROACH_DISTANCE} m of the cube with "
+                  f"<= {MAX_COLLISIONS:.0%} table contacts (untrained: ~0.31-0.38 m, ~25 %)")
+
+
+def first_approach(distance: np.ndarray, collided: np.ndarray, window: int = WINDOW) -> int | None:
+    """1-based index of the episode that completes the first ``window`` episodes meeting the
+    approach criterion (mean final distance <= APPROACH_DISTANCE, collision share <=
+    MAX_COLLISIONS), or None."""
+    d = np.asarray(distance, dtype=float)
+    c = np.asarray(collided, dtype=float)
+    for end in range(window, d.size + 1):
+        if d[end - window:end].mean() <= APPROACH_DISTANCE and c[end - window:end].mean() <= MAX_COLLISIONS:
+            return end
+    return None
+
+
+def approach_from_history(history: list[dict[str, Any]]) -> int | None:
+    """``first_approach`` over a trainer checkpoint's episode history (arrival order)."""
+    d = np.array([e["metrics"]["dist_object_gripper"] for e in history])
+    c = np.array([e["terminated"] and not e["final_success"] for e in history])
+    return first_approach(d, c)

@@ -174,16 +174,24 @@ def test_truncated_after_20_steps(grasp_env: UR5GraspEnv) -> None:
     assert grasp_env.task_state().steps == 20
 
 
-def test_table_collision_terminates_with_penalty(grasp_env: UR5GraspEnv) -> None:
-    grasp_env.reset(seed=0)
-    lower = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # shoulder lift: arm swings down to the table
-    for _ in range(20):
-        obs, r, term, trunc, info = grasp_env.step(lower)
-        if term:
-            break
-    assert term and info["collision"] and grasp_env.task_state().collision
-    hand = 10 / max(info["dist_object_gripper"], 0.02) + 10 / max(info["dist_object_target"], 0.02) - 1000
-    assert r == pytest.approx(hand, rel=1e-9)
+@pytest.mark.parametrize("legacy", [False, True])
+def test_table_collision_terminates(grasp_env: UR5GraspEnv, legacy: bool) -> None:
+    """A table contact ends the episode; without obstacles the reward stays Eq. (26) (no
+    e3) unless ``e3_without_obstacles``."""
+    env = UR5GraspEnv(EnvConfig(e3_without_obstacles=True)) if legacy else grasp_env
+    try:
+        env.reset(seed=0)
+        lower = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # shoulder lift: arm swings down to the table
+        for _ in range(20):
+            obs, r, term, trunc, info = env.step(lower)
+            if term:
+                break
+        assert term and info["collision"] and env.task_state().collision
+        hand = 10 / max(info["dist_object_gripper"], 0.02) + 10 / max(info["dist_object_target"], 0.02)
+        assert r == pytest.approx(hand - (1000 if legacy else 0), rel=1e-9)
+    finally:
+        if legacy:
+            env.close()
 
 
 def test_obstacle_collision_terminates(obstacle_env: UR5GraspEnv) -> None:
@@ -199,6 +207,8 @@ def test_obstacle_collision_terminates(obstacle_env: UR5GraspEnv) -> None:
         if term:
             break
     assert term and info["collision"]
+    hand = 10 / max(info["dist_object_gripper"], 0.02) + 10 / max(info["dist_object_target"], 0.02)
+    assert r == pytest.approx(hand - 1000, rel=1e-9)  # Eq. (27)
     # It hit the 7 cm obstacle, not the table: the fingertips are still well above the table.
     assert obstacle_env.gripper_centre()[2] > obstacle_env.cfg.obstacle_size[2]
     scene = obstacle_env._scene
@@ -262,3 +272,18 @@ def test_envs_package_does_not_import_ros() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"})
     assert out.stdout.strip() == ""
+
+
+def test_make_with_a_config_mapping() -> None:
+    """``gymnasium.make(id, config={...})`` (what a YAML bench task passes) builds the same
+    validated EnvConfig; an unknown or bad field is an error naming it."""
+    env = gym.make(GRASP_ID, config={"e3_without_obstacles": True, "e3": 500.0})
+    try:
+        cfg = env.unwrapped.cfg  # type: ignore[attr-defined]
+        assert cfg == EnvConfig(e3_without_obstacles=True, e3=500.0)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="e3_typo"):
+        UR5GraspEnv({"e3_typo": 1.0})
+    with pytest.raises(ValueError, match="e3"):
+        UR5GraspEnv({"e3": -1.0})

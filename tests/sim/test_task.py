@@ -26,6 +26,18 @@ def test_reward_eq27_collision_penalty() -> None:
     assert task.reward(b, g, y, True, CFG) == pytest.approx(20.0 + 40.0 - 1000.0)
 
 
+def test_penalised_collision_follows_eq26_and_eq27() -> None:
+    """e3 applies to contacts in the obstacle task; without obstacles only when enabled."""
+    legacy = EnvConfig(e3_without_obstacles=True)
+    assert not CFG.e3_without_obstacles
+    table = [(c, o, task.penalised_collision(c, o, CFG), task.penalised_collision(c, o, legacy))
+             for c in (False, True) for o in (False, True)]
+    assert table == [(False, False, False, False), (False, True, False, False),
+                     (True, False, False, True), (True, True, True, True)]
+    with pytest.raises(ValueError, match="e3_without_obstacles"):
+        EnvConfig(e3_without_obstacles=1)  # type: ignore[arg-type]
+
+
 def test_reward_truncates_small_distances() -> None:
     b = np.array([0.4, 0.1, 0.02])
     # Both distances below min_distance (0.02): each term is e / 0.02 = 500.

@@ -37,7 +37,7 @@ from ur5_sim_bridge.conversions import (
 )
 from ur5_sim_bridge.envs.kinematics import gripper_centre
 
-__all__ = ["EpisodeResult", "EpisodeRunner", "summarize"]
+__all__ = ["EpisodeResult", "EpisodeRunner", "distinct_steps", "summarize"]
 
 
 #: Longest wait, after an episode ends, for the commands of its last states [s].
@@ -92,6 +92,12 @@ class EpisodeResult:
             for key in ("gripper_path", "object_path", "perceived_path", "latencies_ms", "compute_ms"):
                 d.pop(key)
         return d
+
+
+def distinct_steps(statuses: Sequence[Any]) -> int:
+    """Number of different states (header stamps) among task status messages: a simulator
+    waiting for a command republishes the same state, which is not progress."""
+    return len({stamp_to_ns(s.header.stamp) for s in statuses})
 
 
 class EpisodeRunner(Node):
@@ -196,8 +202,9 @@ class EpisodeRunner(Node):
         def finished() -> bool:
             nonlocal last_step_time, seen
             mine = episode_status()
-            if len(mine) > seen:
-                seen = len(mine)
+            steps = distinct_steps(mine)  # the lock-step sim re-sends an unanswered state
+            if steps > seen:
+                seen = steps
                 last_step_time = time.monotonic()
             return bool(mine) and (mine[-1].terminated or mine[-1].truncated)
 

@@ -45,6 +45,15 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("object_max_lag", 0.5, "perception: maximum (state stamp - object stamp) [s]", (0.0, 3600.0)),
     ParamSpec(
+        "object_hold",
+        0.0,
+        "perception: keep acting on the last object pose for up to this long [s] when no newer "
+        "one arrives (near the cube the gripper hides its marker from the camera; the cube does "
+        "not move unless pushed or grasped); 0 = off: a pose older than input_timeout / "
+        "object_max_lag stops the commands",
+        (0.0, 3600.0),
+    ),
+    ParamSpec(
         "object_wait",
         0.0,
         "perception: wait this long [s] for an object pose with the state's own stamp first",

@@ -220,10 +220,11 @@ class PolicyNode(Node):
         if p["gripper_source"] == "tcp_pose":
             rules["gripper"] = InputRule(exact=exact, timeout_ns=timeout_ns)
         if p["object_source"] == "perception":
+            hold_ns = int(float(p["object_hold"]) * 1e9)  # occlusion: the last pose stays usable
             rules["object"] = InputRule(
                 exact=False,
-                timeout_ns=timeout_ns,
-                max_lag_ns=int(float(p["object_max_lag"]) * 1e9),
+                timeout_ns=max(timeout_ns, hold_ns),
+                max_lag_ns=max(int(float(p["object_max_lag"]) * 1e9), hold_ns),
                 prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
             )
         else:
@@ -269,7 +270,11 @@ class PolicyNode(Node):
         if self._lockstep:
             if stamp_ns == self._last_decided_stamp:
                 return  # the simulator re-sent a state we already answered
-            self._pending = (stamp_ns, now_ns)
+            if self._pending is None or self._pending[0] != stamp_ns:
+                # the first arrival of a state starts its input waits (object_wait,
+                # input_timeout); a re-send of the pending state must not restart them, or a
+                # state waiting for a hidden marker would wait forever
+                self._pending = (stamp_ns, now_ns)
         else:
             period_ns = int(float(self._p["decision_period"]) * 1e9)
             if self._pending is None and now_ns - self._last_decision_ns >= period_ns:

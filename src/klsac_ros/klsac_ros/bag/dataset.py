@@ -475,7 +475,8 @@ def from_raw_topics(
             action, source = np.clip((q_cmd - s.q) / step_size, -1.0, 1.0), kind
         try:
             obs, nxt = observation(s), observation(s2)
-            r = task.reward(s2.obj, gripper_centre(s2.q), s2.target, bool(st2.collision), env_config)
+            penalised = task.penalised_collision(bool(st2.collision), bool(obstacles), env_config)
+            r = task.reward(s2.obj, gripper_centre(s2.q), s2.target, penalised, env_config)
         except ValueError as err:
             report.dropped_steps += 1
             report.problems.append(f"step at stamp {key[1]} ns: {err}")

@@ -158,6 +158,9 @@ class TrainerLoop:
         self.checkpoints = int(state.get("checkpoints", 0))
         self.critic_time = _Timing()
         self.actor_time = _Timing()
+        # critic-only updates that solved Eq. (19) (every one in batch mode, every
+        # buffer_solve_interval-th in buffer mode)
+        self.solve_time = _Timing()
         self.update_time = _Timing()
         self.dictionary_build_s = math.nan
         self.checkpoint_time = _Timing(50)
@@ -287,6 +290,8 @@ class TrainerLoop:
                     self.actor_time.add(st.seconds)
                 else:
                     self.critic_time.add(st.seconds)
+                    if st.critic_solved:
+                        self.solve_time.add(st.seconds)
         else:
             store_without_update(agent, rec)
             if agent.warmed_up:
@@ -400,6 +405,7 @@ class TrainerLoop:
         summary = self.episodes.summary()
         crit = self.critic_time.summary()
         act = self.actor_time.summary()
+        solve = self.solve_time.summary()
         snap: dict[str, Any] = {
             "run_id": self.run_id,
             "phase": self.phase,
@@ -429,6 +435,9 @@ class TrainerLoop:
             "critic_update_ms_p50": crit["p50_ms"],
             "actor_update_ms_mean": act["mean_ms"],
             "actor_update_ms_p50": act["p50_ms"],
+            "critic_solve_ms_mean": solve["mean_ms"],
+            "critic_solve_ms_p50": solve["p50_ms"],
+            "critic_solves": solve["n"],
             "dictionary_build_s": self.dictionary_build_s,
             "checkpoints": self.checkpoints,
             "last_checkpoint": self._last_ckpt_path.name if self._last_ckpt_path else "",

@@ -61,6 +61,13 @@ class EnvConfig:
     e1: float = 10.0
     e2: float = 10.0
     e3: float = 1000.0
+    #: Subtract e3 on collisions in the task *without* obstacles too. Eq. (26) of the paper
+    #: has no penalty term there (a table contact only ends the episode) and Eq. (27) applies
+    #: e3 in the obstacle task, so the default is False. True was this package's behaviour
+    #: before 2026-12-13; the committed comparison (benchmarks/results/comparison) ran it.
+    #: Measured in benchmarks/results/critic_gradient.md: with e3 = 1000 on table contacts
+    #: the soft Q-function of the early random data points away from the cube.
+    e3_without_obstacles: bool = False
     #: Distances below this are truncated in Eq. (26) (finite reward at zero distance).
     min_distance: float = 0.02
 
@@ -210,7 +217,8 @@ class EnvConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v):
                 fail(name, f"must be a finite number, got {v!r}")
-        for name in ("terminate_on_collision", "terminate_on_success", "render_in_step"):
+        for name in ("terminate_on_collision", "terminate_on_success", "render_in_step",
+                     "e3_without_obstacles"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, f"must be a bool, got {getattr(self, name)!r}")
 

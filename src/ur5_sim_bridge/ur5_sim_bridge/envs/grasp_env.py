@@ -25,6 +25,7 @@ One control step (``step`` or ``set_joint_targets``):
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, SupportsFloat
@@ -92,7 +93,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def __init__(
         self,
-        config: EnvConfig | str | Path | None = None,
+        config: EnvConfig | Mapping[str, Any] | str | Path | None = None,
         obstacles: bool = False,
         render_mode: str | None = None,
     ) -> None:
@@ -101,8 +102,11 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             config = EnvConfig()
         elif isinstance(config, (str, Path)):
             config = load_env_config(config)
+        elif isinstance(config, Mapping):  # e.g. gymnasium.make(id, config={...}) from a YAML
+            config = EnvConfig.from_dict(dict(config))
         elif not isinstance(config, EnvConfig):
-            raise TypeError(f"config must be an EnvConfig, a YAML path or None, got {type(config).__name__}")
+            raise TypeError(f"config must be an EnvConfig, a mapping of its fields, a YAML path or None, "
+                            f"got {type(config).__name__}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.cfg = config
@@ -323,7 +327,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._collision = collision
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, cfg)
-        r = task.reward_from_distances(d_bg, d_by, collision, cfg)
+        r = task.reward_from_distances(d_bg, d_by, task.penalised_collision(collision, self.obstacles, cfg), cfg)
         terminated = (collision and cfg.terminate_on_collision) or (
             self._success and cfg.terminate_on_success
         )

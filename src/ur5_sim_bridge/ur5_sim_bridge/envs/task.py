@@ -4,8 +4,9 @@ Section 4.2 of Lan et al. (2023):
 
 * state ``s = [theta (6), g (3), b (3), y (3)]`` (15-D), plus ``o1 (3), o2 (3)`` with
   obstacles (21-D): joint angles, gripper centre, object, target, obstacle centres;
-* reward Eq. (26) ``e1 / d(b, g) + e2 / d(b, y)``, Eq. (27) the same ``- e3`` on collision,
-  distances truncated below at ``min_distance``.
+* reward Eq. (26) ``e1 / d(b, g) + e2 / d(b, y)``, Eq. (27) the same ``- e3`` on collision
+  in the obstacle task (``penalised_collision``), distances truncated below at
+  ``min_distance``.
 
 The functions take plain arrays and a parameter object with the named attributes (an
 ``EnvConfig`` has them all), so the ROS side reuses exactly this code.
@@ -32,6 +33,7 @@ __all__ = [
     "distances",
     "is_success",
     "observation_bounds",
+    "penalised_collision",
     "reward",
     "reward_from_distances",
     "success_from_distance",
@@ -88,6 +90,20 @@ def distances(object_pos: ArrayLike, gripper_pos: ArrayLike, target_pos: ArrayLi
     return _norm3(b - g), _norm3(b - y)
 
 
+class PenaltyParams(Protocol):
+    """Attributes ``penalised_collision`` reads (satisfied by ``EnvConfig``)."""
+
+    @property
+    def e3_without_obstacles(self) -> bool: ...
+
+
+def penalised_collision(collision: bool, obstacles: bool, cfg: PenaltyParams) -> bool:
+    """Whether ``e3`` applies to this step: a collision in the obstacle task (Eq. (27)), or
+    in the task without obstacles only with ``cfg.e3_without_obstacles`` (Eq. (26) has no
+    penalty term; the contact still ends the episode)."""
+    return bool(collision and (obstacles or cfg.e3_without_obstacles))
+
+
 def reward_from_distances(d_bg: float, d_by: float, collision: bool, cfg: RewardParams) -> float:
     """Eq. (26)/(27) from the two distances (``reward`` = this after ``distances``)."""
     r = cfg.e1 / max(d_bg, cfg.min_distance) + cfg.e2 / max(d_by, cfg.min_distance)
@@ -106,8 +122,9 @@ def reward(
     """Reward of Eq. (26) ``e1/d(b,g) + e2/d(b,y)``, minus ``e3`` on collision (Eq. (27)).
 
     Both distances are truncated below at ``cfg.min_distance`` (Section 4.2: "we truncated
-    the distance to a reasonable limit"). The collision penalty applies in both tasks (a
-    table contact also ends an episode without obstacles); set ``e3 = 0`` for pure Eq. (26).
+    the distance to a reasonable limit"). ``collision`` is whether the step is *penalised*:
+    pass ``penalised_collision(contact, obstacles, cfg)``, which is false in the task without
+    obstacles by default (pure Eq. (26)).
     """
     d_bg, d_by = distances(object_pos, gripper_pos, target_pos)
     return reward_from_distances(d_bg, d_by, collision, cfg)
