@@ -17,7 +17,8 @@ terminate_on_success: false
 # --- reward, Eq. (26)/(27), Table 2 -----------------------------------------------------
 e1: 10.0
 e2: 10.0
-e3: 1000.0
+e3: 1000.0                      # Eq. (27): on collisions in the obstacle task
+e3_without_obstacles: false     # true: also on table contacts without obstacles (before 2026-12-13)
 min_distance: 0.02              # distances truncated below at this value
 
 # --- gripper (RG2-like, fingers gear-coupled) and grasp ----------------------------------
