@@ -61,7 +61,7 @@ def _config(config: str, sets: list[str]) -> Any:
     return config_from_dict(d)
 
 
-def run_seed(config: str, seed: int, episodes: int, sets: list[str]) -> dict[str, Any]:
+def run_seed(config: str, seed: int, episodes: int, sets: list[str], obstacles: bool = False) -> dict[str, Any]:
     import gymnasium as gym
     import torch
 
@@ -83,7 +83,7 @@ def run_seed(config: str, seed: int, episodes: int, sets: list[str]) -> dict[str
             self.grasped = self.grasped or bool(out[4].get("grasped"))
             return out
 
-    env = GraspCount(UR5GraspEnv())
+    env = GraspCount(UR5GraspEnv(obstacles=obstacles))
     agent = KLSAC(env.observation_space, env.action_space, _config(config, sets), seed=seed)
     grasped: list[bool] = []
     t0 = time.perf_counter()
@@ -109,7 +109,7 @@ def run_seed(config: str, seed: int, episodes: int, sets: list[str]) -> dict[str
 def render(res: dict[str, Any]) -> str:
     m = res["machine"]
     lines = [
-        f"# KLSAC learning on klsac/UR5Grasp-v0 with `{res['config']}`"
+        f"# KLSAC learning on {res.get('env', 'klsac/UR5Grasp-v0')} with `{res['config']}`"
         + (f" and {', '.join(f'`{x}`' for x in res['set'])}" if res["set"] else "") + " (in process)",
         "",
         f"Command: `{res['command']}`  ",
@@ -118,7 +118,8 @@ def render(res: dict[str, Any]) -> str:
         "",
         f"Stated success: {CRITERION_NOTE}; the column gives the episode that completes the first such "
         "window. Collisions: episodes ended by a table contact. Grasped / placed: episodes in which the "
-        "gripper held the cube / the cube reached the target.",
+        "gripper held the cube / the cube reached the target. With obstacles, collisions include "
+        "obstacle contacts (-e3 each, Eq. (27)).",
         "",
         "| seed | success at episode | untrained (first 50): d, collisions, return | last 25: d, collisions, "
         "return | best 25-episode d | grasped | placed | atoms | wall [s] |",
@@ -144,6 +145,7 @@ def main() -> int:
     p.add_argument("--seeds", default="0,1,2,3,4")
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. critic.gamma=0.99 (repeatable)")
     p.add_argument("--out", type=Path, default=RESULTS / "learning_recipe")
@@ -159,8 +161,9 @@ def main() -> int:
         p.error(str(err))
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         runs = list(pool.map(run_seed, [args.config] * len(seeds), seeds, [args.episodes] * len(seeds),
-                             [args.set] * len(seeds)))
-    res = {"config": args.config, "set": args.set, "runs": runs, "machine": machine(),
+                             [args.set] * len(seeds), [args.obstacles] * len(seeds)))
+    env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
+    res = {"config": args.config, "set": args.set, "env": env_id, "runs": runs, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_recipe.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
     _atomic_write(Path(f"{args.out}.md"), render(res))
