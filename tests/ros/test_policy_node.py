@@ -161,23 +161,33 @@ def test_bad_joint_states_send_nothing(policy: Any, case: str, kwargs: dict) -> 
     assert sup.exited() == []
 
 
+def _observer_node(launch_module: Any, checkpoint: Path, profile: str, **params: Any) -> Any:
+    """A second policy_node that decides but commands nothing (``command_interface: none``):
+    its decisions are the ones with ``blocked_reason == "command_interface:none"``."""
+    base = {"checkpoint": str(checkpoint), "use_sim_time": False, "use_status": False,
+            "command_interface": "none", "log_throttle": 0.0}
+    return launch_module(profile, [("policy_node", k, v) for k, v in {**base, **params}.items()],
+                         only=["policy_node"])
+
+
+def _observer_decisions(feeder: Any) -> set[int]:
+    """Stamps of the decisions of nodes started by ``_observer_node``."""
+    from ur5_sim_bridge.conversions import stamp_to_ns
+
+    return {stamp_to_ns(d.header.stamp) for d in feeder.decisions if d.blocked_reason == "command_interface:none"}
+
+
 @pytest.mark.ros
 def test_object_hold_acts_on_the_last_pose_then_stops(policy: Any, launch_module: Any, checkpoint: Path) -> None:
     """``object_hold``: a second node keeps commanding on the last object pose while no new
     one arrives (marker hidden), for at most that long; the module's node (hold 0) stops."""
     feeder, _ = policy
     hold = 2.5
-    sup = launch_module(
-        "sim_realtime",
-        [("policy_node", "checkpoint", str(checkpoint)), ("policy_node", "use_sim_time", False),
-         ("policy_node", "use_status", False), ("policy_node", "command_interface", "none"),
-         ("policy_node", "input_timeout", TIMEOUT), ("policy_node", "object_hold", hold),
-         ("policy_node", "object_max_lag", 0.1), ("policy_node", "log_throttle", 0.0)],
-        only=["policy_node"],
-    )
+    sup = _observer_node(launch_module, checkpoint, "sim_realtime", input_timeout=TIMEOUT, object_hold=hold,
+                         object_max_lag=0.1)
 
     def decisions_sent() -> int:  # decisions of the holding node (it has no controller topic)
-        return sum(1 for d in feeder.decisions if d.blocked_reason == "command_interface:none")
+        return len(_observer_decisions(feeder))
 
     # wait until the holding node is up and deciding
     assert spin_until(feeder.node, lambda: (feeder.step(), decisions_sent() >= 2)[1], 60.0), logs_of(sup)
@@ -211,20 +221,11 @@ def test_lockstep_resent_state_keeps_its_wait(policy: Any, launch_module: Any, c
     the held one; the re-sends (more often than object_wait) must not restart that wait."""
     feeder, _ = policy
     wait = 0.8
-    sup = launch_module(
-        "sim",
-        [("policy_node", "checkpoint", str(checkpoint)), ("policy_node", "use_sim_time", False),
-         ("policy_node", "use_status", False), ("policy_node", "command_interface", "none"),
-         ("policy_node", "input_timeout", 2.0), ("policy_node", "object_wait", wait),
-         ("policy_node", "object_hold", 30.0), ("policy_node", "log_throttle", 0.0)],
-        only=["policy_node"],
-    )
+    sup = _observer_node(launch_module, checkpoint, "sim", input_timeout=2.0, object_wait=wait, object_hold=30.0)
     from ur5_sim_bridge.conversions import pose_msg
 
     def decided() -> set[int]:
-        from ur5_sim_bridge.conversions import stamp_to_ns
-
-        return {stamp_to_ns(d.header.stamp) for d in feeder.decisions if d.blocked_reason == "command_interface:none"}
+        return _observer_decisions(feeder)
 
     earlier = decided()  # decisions of other nodes of this module without a controller topic
     assert spin_until(feeder.node, lambda: (feeder.step(), len(decided() - earlier) >= 1)[1], 60.0), logs_of(sup)
