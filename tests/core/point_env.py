@@ -47,6 +47,26 @@ class PointReachEnv(gym.Env):
         return self._obs(), float(np.exp(-3.0 * dist)), False, truncated, info
 
 
+class LineController:
+    """Closed-form expert of the point task: a full step towards the goal,
+    ``(g - p) / step_size`` clipped to [-1, 1] (a ``klsac_core.training.Demonstrator``)."""
+
+    def __init__(self, step_size: float = 0.15) -> None:
+        self.step_size = step_size
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        return np.clip((obs[2:4] - obs[0:2]) / self.step_size, -1.0, 1.0)
+
+
+def make_demonstrator(env: Any) -> LineController:
+    """The demonstrator the ``klsac train`` CLI finds in an ``--env-module``."""
+    return LineController(getattr(env, "unwrapped", env).step_size)
+
+
 ENV_ID = "klsac_test/PointReach-v0"
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point=PointReachEnv)

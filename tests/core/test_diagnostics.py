@@ -168,3 +168,67 @@ def test_row_cosines_hand_values() -> None:
     assert np.isnan(out[2])
     with pytest.raises(ValueError, match="shape"):
         row_cosines(a, b[:2])
+
+
+def _brute_ranking(q: np.ndarray, g: np.ndarray) -> dict[str, float]:
+    """Loop reference for ranking_agreement: Pearson on explicit rank lists, pair counting."""
+    sp, agree, pairs, top, regret = [], 0, 0, [], []
+    for qs, gs in zip(q, g):
+        rq = [sorted(qs).index(v) for v in qs]
+        rg = [sorted(gs).index(v) for v in gs]
+        sp.append(np.corrcoef(rq, rg)[0, 1])
+        for i in range(len(qs)):
+            for j in range(len(qs)):
+                if gs[i] != gs[j]:
+                    pairs += 1
+                    agree += (qs[i] > qs[j]) == (gs[i] > gs[j])
+        best = int(np.argmax(qs))
+        top.append(gs[best] == max(gs))
+        regret.append(max(gs) - gs[best])
+    return {"spearman": float(np.mean(sp)), "pairwise": agree / pairs, "top1": float(np.mean(top)),
+            "regret": float(np.mean(regret))}
+
+
+def test_ranking_agreement_matches_a_loop_reference() -> None:
+    from klsac_core.diagnostics import ranking_agreement
+
+    rng = np.random.default_rng(3)
+    g = rng.normal(size=(30, 7))
+    for q in (g + 0.5 * rng.normal(size=g.shape), rng.normal(size=g.shape)):
+        got, ref = ranking_agreement(q, g), _brute_ranking(q, g)
+        for k in ref:
+            assert got[k] == pytest.approx(ref[k], abs=1e-12), k
+    same = ranking_agreement(2 * g + 1, g)
+    assert same["spearman"] == pytest.approx(1.0) and same["pairwise"] == 1.0 and same["top1"] == 1.0
+    rev = ranking_agreement(-g, g)
+    assert rev["spearman"] == pytest.approx(-1.0) and rev["pairwise"] == 0.0 and rev["top1"] == 0.0
+    with pytest.raises(ValueError, match="k >= 2"):
+        ranking_agreement(g[:, :1], g[:, :1])
+    with pytest.raises(ValueError, match="NaN"):
+        ranking_agreement(np.full_like(g, np.nan), g)
+
+
+def test_q_values_is_the_twin_minimum_of_the_linear_critic() -> None:
+    from point_env import PointReachEnv
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict
+    from klsac_core.diagnostics import q_values
+    from klsac_core.training import train
+
+    env = PointReachEnv()
+    cfg = config_from_dict({"kernel": {"max_size": 100}, "critic": {"batch_size": 64},
+                            "actor": {"hidden_sizes": [16], "batch_size": 32}, "agent": {"warmup_steps": 60}})
+    agent = KLSAC(env.observation_space, env.action_space, cfg, seed=0)
+    with pytest.raises(ValueError, match="dictionary"):
+        q_values(agent, np.zeros((1, 4)), np.zeros((1, 2)))
+    train(env, agent, 5)
+    rng = np.random.default_rng(0)
+    obs, act = rng.uniform(-1, 1, (9, 4)), rng.uniform(-1, 1, (9, 2))
+    atoms = agent.dictionary.atoms
+    c = np.concatenate([(obs - agent.obs_normalizer.center) / agent.obs_normalizer.half_range, act], axis=1)
+    phi = np.exp(-((c[:, None, :] - atoms[None]) ** 2).sum(-1) / (2 * cfg.kernel.sigma ** 2))  # Eq. (7)
+    ref = np.minimum(phi @ agent.w_bar[0], phi @ agent.w_bar[1])
+    np.testing.assert_allclose(q_values(agent, obs, act), ref, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="action"):
+        q_values(agent, obs, act[:3])

@@ -64,6 +64,10 @@ class UpdateStats:
         alpha: current entropy temperature.
         entropy: ``-mean log pi`` on the actor batch, NaN if not updated.
         seconds: wall time of the update.
+        bc_loss: behaviour-cloning term of the last actor step, NaN if not updated or off.
+        q_entropy_ratio: ``mean |min Q| / mean |alpha log pi|`` on the last actor batch
+            (how strongly the critic, rather than the entropy bonus, drives the actor),
+            NaN if not updated.
     """
 
     env_steps: int
@@ -80,6 +84,8 @@ class UpdateStats:
     alpha: float
     entropy: float
     seconds: float
+    bc_loss: float = float("nan")
+    q_entropy_ratio: float = float("nan")
 
 
 def _box(space: Any, name: str) -> gym.spaces.Box:
@@ -139,6 +145,12 @@ class KLSAC:
         self.dictionary = ALDDictionary(self.obs_dim + self.act_dim, cfg.kernel.sigma, cfg.kernel.mu,
                                         cfg.kernel.max_size, cfg.kernel.jitter)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg.buffer.capacity)
+        # Demonstration store for the behaviour-cloning term: states and the demonstrator's
+        # own (clean) actions; the executed transitions also go into ``buffer``.
+        self._demo_obs: list[np.ndarray] = []
+        self._demo_action: list[np.ndarray] = []
+        self._demo_arrays: tuple[np.ndarray, np.ndarray] | None = None
+        self.demo_episodes = 0
         self.w = [np.zeros(0), np.zeros(0)]
         self.w_bar = [np.zeros(0), np.zeros(0)]
         self.env_steps = 0
@@ -263,6 +275,88 @@ class KLSAC:
         if (self.env_steps - self.config.agent.warmup_steps) % self.config.agent.update_every != 0:
             return None
         return self.update(atoms_added=added, t0=t0)
+
+    # ------------------------------------------------------------------ demonstrations
+    @property
+    def demo_size(self) -> int:
+        """Number of stored demonstration states (labels for the behaviour-cloning term)."""
+        return len(self._demo_obs)
+
+    def add_demonstration(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+                          terminated: bool, truncated: bool, expert_action: np.ndarray | None = None) -> None:
+        """Store one demonstration transition; no update runs.
+
+        The executed transition ``(obs, action, reward, next_obs)`` goes into the replay
+        buffer (the LS²BR data of Eqs. (17)-(18)); ``(obs, expert_action)`` goes into the
+        demonstration store that the behaviour-cloning term (``actor.bc_weight``) reads.
+        ``expert_action`` defaults to ``action`` (a demonstration executed without noise).
+        The step counts as an environment step (and episode, when it ends one).
+
+        Raises:
+            ValueError: wrong shapes, NaN/inf, or an action outside ``[-1, 1]``.
+        """
+        a = as_float_array(action, "action", trailing=(self.act_dim,), ndim=(1,))
+        label = a if expert_action is None else as_float_array(
+            expert_action, "expert_action", trailing=(self.act_dim,), ndim=(1,))
+        for name, arr in (("action", a), ("expert_action", label)):
+            if np.any(np.abs(arr) > 1.0 + 1e-6):
+                raise ValueError(f"{name}: must lie in [-1, 1] (the agent's normalised action space)")
+        o = self._check_obs(obs)
+        if o.ndim != 1:
+            raise ValueError(f"obs: expected shape ({self.obs_dim},), got {o.shape}")
+        self.buffer.add(o, a, reward, next_obs, terminated, truncated)
+        self._demo_obs.append(o.copy())
+        self._demo_action.append(np.clip(label, -1.0, 1.0))
+        self._demo_arrays = None
+        self.env_steps += 1
+        if terminated or truncated:
+            self.episodes += 1
+            self.demo_episodes += 1
+
+    def _demos(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._demo_arrays is None:
+            if self._demo_obs:
+                self._demo_arrays = (np.stack(self._demo_obs), np.stack(self._demo_action))
+            else:
+                self._demo_arrays = (np.zeros((0, self.obs_dim)), np.zeros((0, self.act_dim)))
+        return self._demo_arrays
+
+    def pretrain(self) -> dict[str, float]:
+        """End of the demonstration phase: build the dictionary (Algorithm 2 lines 1-2, on
+        the demonstrations) once ``agent.warmup_steps`` transitions are stored, then run
+        ``actor.bc_pretrain_steps`` behaviour-cloning steps on the demonstration store.
+
+        Returns:
+            ``{"atoms_added", "bc_steps", "bc_loss"}`` (``bc_loss`` of the last step, NaN
+            if none ran).
+        """
+        added = 0
+        if not self.warmed_up and len(self.buffer) >= self.config.agent.warmup_steps:
+            added = self.build_dictionary()
+        cfg = self.config.actor
+        steps = cfg.bc_pretrain_steps if self.demo_size else 0
+        loss = float("nan")
+        if steps:
+            if not self.obs_normalizer.is_fitted:
+                raise ValueError("agent.warmup_steps: behaviour-cloning pre-training needs fitted observation "
+                                 "bounds; make warmup_steps <= the demonstration steps")
+            opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.bc_pretrain_lr)
+            for _ in range(steps):
+                bc = self._bc_loss()
+                opt.zero_grad(set_to_none=True)
+                bc.backward()
+                opt.step()
+                loss = float(bc.detach())
+        return {"atoms_added": float(added), "bc_steps": float(steps), "bc_loss": loss}
+
+    def _bc_loss(self) -> torch.Tensor:
+        """Behaviour cloning ``mean ||tanh(mean(s)) - a_E||^2`` on a batch of demonstration
+        states (the deterministic action, the one a deployed policy takes)."""
+        obs, label = self._demos()
+        idx = self.rng.integers(0, obs.shape[0], size=self.config.actor.batch_size)
+        s = torch.as_tensor(self._norm_obs(obs[idx]), dtype=torch.float32)
+        mean, _ = self.actor(s)
+        return ((torch.tanh(mean) - torch.as_tensor(label[idx], dtype=torch.float32)) ** 2).mean()
 
     def build_dictionary(self) -> int:
         """Algorithm 2 lines 1-2: fit infinite observation bounds (every bound with
@@ -398,7 +492,7 @@ class KLSAC:
             self._last_solve = (float(np.mean(residuals)), method, q_mean)
         self.critic_updates += 1
 
-        actor_loss = alpha_loss = entropy = float("nan")
+        actor_loss = alpha_loss = entropy = bc_loss = ratio = float("nan")
         actor_updated = False
         if cfg.actor.delay_unit == "updates":
             due = self.critic_updates % cfg.actor.update_delay == 0
@@ -406,7 +500,7 @@ class KLSAC:
             due = self.episodes % cfg.actor.update_delay == 0
         if due:
             for _ in range(cfg.actor.gradient_steps):
-                actor_loss, alpha_loss, entropy = self._actor_step()
+                actor_loss, alpha_loss, entropy, bc_loss, ratio = self._actor_step()
             actor_updated = True
         residual, method, q_mean = self._last_solve
         return UpdateStats(
@@ -415,6 +509,7 @@ class KLSAC:
             dictionary_size=len(self.dictionary), atoms_added=atoms_added,
             actor_updated=actor_updated, actor_loss=actor_loss, alpha_loss=alpha_loss,
             alpha=self.alpha, entropy=entropy, seconds=time.perf_counter() - t0,
+            bc_loss=bc_loss, q_entropy_ratio=ratio,
         )
 
     def _critic_weights_torch(self, which: str) -> list[torch.Tensor]:
@@ -432,16 +527,33 @@ class KLSAC:
         w1, w2 = self._critic_weights_torch(which)
         return phi @ w1, phi @ w2
 
-    def _actor_step(self) -> tuple[float, float, float]:
+    def _actor_step(self) -> tuple[float, float, float, float, float]:
         """Reparameterised actor step on ``J_pi`` (Eq. 20; gradient Eq. 21; Adam in place of
-        the plain SGD of Eq. 22) against ``min(Q1, Q2)``, plus the temperature step."""
+        the plain SGD of Eq. 22) against ``min(Q1, Q2)``, plus the temperature step.
+
+        ``actor.q_weight`` scales the Eq. (20) term (divided by ``mean |min Q|`` with
+        ``actor.q_normalize``); with demonstrations stored, ``actor.bc_weight`` adds the
+        behaviour-cloning term of :meth:`_bc_loss`.
+
+        Returns:
+            ``(loss, alpha_loss, entropy, bc_loss, q_entropy_ratio)``.
+        """
         cfg = self.config.actor
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         action, logp = self.actor.sample(obs, self.torch_generator)
         q1, q2 = self.q_values_torch(obs, action, self.config.critic.actor_weights)
         alpha = self.log_alpha.detach().exp()
-        loss = (alpha * logp - torch.minimum(q1, q2)).mean()
+        q = torch.minimum(q1, q2)
+        q_abs = float(q.detach().abs().mean())
+        ratio = q_abs / max(float((alpha * logp.detach()).abs().mean()), 1e-12)
+        scale = 1.0 / max(q_abs, 1e-6) if cfg.q_normalize else 1.0
+        loss = cfg.q_weight * scale * (alpha * logp - q).mean()
+        bc_value = float("nan")
+        if cfg.bc_weight > 0 and self.demo_size:
+            bc = self._bc_loss()
+            loss = loss + cfg.bc_weight * bc
+            bc_value = float(bc.detach())
         self.actor_optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip is not None:
@@ -455,7 +567,7 @@ class KLSAC:
             a_loss.backward()
             self.alpha_optimizer.step()
             alpha_loss = float(a_loss.detach())
-        return float(loss.detach()), alpha_loss, float(-logp.detach().mean())
+        return float(loss.detach()), alpha_loss, float(-logp.detach().mean()), bc_value, ratio
 
     # ------------------------------------------------------------------ persistence
     def save(self, directory: str | Path) -> Path:
@@ -469,6 +581,8 @@ class KLSAC:
             "act_space_high": np.asarray(self.action_space.high, dtype=np.float64),
             "obs_norm_low": self.obs_normalizer.low.copy(),
             "obs_norm_high": self.obs_normalizer.high.copy(),
+            "demo_obs": self._demos()[0].copy(),
+            "demo_action": self._demos()[1].copy(),
         }
         for i in range(2):
             arrays[f"w{i}"] = self.w[i].copy()
@@ -484,6 +598,7 @@ class KLSAC:
                 "critic_updates": self.critic_updates, "actor_updates": self.actor_updates,
                 "ald_mark": self._ald_mark, "last_grow_step": self._last_grow_step,
                 "dictionary_version": self.dictionary.version,
+                "demo_episodes": self.demo_episodes,
             },
             "force_solve": self._force_solve,
             "last_solve": list(self._last_solve),
@@ -545,6 +660,13 @@ class KLSAC:
             agent.critic_updates, agent.actor_updates = int(c["critic_updates"]), int(c["actor_updates"])
             agent._ald_mark, agent._last_grow_step = int(c["ald_mark"]), int(c["last_grow_step"])
             agent.dictionary.version = int(c["dictionary_version"])
+            agent.demo_episodes = int(c.get("demo_episodes", 0))
+            if "demo_obs" in arrays:  # absent in checkpoints written before demonstrations
+                demo_obs, demo_action = arrays["demo_obs"], arrays["demo_action"]
+                if demo_obs.shape[1:] != (agent.obs_dim,) or demo_action.shape != (demo_obs.shape[0], agent.act_dim):
+                    raise ValueError(f"demo arrays have shapes {demo_obs.shape} and {demo_action.shape}")
+                agent._demo_obs = [np.array(o, dtype=np.float64) for o in demo_obs]
+                agent._demo_action = [np.array(a, dtype=np.float64) for a in demo_action]
             agent._force_solve = bool(state["force_solve"])
             r, m, q = state["last_solve"]
             agent._last_solve = (float(r), str(m), float(q))

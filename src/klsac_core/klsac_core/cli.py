@@ -5,6 +5,11 @@ Example::
     klsac train --env klsac/UR5Grasp-v0 --env-module ur5_sim_bridge.envs \\
         --config config/klsac.yaml --episodes 2000 --seed 0 --out runs/ur5
 
+When the config asks for demonstrations (``agent.demo_episodes > 0``), ``--demonstrator
+MODULE:CALLABLE`` names a function ``env -> demonstrator`` (default: ``make_demonstrator`` of
+the first ``--env-module`` that has one, e.g. ``ur5_sim_bridge.envs.make_demonstrator``, the
+scripted expert).
+
 Writes ``OUT/checkpoint/`` (full agent checkpoint, see ``KLSAC.save``),
 ``OUT/episodes.jsonl`` (one :class:`~klsac_core.training.EpisodeStats` per line) and
 ``OUT/summary.json``.
@@ -48,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--save-every", type=int, default=0, help="checkpoint every N episodes (0: end only)")
     tr.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint if present")
     tr.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    tr.add_argument("--demonstrator", default=None, metavar="MODULE:CALLABLE",
+                    help="env -> demonstrator, used when the config asks for demonstrations "
+                         "(default: make_demonstrator of an --env-module)")
     tr.add_argument("--no-progress", action="store_true", help="disable the progress bar")
     ev = sub.add_parser("eval", help="evaluate a checkpoint's deterministic policy")
     ev.add_argument("--env", required=True)
@@ -55,6 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--env-module", action="append", default=[])
+    ex = sub.add_parser("export", help="write an inference-only model directory (policy + provenance)")
+    ex.add_argument("--checkpoint", required=True, help="agent checkpoint directory (KLSAC.save)")
+    ex.add_argument("--out", required=True, help="model directory to write, e.g. models/ur5_grasp")
+    ex.add_argument("--provenance", required=True, help="JSON file: command, commit, seed, config, evaluation")
     from .bench.cli import add_bench_commands  # the comparison harness (Tables 3-4)
 
     bench = sub.add_parser("bench", help="KLSAC vs SB3 baselines comparison (docs/benchmark.md)")
@@ -75,6 +87,30 @@ def _make_env(env_id: str, modules: list[str]) -> Any:
     return gym.make(env_id)
 
 
+def _demonstrator(spec: str | None, modules: list[str], env: Any) -> Any:
+    """The demonstrator ``MODULE:CALLABLE(env)``, or ``make_demonstrator(env)`` of the first
+    env module that defines it.
+
+    Raises:
+        ValueError: malformed spec, or no demonstrator can be found.
+    """
+    if spec is not None:
+        mod, sep, attr = spec.partition(":")
+        if not sep or not mod or not attr:
+            raise ValueError(f"--demonstrator: expected MODULE:CALLABLE, got {spec!r}")
+        try:
+            factory = getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"--demonstrator: cannot load {spec!r} ({err})") from err
+        return factory(env)
+    for mod in modules:
+        factory = getattr(importlib.import_module(mod), "make_demonstrator", None)
+        if factory is not None:
+            return factory(env)
+    raise ValueError("agent.demo_episodes: the config asks for demonstrations; pass --demonstrator "
+                     "MODULE:CALLABLE (or an --env-module with make_demonstrator)")
+
+
 def _train(args: argparse.Namespace) -> int:
     import torch
     from tqdm import tqdm
@@ -93,6 +129,9 @@ def _train(args: argparse.Namespace) -> int:
         agent = KLSAC.load(ckpt)
     else:
         agent = KLSAC(env.observation_space, env.action_space, config, seed=args.seed)
+    demonstrator = None
+    if agent.config.agent.demo_episodes > 0 and agent.demo_episodes == 0:
+        demonstrator = _demonstrator(args.demonstrator, args.env_module, env)
     t_start = time.perf_counter()
     bar = tqdm(total=args.episodes, disable=args.no_progress, unit="ep", dynamic_ncols=True)
     returns: list[float] = []
@@ -116,11 +155,13 @@ def _train(args: argparse.Namespace) -> int:
                 agent.save(ckpt)
 
         # resumed runs must not re-seed the env to the first episode's state
-        train(env, agent, args.episodes, callback=callback, seed=None if args.resume else args.seed)
+        train(env, agent, args.episodes, callback=callback, seed=None if args.resume else args.seed,
+              demonstrator=demonstrator)
     bar.close()
     agent.save(ckpt)
     summary = {
-        "env": args.env, "episodes": len(returns), "env_steps": agent.env_steps,
+        "env": args.env, "episodes": len(returns), "demo_episodes": agent.demo_episodes,
+        "env_steps": agent.env_steps,
         "wall_time": time.perf_counter() - t_start,
         "mean_return_last20": sum(returns[-20:]) / max(1, len(returns[-20:])),
         "success_rate_last20": (sum(successes[-20:]) / len(successes[-20:])) if successes else None,
@@ -143,6 +184,19 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from .policy import export_policy
+
+    try:
+        provenance = json.loads(Path(args.provenance).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--provenance: {args.provenance} is not JSON ({err})") from err
+    if not isinstance(provenance, dict):
+        raise ValueError(f"--provenance: {args.provenance} must hold a JSON object")
+    print(export_policy(args.checkpoint, args.out, provenance))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``klsac`` console script."""
     args = build_parser().parse_args(argv)
@@ -151,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
             return _train(args)
         if args.command == "bench":
             return int(args.func(args))
+        if args.command == "export":
+            return _export(args)
         return _eval(args)
     except (ValueError, FileNotFoundError, CheckpointError) as err:
         print(f"klsac: error: {err}", file=sys.stderr)

@@ -168,6 +168,16 @@ class ActorConfig:
         alpha_lr: Adam learning rate of ``log alpha``.
         grad_clip: max gradient norm for the actor (``None`` disables clipping).
         log_std_min / log_std_max: clamp of the Gaussian log standard deviation.
+        q_weight: weight of the soft policy loss of Eq. (20) in each actor step (1 = the
+            paper; 0 = behaviour cloning only, the "aid alone" ablation).
+        q_normalize: divide the Eq. (20) term by ``mean |min(Q1, Q2)|`` of the batch
+            (detached), as TD3+BC does (Fujimoto and Gu 2021), so ``bc_weight`` means the
+            same at any reward scale.
+        bc_weight: weight of the behaviour-cloning term ``mean ||tanh(mean(s)) - a_E||^2``
+            on a batch of demonstration states (``KLSAC.add_demonstration``); 0 = off (paper).
+        bc_pretrain_steps: gradient steps of behaviour cloning alone before the first
+            critic solve (``KLSAC.pretrain``), on the demonstrations.
+        bc_pretrain_lr: Adam learning rate of those steps (a separate optimiser).
     """
 
     hidden_sizes: tuple[int, ...] = (128, 256, 256)
@@ -183,6 +193,11 @@ class ActorConfig:
     grad_clip: float | None = None
     log_std_min: float = -5.0
     log_std_max: float = 2.0
+    q_weight: float = 1.0
+    q_normalize: bool = False
+    bc_weight: float = 0.0
+    bc_pretrain_steps: int = 0
+    bc_pretrain_lr: float = 1e-3
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -208,6 +223,17 @@ class ActorConfig:
         _check_finite("actor.log_std_max", self.log_std_max)
         if self.log_std_min >= self.log_std_max:
             _fail("actor.log_std_min", f"must be < actor.log_std_max, got {self.log_std_min!r}")
+        for name in ("q_weight", "bc_weight"):
+            value = getattr(self, name)
+            _check_finite(f"actor.{name}", value)
+            if value < 0:
+                _fail(f"actor.{name}", f"must be >= 0, got {value!r}")
+        if self.q_weight == 0 and self.bc_weight == 0:
+            _fail("actor.q_weight", "q_weight and bc_weight are both 0: the actor would not learn")
+        if not isinstance(self.q_normalize, bool):
+            _fail("actor.q_normalize", f"must be a bool, got {self.q_normalize!r}")
+        _check_int("actor.bc_pretrain_steps", self.bc_pretrain_steps, 0)
+        _check_positive("actor.bc_pretrain_lr", self.bc_pretrain_lr)
 
 
 @dataclass(frozen=True)
@@ -240,6 +266,15 @@ class AgentConfig:
             data (min/max widened by ``obs_bound_margin``), for spaces whose declared box is
             much wider than the region the task visits. Fitted bounds are frozen and stored
             in checkpoints and exported policies.
+        demo_episodes: demonstration episodes collected before learning starts (0 = none,
+            the paper). They need a demonstrator (``training.train(..., demonstrator=)``,
+            e.g. the UR5 scripted expert); their transitions go into the replay buffer (the
+            LS²BR data) and, with the demonstrator's own actions as labels, into the store
+            the behaviour-cloning term reads. They count as environment steps and episodes.
+        demo_noise: standard deviation of the Gaussian noise added to the demonstrator's
+            action before it is executed, in normalised action units (DART, Laskey et al.
+            2017): the recorded label stays the clean action, so the demonstrations show
+            how to recover from the small errors a learned policy makes.
     """
 
     warmup_steps: int = 1000
@@ -247,9 +282,15 @@ class AgentConfig:
     update_every: int = 1
     obs_bound_margin: float = 0.1
     obs_bounds: Literal["declared", "data"] = "declared"
+    demo_episodes: int = 0
+    demo_noise: float = 0.1
 
     def __post_init__(self) -> None:
         _check_int("agent.warmup_steps", self.warmup_steps, 1)
+        _check_int("agent.demo_episodes", self.demo_episodes, 0)
+        _check_finite("agent.demo_noise", self.demo_noise)
+        if self.demo_noise < 0:
+            _fail("agent.demo_noise", f"must be >= 0, got {self.demo_noise!r}")
         _check_choice("agent.warmup_policy", self.warmup_policy, ("initial", "uniform"))
         _check_int("agent.update_every", self.update_every, 1)
         _check_finite("agent.obs_bound_margin", self.obs_bound_margin)

@@ -47,6 +47,8 @@ __all__ = [
     "heldout_mask",
     "lstd_weights",
     "q_action_gradient",
+    "q_values",
+    "ranking_agreement",
     "returns_to_go",
     "row_cosines",
 ]
@@ -284,3 +286,68 @@ def row_cosines(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     den = np.linalg.norm(x, axis=1) * np.linalg.norm(y, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(den > 0, np.sum(x * y, axis=1) / np.where(den > 0, den, 1.0), np.nan)
+
+
+def q_values(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
+             which: Literal["online", "target"] = "target") -> np.ndarray:
+    """``min(Q1, Q2)(s, a)`` (Eq. (11), twin minimum, scaled-reward units) for every row,
+    in float64: the quantity the actor's Eq. (20) maximises.
+
+    Raises:
+        ValueError: no dictionary yet, or wrong shapes.
+    """
+    if not agent.warmed_up:
+        raise ValueError("dictionary: is empty; build it before evaluating the critic")
+    o = np.asarray(obs, dtype=np.float64)
+    a = np.asarray(action, dtype=np.float64)
+    if o.ndim != 2 or o.shape[1] != agent.obs_dim:
+        raise ValueError(f"obs: expected shape (n, {agent.obs_dim}), got {o.shape}")
+    if a.shape != (o.shape[0], agent.act_dim):
+        raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
+    phi = agent.dictionary.features(agent._sa(o, a))
+    src = agent.w if which == "online" else agent.w_bar
+    return np.minimum(phi @ src[0], phi @ src[1])
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 0..k-1 along the last axis, ties broken by order (continuous data)."""
+    return np.argsort(np.argsort(x, axis=-1, kind="stable"), axis=-1).astype(np.float64)
+
+
+def ranking_agreement(q: np.ndarray, returns: np.ndarray) -> dict[str, float]:
+    """How well a critic orders candidate actions at fixed states.
+
+    Args:
+        q: ``(n_states, k)`` critic values of ``k`` candidate actions per state.
+        returns: ``(n_states, k)`` Monte-Carlo returns of the same (state, action) pairs.
+
+    Returns:
+        ``spearman``: mean over states of the rank correlation of ``q`` with ``returns``
+        (1 = same order, 0 = unrelated, -1 = reversed); ``pairwise``: share of the pairs
+        of candidates (with different returns) that ``q`` orders like ``returns``;
+        ``top1``: share of states where the candidate with the largest ``q`` has the
+        largest return (``1/k`` by chance); ``regret``: mean return lost by taking the
+        ``q``-best candidate instead of the return-best one.
+
+    Raises:
+        ValueError: shapes differ, fewer than 2 candidates, or NaN/inf.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    g = np.asarray(returns, dtype=np.float64)
+    if q.shape != g.shape or q.ndim != 2 or q.shape[1] < 2:
+        raise ValueError(f"q, returns: expected two (n_states, k >= 2) arrays of one shape, got {q.shape}, {g.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(g))):
+        raise ValueError("q, returns: contain NaN or inf")
+    rq, rg = _ranks(q), _ranks(g)
+    rq -= rq.mean(axis=1, keepdims=True)
+    rg -= rg.mean(axis=1, keepdims=True)
+    spearman = np.sum(rq * rg, axis=1) / np.sqrt(np.sum(rq * rq, axis=1) * np.sum(rg * rg, axis=1))
+    dq = np.sign(q[:, :, None] - q[:, None, :])
+    dg = np.sign(g[:, :, None] - g[:, None, :])
+    valid = dg != 0
+    pairwise = float(np.sum((dq == dg) & valid) / max(int(np.sum(valid)), 1))
+    best_q = np.argmax(q, axis=1)
+    rows = np.arange(q.shape[0])
+    return {"spearman": float(np.mean(spearman)), "pairwise": pairwise,
+            "top1": float(np.mean(g[rows, best_q] == g.max(axis=1))),
+            "regret": float(np.mean(g.max(axis=1) - g[rows, best_q]))}

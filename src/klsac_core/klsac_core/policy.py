@@ -15,13 +15,15 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from .actor import SquashedGaussianActor
-from .checkpoint import read_checkpoint
+from .checkpoint import read_checkpoint, write_checkpoint
 from .errors import CheckpointError
 from .normalization import BoxNormalizer
 
-__all__ = ["POLICY_FILE", "ActorPolicy", "policy_state_bytes"]
+__all__ = ["POLICY_FILE", "PROVENANCE_FILE", "ActorPolicy", "export_policy", "policy_state_bytes"]
 
 POLICY_FILE = "policy.safetensors"
+#: Provenance of an exported policy (command, commit, seed, config, evaluation), JSON.
+PROVENANCE_FILE = "provenance.json"
 _FORMAT = "klsac-policy-v1"
 
 
@@ -126,3 +128,21 @@ class ActorPolicy:
             return cls.from_state_bytes(data, seed=seed)
         except ValueError as err:
             raise CheckpointError(f"checkpoint {directory}: {POLICY_FILE}: {err}") from err
+
+
+def export_policy(checkpoint: str | Path, directory: str | Path, provenance: dict[str, object]) -> Path:
+    """Write an inference-only model directory: the policy of agent ``checkpoint`` (verified)
+    plus ``provenance`` as JSON, atomically and with a SHA-256 manifest, so
+    :meth:`ActorPolicy.from_checkpoint` (and ``policy_node checkpoint:=DIR``) load it.
+
+    Raises:
+        CheckpointError: ``checkpoint`` is missing or corrupted.
+        ValueError: ``provenance`` is not JSON-serialisable.
+    """
+    data = read_checkpoint(checkpoint, [POLICY_FILE])[POLICY_FILE]
+    ActorPolicy.from_state_bytes(data)  # refuse to ship bytes that do not load
+    try:
+        text = json.dumps(provenance, indent=1, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"provenance: not JSON-serialisable ({err})") from err
+    return write_checkpoint(directory, {POLICY_FILE: data, PROVENANCE_FILE: (text + "\n").encode("utf-8")})

@@ -16,11 +16,20 @@ import numpy as np
 
 from .agent import KLSAC, UpdateStats
 
-__all__ = ["EpisodeStats", "evaluate", "scale_action", "train"]
+__all__ = ["Demonstrator", "EpisodeStats", "demonstrate", "evaluate", "scale_action", "train"]
 
 
 class _Predictor(Protocol):
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray: ...
+
+
+class Demonstrator(Protocol):
+    """A policy that shows the task (e.g. ``ur5_sim_bridge.envs.ScriptedExpert``, or a
+    teleoperator replayed from a bag): ``reset()`` at every episode start, then
+    ``act(obs, info) -> action in [-1, 1]`` with the last step's ``info``."""
+
+    def reset(self) -> None: ...
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -101,14 +110,67 @@ def _run_episode(
     return ret, length, bool(terminated), bool(truncated), success, info
 
 
+def demonstrate(env: gym.Env, agent: KLSAC, demonstrator: Demonstrator, episodes: int,
+                noise: float, seed: int | None = None) -> list[EpisodeStats]:
+    """Collect ``episodes`` demonstration episodes into ``agent`` (``KLSAC.add_demonstration``).
+
+    Each step executes ``clip(a_E + N(0, noise^2), -1, 1)`` and records ``a_E`` as the
+    label (DART, Laskey et al. 2017: noise injected while demonstrating, so the data show
+    recoveries from the errors a cloned policy makes); ``noise = 0`` executes ``a_E``. The
+    noise is drawn from a generator derived from ``agent.seed``.
+
+    Args:
+        seed: seed of the first ``env.reset`` (later resets continue the env's RNG);
+            ``None`` continues the env's RNG from the start.
+
+    Returns:
+        Stats of every demonstration episode (``env_steps`` = the agent's step count).
+    """
+    if episodes < 0:
+        raise ValueError(f"episodes: must be >= 0, got {episodes}")
+    if not math.isfinite(noise) or noise < 0:
+        raise ValueError(f"noise: must be a finite number >= 0, got {noise!r}")
+    space = _check_env(env)
+    rng = np.random.default_rng(np.random.SeedSequence([agent.seed, 0xDE70]))
+    out: list[EpisodeStats] = []
+    for ep in range(episodes):
+        t0 = time.perf_counter()
+        obs, info = env.reset(seed=seed if ep == 0 else None)
+        demonstrator.reset()
+        ret, length, success = 0.0, 0, None
+        terminated = truncated = False
+        while not (terminated or truncated):
+            label = np.clip(np.asarray(demonstrator.act(np.asarray(obs), info), dtype=np.float64), -1.0, 1.0)
+            action = np.clip(label + rng.normal(0.0, noise, size=label.shape), -1.0, 1.0) if noise else label
+            next_obs, reward, terminated, truncated, info = env.step(scale_action(action, space))
+            agent.add_demonstration(np.asarray(obs), action, float(reward), np.asarray(next_obs),
+                                    bool(terminated), bool(truncated), expert_action=label)
+            ret += float(reward)
+            length += 1
+            if "success" in info:
+                success = bool(success) or bool(info["success"])
+            obs = next_obs
+        out.append(EpisodeStats(
+            episode=ep, episode_return=ret, length=length, terminated=bool(terminated),
+            truncated=bool(truncated), success=success, final_distances=_distances(info),
+            env_steps=agent.env_steps, wall_time=time.perf_counter() - t0))
+    return out
+
+
 def train(
     env: gym.Env,
     agent: KLSAC,
     episodes: int,
     callback: Callable[[EpisodeStats], Any] | None = None,
     seed: int | None = None,
+    demonstrator: Demonstrator | None = None,
 ) -> list[EpisodeStats]:
     """Run ``episodes`` training episodes of Algorithm 2.
+
+    With ``agent.demo_episodes > 0`` (config) and no demonstrations stored yet, the
+    demonstrations are collected first (:func:`demonstrate`, ``agent.demo_noise``) and
+    :meth:`KLSAC.pretrain` runs; they are not among the returned stats or ``episodes``
+    (``agent.demo_episodes`` counts them).
 
     Args:
         env: gymnasium env with a Box action space (actions are scaled from ``[-1, 1]``).
@@ -117,15 +179,26 @@ def train(
         callback: called with each :class:`EpisodeStats`; returning ``False`` stops early.
         seed: seed of the first ``env.reset`` (default: ``agent.seed``); later resets
             continue the env's own RNG.
+        demonstrator: required when the config asks for demonstrations.
 
     Returns:
         Stats of every episode run.
+
+    Raises:
+        ValueError: ``episodes < 0``, or demonstrations configured without a demonstrator.
     """
     if episodes < 0:
         raise ValueError(f"episodes: must be >= 0, got {episodes}")
     space = _check_env(env)
     stats: list[EpisodeStats] = []
-    first_seed = agent.seed if seed is None else seed
+    first_seed: int | None = agent.seed if seed is None else seed
+    n_demo = agent.config.agent.demo_episodes
+    if n_demo > 0 and agent.demo_episodes == 0:
+        if demonstrator is None:
+            raise ValueError("agent.demo_episodes: the config asks for demonstrations; pass a demonstrator")
+        demonstrate(env, agent, demonstrator, n_demo, agent.config.agent.demo_noise, seed=first_seed)
+        agent.pretrain()
+        first_seed = None  # continue the env's RNG: no layout is shown twice
     for ep in range(episodes):
         t0 = time.perf_counter()
         residuals: list[float] = []

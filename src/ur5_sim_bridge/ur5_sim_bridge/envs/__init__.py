@@ -5,7 +5,14 @@ Importing this package registers
 * ``klsac/UR5Grasp-v0``: grasp the cube and place it on the target (15-D state);
 * ``klsac/UR5GraspObstacles-v0``: the same with two box obstacles (21-D state).
 
-Both create ``UR5GraspEnv``; ``gymnasium.make(id, config=EnvConfig(...))`` passes a config.
+Both create ``UR5GraspEnv``; ``gymnasium.make(id, config=EnvConfig(...))`` passes a config
+(or a mapping of its fields). They are registered with ``max_episode_steps=20`` (Section
+4.1, = ``EnvConfig.max_episode_steps``; the env also truncates by itself at its config's
+limit, so a config with another limit needs ``gymnasium.make(id, max_episode_steps=N)``).
+Without importing this package first, ``gymnasium.make("ur5_sim_bridge.envs:klsac/UR5Grasp-v0")``
+imports it and makes the env (gymnasium's ``module:id`` form).
+``make_demonstrator(env)`` returns the scripted expert for an env (the demonstrator that
+``klsac_core.training.train`` needs when the config asks for demonstrations).
 Nothing here imports ROS.
 """
 
@@ -33,6 +40,7 @@ __all__ = [
     "gripper_centre",
     "is_success",
     "load_env_config",
+    "make_demonstrator",
     "observation_bounds",
     "reward",
 ]
@@ -40,12 +48,27 @@ __all__ = [
 GRASP_ID = "klsac/UR5Grasp-v0"
 GRASP_OBSTACLES_ID = "klsac/UR5GraspObstacles-v0"
 
-# The episode limit is enforced inside the env (config.max_episode_steps), so no TimeLimit
-# wrapper is registered (it would ignore a config with a different limit).
+#: Episode limit of the registered ids (Section 4.1; EnvConfig.max_episode_steps).
+MAX_EPISODE_STEPS = EnvConfig().max_episode_steps
+
 for _id, _obstacles in ((GRASP_ID, False), (GRASP_OBSTACLES_ID, True)):
     if _id not in registry:
         register(
             id=_id,
             entry_point="ur5_sim_bridge.envs.grasp_env:UR5GraspEnv",
             kwargs={"obstacles": _obstacles},
+            max_episode_steps=MAX_EPISODE_STEPS,
         )
+
+
+def make_demonstrator(env: object) -> ScriptedExpert:
+    """The scripted IK expert for ``env`` (a ``UR5GraspEnv``, possibly wrapped): same config,
+    same task (with or without obstacles).
+
+    Raises:
+        ValueError: ``env`` is not (a wrapper of) a ``UR5GraspEnv``.
+    """
+    base = getattr(env, "unwrapped", env)
+    if not isinstance(base, UR5GraspEnv):
+        raise ValueError(f"env: make_demonstrator needs a UR5GraspEnv, got {type(base).__name__}")
+    return ScriptedExpert(base.cfg, obstacles=base.obstacles)

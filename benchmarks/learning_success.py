@@ -1,0 +1,248 @@
+"""Does KLSAC pick the cube up and place it? Training from scratch with a config file, several
+seeds, deterministic evaluation on held-out layouts at fixed checkpoints.
+
+Writes ``OUT.json``, ``OUT.md`` and ``OUT.png`` (default ``benchmarks/results/learning_success``)
+and, while running, one resumable JSON line per finished (seed, checkpoint) to ``OUT.partial.jsonl``.
+
+Run::
+
+    .venv/bin/python benchmarks/learning_success.py [--config config/klsac.yaml] [--seeds 0,1,2,3,4]
+        [--episodes 1800] [--eval-every 250] [--eval-episodes 100] [--obstacles]
+        [--set actor.bc_weight=0 ...] [--workers 2] [--out benchmarks/results/learning_success]
+
+Each seed trains ``klsac_core.training.train`` (agent seed = first reset seed = the seed) on
+the default env; with ``agent.demo_episodes > 0`` the UR5 scripted expert demonstrates first
+(``training.demonstrate``, DART noise ``agent.demo_noise``), and those episodes count in the
+reported budget (``total episodes`` = demonstrations + training episodes). At episode 0 (after
+the demonstrations and behaviour-cloning pre-training) and every ``--eval-every`` training
+episodes the current actor is evaluated **deterministically** (``tanh(mean)``) on
+``--eval-episodes`` layouts reset with seeds ``EVAL_SEED + i``: the training stream starts at
+the seed (0..4) and continues the env's own generator, so no evaluation layout is a training
+seed. Reported per checkpoint: place success (cube on the target at the end), grasp rate
+(the gripper held the cube at some step), contacts (episode ended by a table/obstacle
+contact), final gripper-cube and cube-target distances, env steps, wall-clock.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+for sub in ("klsac_core", "ur5_sim_bridge"):
+    sys.path.insert(0, str(ROOT / "src" / sub))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_core import machine  # noqa: E402
+from critic_quality import _atomic_write  # noqa: E402
+from learning_recipe import _config  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+#: Evaluation layouts are reset with EVAL_SEED + i; training streams start at seeds 0..4.
+EVAL_SEED = 1_000_000
+
+
+def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED) -> dict[str, float]:
+    """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``."""
+    placed = grasped = contacts = 0
+    d_bg, d_by = [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed0 + i)
+        done = held = False
+        while not done:
+            obs, _r, te, tr, info = env.step(agent.predict(obs, deterministic=True))
+            held = held or bool(info["grasped"])
+            done = te or tr
+        placed += bool(info["success"])
+        grasped += held
+        contacts += bool(info["collision"])
+        d_bg.append(info["dist_object_gripper"])
+        d_by.append(info["dist_object_target"])
+    return {"place_success": placed / episodes, "grasp_rate": grasped / episodes,
+            "contacts": contacts / episodes, "final_d_gripper_cube": float(np.mean(d_bg)),
+            "final_d_cube_target": float(np.mean(d_by))}
+
+
+def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
+             obstacles: bool, partial: str, save_dir: str | None = None) -> list[dict[str, Any]]:
+    import torch
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.training import train
+    from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
+
+    torch.set_num_threads(1)
+    cfg = _config(config, sets)
+    env = UR5GraspEnv(obstacles=obstacles)
+    eval_env = UR5GraspEnv(obstacles=obstacles)
+    agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
+    rows: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+    train_stats: list[Any] = []
+    demonstrator = ScriptedExpert(env.cfg, obstacles=obstacles)
+
+    def checkpoint(done: int) -> None:
+        wall = time.perf_counter() - t0
+        row = {"seed": seed, "episode": done, "demo_episodes": agent.demo_episodes,
+               "total_episodes": agent.demo_episodes + done, "env_steps": agent.env_steps,
+               "train_wall_s": wall, **evaluate_policy(eval_env, agent, eval_episodes),
+               "atoms": len(agent.dictionary), "alpha": agent.alpha}
+        recent = train_stats[-eval_every:]
+        row["train_place_recent"] = float(np.mean([bool(s.success) for s in recent])) if recent else float("nan")
+        rows.append(row)
+        if save_dir:
+            agent.save(Path(save_dir) / f"seed{seed}" / f"episode{done}")
+        with open(partial, "a", encoding="utf-8") as f:
+            f.write(json.dumps(row) + "\n")
+        print(json.dumps(row), flush=True)
+
+    # demonstrations + pre-training (train with 0 episodes), then the checkpoint at episode 0
+    train(env, agent, 0, seed=seed, demonstrator=demonstrator)
+    t_pre = time.perf_counter()
+    checkpoint(0)
+    t0 += time.perf_counter() - t_pre  # evaluation time is not training time
+    done = 0
+    while done < episodes:
+        n = min(eval_every, episodes - done)
+        train_stats += train(env, agent, n, seed=seed if done == 0 and agent.demo_episodes == 0 else None)
+        done += n
+        t_eval = time.perf_counter()
+        checkpoint(done)
+        t0 += time.perf_counter() - t_eval
+    env.close()
+    eval_env.close()
+    return rows
+
+
+def _mean_std(values: list[float]) -> str:
+    return f"{np.mean(values):.2f} ± {np.std(values):.2f}"
+
+
+def render(res: dict[str, Any]) -> str:
+    m = res["machine"]
+    rows = res["rows"]
+    lines = [
+        f"# Place success of KLSAC on {res['env']} with `{res['config']}`"
+        + (f" and {', '.join(f'`{x}`' for x in res['set'])}" if res["set"] else ""),
+        "",
+        f"Command: `{res['command']}`  ",
+        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, torch {m['torch']}, "
+        f"numpy {m['numpy']}; {m['date']}.",
+        "",
+        f"Deterministic evaluation (`tanh(mean)`) on {res['eval_episodes']} layouts reset with seeds "
+        f"{EVAL_SEED}..{EVAL_SEED + res['eval_episodes'] - 1} (disjoint from the training streams, which start "
+        "at the seeds below). Episode = training episodes after the demonstrations; total = demonstrations + "
+        "training episodes (the budget). Place: cube on the target at the end; grasp: the gripper held the cube; "
+        "contacts: episodes ended by a table/obstacle contact. Wall: training time in one process (one core), "
+        "evaluation excluded.",
+        "",
+        "| episode | total episodes | env steps | place success (mean ± std over seeds) | worst seed | grasp | "
+        "contacts | final d(gripper, cube) m | final d(cube, target) m | wall s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for ep in sorted({r["episode"] for r in rows}):
+        sel = [r for r in rows if r["episode"] == ep]
+        lines.append(
+            f"| {ep} | {int(np.mean([r['total_episodes'] for r in sel]))} | {int(np.mean([r['env_steps'] for r in sel]))} "
+            f"| {_mean_std([r['place_success'] for r in sel])} | {min(r['place_success'] for r in sel):.2f} "
+            f"| {_mean_std([r['grasp_rate'] for r in sel])} | {_mean_std([r['contacts'] for r in sel])} "
+            f"| {np.mean([r['final_d_gripper_cube'] for r in sel]):.3f} "
+            f"| {np.mean([r['final_d_cube_target'] for r in sel]):.3f} "
+            f"| {np.mean([r['train_wall_s'] for r in sel]):.0f} |")
+    lines += ["", "Per seed (place success at each checkpoint):", ""]
+    for seed in sorted({r["seed"] for r in rows}):
+        sel = sorted((r for r in rows if r["seed"] == seed), key=lambda r: r["episode"])
+        lines.append(f"- seed {seed}: " + ", ".join(f"{r['episode']}: {r['place_success']:.2f}" for r in sel))
+    return "\n".join(lines) + "\n"
+
+
+def plot(res: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    for seed in sorted({r["seed"] for r in res["rows"]}):
+        sel = sorted((r for r in res["rows"] if r["seed"] == seed), key=lambda r: r["episode"])
+        x = [r["total_episodes"] for r in sel]
+        ax[0].plot(x, [r["place_success"] for r in sel], marker="o", label=f"seed {seed}")
+        ax[1].plot(x, [r["contacts"] for r in sel], marker="o", label=f"seed {seed}")
+    ax[0].axhline(0.95 if "Obstacles" not in res["env"] else 0.90, color="k", ls="--", lw=0.8)
+    ax[0].set(xlabel="episodes (demonstrations + training)", ylabel="place success (deterministic)",
+              ylim=(-0.02, 1.02), title=res["env"])
+    ax[1].set(xlabel="episodes (demonstrations + training)", ylabel="contact share", ylim=(-0.02, 1.02))
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", default="config/klsac.yaml", help="YAML with a 'klsac' key, relative to the repo")
+    p.add_argument("--seeds", default="0,1,2,3,4")
+    p.add_argument("--episodes", type=int, default=1800, help="training episodes after the demonstrations")
+    p.add_argument("--eval-every", type=int, default=250)
+    p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
+    p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
+    p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "
+                   "SAVE_DIR/seedS/episodeN (e.g. under runs/)")
+    args = p.parse_args()
+    if args.episodes < 0 or args.eval_every < 1 or args.eval_episodes < 1:
+        p.error("--episodes must be >= 0, --eval-every and --eval-episodes >= 1")
+    if not (ROOT / args.config).is_file():
+        p.error(f"--config: no such file {ROOT / args.config}")
+    try:
+        _config(args.config, args.set)
+    except ValueError as err:
+        p.error(str(err))
+    seeds = [int(s) for s in args.seeds.split(",")]
+    partial = Path(f"{args.out}.partial.jsonl")
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    done: dict[int, list[dict[str, Any]]] = {}
+    if partial.exists():  # resume: seeds whose last checkpoint is written are kept
+        for line in partial.read_text(encoding="utf-8").splitlines():
+            r = json.loads(line)
+            done.setdefault(r["seed"], []).append(r)
+    complete = {s for s, rs in done.items() if max(r["episode"] for r in rs) >= args.episodes}
+    todo = [s for s in seeds if s not in complete]
+    if todo:  # an interrupted seed restarts from scratch: drop its rows
+        keep = [r for s in complete for r in done[s]]
+        _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
+    n = len(todo)
+    with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
+        new = list(pool.map(run_seed, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
+                            [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
+                            [str(partial)] * n, [args.save_dir] * n))
+    rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
+    env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
+    res = {"config": args.config, "set": args.set, "env": env_id, "eval_episodes": args.eval_episodes,
+           "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
+           "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
+    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
+    _atomic_write(Path(f"{args.out}.md"), render(res))
+    plot(res, Path(f"{args.out}.png"))
+    print(Path(f"{args.out}.md"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,212 @@
+"""Demonstrations in KLSAC: DART collection, the behaviour-cloning term, pre-training,
+checkpoints, configuration errors. References are independent of the code under test: a
+closed-form straight-line controller, hand-computed losses, exact equalities."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from point_env import LineController, PointReachEnv
+
+from klsac_core.agent import KLSAC
+from klsac_core.config import config_from_dict
+from klsac_core.training import demonstrate, train
+
+BASE = {
+    "kernel": {"sigma": 1.0, "mu": 0.1, "max_size": 200, "grow_interval": 40},
+    "critic": {"batch_size": 64, "gamma": 0.9},
+    "actor": {"hidden_sizes": [64, 64], "batch_size": 128, "update_delay": 2},
+    "buffer": {"capacity": 20000},
+    "agent": {"warmup_steps": 60},
+}
+
+
+def _agent(seed: int = 0, **over: dict) -> KLSAC:
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    for k, v in over.items():
+        cfg[k].update(v)
+    env = PointReachEnv()
+    return KLSAC(env.observation_space, env.action_space, config_from_dict(cfg), seed=seed)
+
+
+@pytest.mark.parametrize("section,key,value,match", [
+    ("actor", "bc_weight", -1.0, "actor.bc_weight"),
+    ("actor", "q_weight", -0.5, "actor.q_weight"),
+    ("actor", "q_normalize", 1, "actor.q_normalize"),
+    ("actor", "bc_pretrain_steps", -1, "actor.bc_pretrain_steps"),
+    ("actor", "bc_pretrain_lr", 0.0, "actor.bc_pretrain_lr"),
+    ("agent", "demo_episodes", -2, "agent.demo_episodes"),
+    ("agent", "demo_noise", -0.1, "agent.demo_noise"),
+    ("agent", "demo_noise", float("nan"), "agent.demo_noise"),
+])
+def test_bad_demo_settings_name_the_field(section: str, key: str, value: Any, match: str) -> None:
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    cfg[section][key] = value
+    with pytest.raises(ValueError, match=match):
+        config_from_dict(cfg)
+
+
+def test_actor_needs_some_objective() -> None:
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    cfg["actor"].update(q_weight=0.0, bc_weight=0.0)
+    with pytest.raises(ValueError, match="actor.q_weight"):
+        config_from_dict(cfg)
+
+
+def test_dart_collection_executes_noisy_actions_and_labels_clean_ones() -> None:
+    env = PointReachEnv()
+    expert = LineController()
+    agent = _agent()
+    stats = demonstrate(env, agent, expert, episodes=5, noise=0.2, seed=3)
+    assert len(stats) == 5 and expert.resets == 5
+    assert agent.env_steps == 100 and agent.episodes == 5 and agent.demo_episodes == 5
+    assert len(agent.buffer) == 100 and agent.demo_size == 100
+    obs, labels = agent._demos()
+    idx = agent.buffer.ordered_indices()
+    # labels are the closed-form expert's action at the recorded state ...
+    np.testing.assert_allclose(labels, np.clip((obs[:, 2:4] - obs[:, 0:2]) / 0.15, -1, 1), atol=1e-12)
+    np.testing.assert_array_equal(agent.buffer.obs[idx], obs)
+    # ... and the executed actions differ from them by the injected noise (std 0.2 before clipping)
+    executed = agent.buffer.action[idx]
+    inside = np.abs(labels) < 0.5
+    diff = (executed - labels)[inside]
+    assert 0.15 < diff.std() < 0.25 and np.all(np.abs(executed) <= 1.0)
+    # the next state follows the executed action (env dynamics p' = p + 0.15 a, clipped)
+    np.testing.assert_allclose(agent.buffer.next_obs[idx][:, 0:2],
+                               np.clip(obs[:, 0:2] + 0.15 * executed, -1, 1), atol=1e-12)
+
+
+def test_noise_free_demonstrations_store_the_expert_action() -> None:
+    agent = _agent()
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=2, noise=0.0, seed=0)
+    obs, labels = agent._demos()
+    np.testing.assert_array_equal(agent.buffer.action[agent.buffer.ordered_indices()], labels)
+
+
+def test_same_seed_same_demonstrations() -> None:
+    a, b = _agent(seed=4), _agent(seed=4)
+    for agent in (a, b):
+        demonstrate(PointReachEnv(), agent, LineController(), episodes=3, noise=0.3, seed=9)
+    np.testing.assert_array_equal(a.buffer.action[:60], b.buffer.action[:60])
+    c = _agent(seed=5)
+    demonstrate(PointReachEnv(), c, LineController(), episodes=3, noise=0.3, seed=9)
+    assert not np.array_equal(a.buffer.action[:60], c.buffer.action[:60])
+
+
+def test_add_demonstration_rejects_bad_labels() -> None:
+    agent = _agent()
+    with pytest.raises(ValueError, match="expert_action"):
+        agent.add_demonstration(np.zeros(4), np.zeros(2), 0.0, np.zeros(4), False, False,
+                                expert_action=np.array([1.5, 0.0]))
+    with pytest.raises(ValueError, match="expert_action"):
+        agent.add_demonstration(np.zeros(4), np.zeros(2), 0.0, np.zeros(4), False, False,
+                                expert_action=np.array([0.0, np.nan]))
+    with pytest.raises(ValueError, match="obs"):
+        agent.add_demonstration(np.zeros(3), np.zeros(2), 0.0, np.zeros(4), False, False)
+    assert agent.demo_size == 0 and len(agent.buffer) == 0
+
+
+def test_pretraining_clones_the_controller_on_held_out_states() -> None:
+    agent = _agent(actor={"bc_pretrain_steps": 1500, "bc_pretrain_lr": 1e-3})
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=60, noise=0.3, seed=0)
+    out = agent.pretrain()
+    assert out["bc_steps"] == 1500 and agent.warmed_up and out["atoms_added"] > 0
+    rng = np.random.default_rng(123)
+    obs = np.concatenate([rng.uniform(-0.8, 0.8, (500, 2)), rng.uniform(-0.8, 0.8, (500, 2))], axis=1)
+    expert = np.clip((obs[:, 2:4] - obs[:, 0:2]) / 0.15, -1, 1)
+    untrained = _agent().predict(obs)
+    err, err0 = np.abs(agent.predict(obs) - expert).mean(), np.abs(untrained - expert).mean()
+    assert err < 0.1 < err0, (err, err0)
+
+
+def test_bc_loss_is_the_mean_squared_error_of_the_deterministic_action() -> None:
+    agent = _agent()
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=4, noise=0.1, seed=1)
+    agent.pretrain()
+    state = agent.rng.bit_generator.state
+    loss = float(agent._bc_loss().detach())
+    agent.rng.bit_generator.state = state
+    obs, labels = agent._demos()
+    idx = agent.rng.integers(0, obs.shape[0], size=agent.config.actor.batch_size)
+    with torch.no_grad():
+        mean, _ = agent.actor(torch.as_tensor(agent.obs_normalizer.normalize(obs[idx]), dtype=torch.float32))
+    ref = float(np.mean((np.tanh(mean.numpy().astype(np.float64)) - labels[idx]) ** 2))
+    assert loss == pytest.approx(ref, rel=1e-5)
+
+
+def test_bc_only_actor_step_follows_the_demonstrations() -> None:
+    """q_weight 0: an actor step is a pure BC step (the critic does not move the actor)."""
+    agent = _agent(actor={"q_weight": 0.0, "bc_weight": 1.0, "update_delay": 1, "gradient_steps": 50})
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=10, noise=0.2, seed=2)
+    agent.pretrain()
+    before = float(np.mean([float(agent._bc_loss().detach()) for _ in range(10)]))
+    for _ in range(10):
+        st = agent.update()
+    after = float(np.mean([float(agent._bc_loss().detach()) for _ in range(10)]))
+    assert st.actor_updated and np.isfinite(st.bc_loss) and np.isfinite(st.q_entropy_ratio)
+    assert after < 0.5 * before
+
+
+def test_train_collects_configured_demonstrations_first() -> None:
+    agent = _agent(agent={"demo_episodes": 4, "demo_noise": 0.1}, actor={"bc_weight": 1.0, "bc_pretrain_steps": 10})
+    with pytest.raises(ValueError, match="agent.demo_episodes"):
+        train(PointReachEnv(), agent, 1)
+    expert = LineController()
+    stats = train(PointReachEnv(), agent, 3, demonstrator=expert)
+    assert len(stats) == 3 and agent.demo_episodes == 4 and agent.episodes == 7 and agent.env_steps == 140
+    assert expert.resets == 4
+    train(PointReachEnv(), agent, 1, demonstrator=expert)  # demonstrations are collected once
+    assert agent.demo_episodes == 4 and expert.resets == 4
+
+
+def test_checkpoint_keeps_the_demonstrations(tmp_path: Path) -> None:
+    agent = _agent(actor={"bc_weight": 1.0})
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=4, noise=0.1, seed=1)
+    agent.pretrain()
+    agent.update()
+    agent.save(tmp_path / "ck")
+    back = KLSAC.load(tmp_path / "ck")
+    assert back.demo_size == agent.demo_size and back.demo_episodes == 4
+    for x, y in zip(agent._demos(), back._demos()):
+        np.testing.assert_array_equal(x, y)
+    s1, s2 = agent.update(), back.update()
+    assert s1.bc_loss == s2.bc_loss and s1.actor_loss == s2.actor_loss
+
+
+def test_cli_trains_with_demonstrations_and_exports_a_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    import yaml
+    from point_env import ENV_ID
+
+    from klsac_core.cli import main
+    from klsac_core.policy import ActorPolicy
+
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    cfg["agent"].update(demo_episodes=5, demo_noise=0.1)
+    cfg["actor"].update(bc_weight=1.0, bc_pretrain_steps=5)
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump({"klsac": cfg}))
+    out = tmp_path / "run"
+    args = ["train", "--env", ENV_ID, "--config", str(path), "--episodes", "2", "--out", str(out), "--no-progress"]
+    assert main(args) == 2  # no env module offers a demonstrator
+    assert "agent.demo_episodes" in capsys.readouterr().err
+    assert main([*args, "--demonstrator", "point_env"]) == 2
+    assert "MODULE:CALLABLE" in capsys.readouterr().err
+    assert main([*args, "--env-module", "point_env"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["demo_episodes"] == 5 and summary["episodes"] == 2 and summary["env_steps"] == 140
+    prov = tmp_path / "prov.json"
+    prov.write_text(json.dumps({"seed": 0, "command": "klsac train ..."}))
+    model = tmp_path / "model"
+    assert main(["export", "--checkpoint", str(out / "checkpoint"), "--out", str(model), "--provenance", str(prov)]) == 0
+    assert json.loads((model / "provenance.json").read_text())["seed"] == 0
+    obs = np.array([0.1, -0.2, 0.5, 0.4])
+    np.testing.assert_array_equal(ActorPolicy.from_checkpoint(model).predict(obs),
+                                  ActorPolicy.from_checkpoint(out / "checkpoint").predict(obs))
+    assert main(["export", "--checkpoint", str(tmp_path / "nope"), "--out", str(model), "--provenance", str(prov)]) == 2
+    assert "not found" in capsys.readouterr().err
