@@ -84,7 +84,42 @@ def _rollout(env: Any, agent: Any, seed: int, prefix: list[np.ndarray], first: n
     return states, actions, ret, r0
 
 
-def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Generator) -> dict[str, Any]:
+def refit(agent: Any, sets: list[str]) -> Any:
+    """A copy of ``agent`` with config overrides ``SECTION.KEY=VALUE``, the same replay
+    buffer, actor, observation bounds and temperature, whose dictionary is rebuilt on the
+    whole buffer (Algorithm 1) and whose twin critics are solved once on it (Eq. (19), the
+    whole-buffer accumulation): a critic variant evaluating the *same* policy on the *same*
+    data."""
+    import torch
+    import yaml
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict, config_to_dict
+
+    d = config_to_dict(agent.config)
+    for item in sets:
+        key, _, value = item.partition("=")
+        section, _, name = key.partition(".")
+        d[section][name] = yaml.safe_load(value)
+    d["critic"]["data"] = "buffer"
+    new = KLSAC(agent.observation_space, agent.action_space, config_from_dict(d), seed=agent.seed)
+    new.buffer.load_state_arrays(agent.buffer.state_arrays())
+    new.actor.load_state_dict(agent.actor.state_dict())
+    new.obs_normalizer = agent.obs_normalizer
+    new._sync_predict_cache()
+    with torch.no_grad():
+        new.log_alpha.copy_(agent.log_alpha.detach())
+    idx = new.buffer.ordered_indices()
+    new.dictionary.update(new._sa(new.buffer.obs[idx], new.buffer.action[idx]))
+    new._resize_weights()
+    for i in range(2):
+        w, _, _, _ = new._solve_critic(i)
+        new.w[i], new.w_bar[i] = w, w.copy()
+    return new
+
+
+def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Generator,
+            variants: list[str]) -> dict[str, Any]:
     import torch
 
     from klsac_core.agent import KLSAC
@@ -95,7 +130,7 @@ def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Gene
     agent = KLSAC.load(checkpoint)
     gamma, scale = agent.config.critic.gamma, agent.config.critic.reward_scale
     env = UR5GraspEnv(obstacles=obstacles)
-    qs, gs, r1s = [], [], []
+    qs, gs, r1s, cand_s, cand_a = [], [], [], [], []
     max_dev = 0.0
     for j in range(layouts):
         seed = RANK_SEED + j
@@ -112,7 +147,9 @@ def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Gene
                 max_dev = max(max_dev, float(np.max(np.abs(replay[t] - s_t))))
                 g.append(ret)
                 r1.append(r0)
-            qs.append(q_values(agent, np.repeat(s_t[None], len(cands), axis=0), np.stack(cands)))
+            cand_s.append(np.repeat(s_t[None], len(cands), axis=0))
+            cand_a.append(np.stack(cands))
+            qs.append(q_values(agent, cand_s[-1], cand_a[-1]))
             gs.append(g)
             r1s.append(r1)
     env.close()
@@ -122,7 +159,15 @@ def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Gene
            "one_step_reward": ranking_agreement(r1, g),
            "random": ranking_agreement(rng.standard_normal(q.shape), g),
            "return_spread": float(np.mean(g.max(axis=1) - g.min(axis=1))),
-           "policy_action_is_best": float(np.mean(np.argmax(g, axis=1) == 0))}
+           "policy_action_is_best": float(np.mean(np.argmax(g, axis=1) == 0)),
+           "atoms": len(agent.dictionary), "variants": {}}
+    for spec in variants:
+        sets = [x for x in spec.split(",") if x]
+        alt = refit(agent, sets)
+        qv = np.stack([q_values(alt, s_, a_) for s_, a_ in zip(cand_s, cand_a)])
+        out["variants"][spec or "refit (same config)"] = {
+            **ranking_agreement(qv, g), "atoms": len(alt.dictionary),
+            "spearman_vs_one_step_reward": ranking_agreement(qv, r1)["spearman"]}
     return out
 
 
@@ -149,6 +194,16 @@ def render(res: dict[str, Any]) -> str:
             f"| `{r['checkpoint']}` | {r['states']} x {r['candidates']} | {c['spearman']:+.2f} / {c['pairwise']:.2f} / "
             f"{c['top1']:.2f} / {c['regret']:.2f} | {o['spearman']:+.2f} / {o['top1']:.2f} | "
             f"{z['spearman']:+.2f} / {z['top1']:.2f} | {r['return_spread']:.2f} | {r['policy_action_is_best']:.2f} |")
+    if any(r["variants"] for r in res["runs"]):
+        lines += ["", "Critic variants, each re-solved on the checkpoint's replay buffer for the checkpoint's actor "
+                  "(dictionary rebuilt by Algorithm 1 on the whole buffer, one whole-buffer Eq. (19) solve):", "",
+                  "| checkpoint | variant | atoms | Spearman | pairwise | top-1 | regret | Spearman vs one-step reward |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in res["runs"]:
+            for name, v in r["variants"].items():
+                lines.append(f"| `{r['checkpoint']}` | `{name}` | {v['atoms']} | {v['spearman']:+.2f} | "
+                             f"{v['pairwise']:.2f} | {v['top1']:.2f} | {v['regret']:.2f} | "
+                             f"{v['spearman_vs_one_step_reward']:+.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -158,6 +213,9 @@ def main() -> int:
     p.add_argument("--layouts", type=int, default=20)
     p.add_argument("--obstacles", action="store_true")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
+    p.add_argument("--variant", action="append", default=[], metavar="SECTION.KEY=VALUE[,...]",
+                   help="also rank with a critic re-solved on the checkpoint's buffer with these overrides "
+                        "('' = the checkpoint's own config, re-solved on the whole buffer); repeatable")
     p.add_argument("--out", type=Path, default=RESULTS / "critic_ranking")
     args = p.parse_args()
     for ck in args.checkpoint:
@@ -166,7 +224,7 @@ def main() -> int:
     rng = np.random.default_rng(args.seed)
     runs = []
     for ck in args.checkpoint:
-        r = measure(ck, args.layouts, args.obstacles, rng)
+        r = measure(ck, args.layouts, args.obstacles, rng, args.variant)
         print(json.dumps(r), flush=True)
         runs.append(r)
     res = {"runs": runs, "layouts": args.layouts, "machine": machine(),

@@ -126,6 +126,84 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     return rows
 
 
+class _SB3Predictor:
+    """``predict(obs, deterministic)`` -> action, for an SB3 model."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return np.asarray(self.model.predict(obs, deterministic=deterministic)[0])
+
+
+def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
+                 obstacles: bool, partial: str, save_dir: str | None = None) -> list[dict[str, Any]]:
+    """SB3 SAC with the config's training aids (``benchmarks/sb3_aids.py``), same protocol."""
+    import torch
+    from sb3_aids import DemoSink, make_aided_sac
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from klsac_core.training import demonstrate
+    from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
+
+    torch.set_num_threads(1)
+    cfg = _config(config, sets)
+    demo_env = UR5GraspEnv(obstacles=obstacles)
+    eval_env = UR5GraspEnv(obstacles=obstacles)
+    venv = DummyVecEnv([lambda: UR5GraspEnv(obstacles=obstacles)])
+    model = make_aided_sac(venv, seed + 500_000)  # its own training stream, disjoint from the evaluation
+    sink = DemoSink(model, seed)
+    t0 = time.perf_counter()
+    n_demo = cfg.agent.demo_episodes
+    demonstrate(demo_env, sink, ScriptedExpert(demo_env.cfg, obstacles=obstacles), n_demo,  # type: ignore[arg-type]
+                cfg.agent.demo_noise, seed=seed)
+    if n_demo:
+        model.set_aids(np.stack(sink.obs), np.stack(sink.labels), q_weight=cfg.actor.q_weight,
+                       q_normalize=cfg.actor.q_normalize, bc_weight=cfg.actor.bc_weight, seed=seed)
+        model.pretrain(cfg.actor.bc_pretrain_steps, cfg.actor.bc_pretrain_lr, cfg.actor.batch_size)
+    else:
+        model.set_aids(np.zeros((1, demo_env.observation_space.shape[0])), np.zeros((1, 6)), q_weight=1.0,
+                       q_normalize=False, bc_weight=0.0, seed=seed)
+    pred = _SB3Predictor(model)
+    rows: list[dict[str, Any]] = []
+    state = {"t0": t0, "done": 0, "placed": []}
+
+    def checkpoint() -> None:
+        t_eval = time.perf_counter()
+        done = int(state["done"])
+        recent = state["placed"][-eval_every:]
+        row = {"seed": seed, "algo": "sac", "episode": done, "demo_episodes": n_demo,
+               "total_episodes": n_demo + done, "env_steps": sink.env_steps + int(model.num_timesteps),
+               "train_wall_s": t_eval - state["t0"], **evaluate_policy(eval_env, pred, eval_episodes),
+               "train_place_recent": float(np.mean(recent)) if recent else float("nan")}
+        rows.append(row)
+        if save_dir:
+            model.save(Path(save_dir) / f"seed{seed}" / f"episode{done}.zip")
+        with open(partial, "a", encoding="utf-8") as f:
+            f.write(json.dumps(row) + "\n")
+        print(json.dumps(row), flush=True)
+        state["t0"] += time.perf_counter() - t_eval
+
+    class Episodes(BaseCallback):
+        def _on_step(self) -> bool:
+            for done, info in zip(self.locals["dones"], self.locals["infos"]):
+                if done:
+                    state["done"] += 1
+                    state["placed"].append(bool(info.get("success")))
+                    if state["done"] % eval_every == 0 or state["done"] == episodes:
+                        checkpoint()
+            return int(state["done"]) < episodes
+
+    checkpoint()
+    if episodes:
+        model.learn(total_timesteps=episodes * demo_env.cfg.max_episode_steps + 1, callback=Episodes())
+    for e in (demo_env, eval_env):
+        e.close()
+    venv.close()
+    return rows
+
+
 def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.2f} ± {np.std(values):.2f}"
 
@@ -134,7 +212,8 @@ def render(res: dict[str, Any]) -> str:
     m = res["machine"]
     rows = res["rows"]
     lines = [
-        f"# Place success of KLSAC on {res['env']} with `{res['config']}`"
+        f"# Place success of {'SB3 SAC + the training aids of' if res.get('algo') == 'sac' else 'KLSAC on'} "
+        f"{res['env']} with `{res['config']}`"
         + (f" and {', '.join(f'`{x}`' for x in res['set'])}" if res["set"] else ""),
         "",
         f"Command: `{res['command']}`  ",
@@ -199,6 +278,8 @@ def main() -> int:
     p.add_argument("--eval-every", type=int, default=250)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--algo", choices=("klsac", "sac"), default="klsac",
+                   help="sac: SB3 SAC with the config's training aids (benchmarks/sb3_aids.py)")
     p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
@@ -229,12 +310,12 @@ def main() -> int:
         _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
     n = len(todo)
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
-        new = list(pool.map(run_seed, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
+        new = list(pool.map(run_seed if args.algo == "klsac" else run_seed_sac, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
                             [str(partial)] * n, [args.save_dir] * n))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
-    res = {"config": args.config, "set": args.set, "env": env_id, "eval_episodes": args.eval_episodes,
+    res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))

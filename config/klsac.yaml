@@ -1,26 +1,38 @@
 # KLSAC hyper-parameters (klsac_core.config.KLSACConfig) for the UR5 grasp envs
 # (klsac/UR5Grasp-v0: 15-D obs, klsac/UR5GraspObstacles-v0: 21-D obs; 6-D action in [-1, 1];
-# 20-step episodes; reward e1/d up to ~1000 per step). This is the recipe that learns to
-# approach the cube (tests/ros_training/test_learning.py, docs/benchmark.md); the paper's
-# Table 2 settings are in config/klsac_paper.yaml. What differs from them, and why
-# (benchmarks/results/critic_gradient.md, measured on the early random data):
-#   * gamma 0.7, not 0.99. Every step pays a positive e1/d + e2/d, so at 0.99 a table
-#     contact forfeits ~100 steps of bootstrapped reward and the soft Q-function of the
-#     random data policy points *away* from the cube (it lies on the table). At 0.5 the
-#     actor dives into the table; 0.7 approaches and learns to stop short of it.
-#   * critic.data buffer: Eq. (19) over the whole replay buffer every 50 updates, not one
-#     256-sample batch per update; a single batch fit ranks held-out returns poorly
-#     (benchmarks/results/critic_quality.md).
-#   * wide kernels on data-fitted state bounds (sigma 4, mu 1e-3: ~650 atoms on the grasp
-#     task). The declared bounds span the arm's whole reach, so a 20-step trajectory moves
-#     a few hundredths of the normalised range; narrow kernels cannot fit even the one-step
-#     reward gradient.
-#   * reward_scale 0.1 keeps the Q-term of the actor loss commensurate with alpha log pi at
-#     gamma 0.7 (at 1e-3 the entropy term dominates and the actor stays at its initialisation).
-#   * 10 actor steps per 10 critic updates (one per env step on average, like SAC) instead
-#     of one.
+# 20-step episodes; reward Eq. (26)/(27), e1/d up to ~500 per step). This is the learning
+# configuration: KLSAC learns from scripted-expert demonstrations and keeps the
+# demonstrated behaviour while its LS2BR critic trains. The paper's Table 2 settings are in
+# config/klsac_paper.yaml. Every number below: benchmarks/results/learning_success*.md
+# (deterministic evaluation on 100 held-out layouts; the ablation table is in
+# docs/learning.md).
+#
+# What differs from the paper, and why:
+#   * Demonstrations (agent.demo_episodes 400, demo_noise 0.1): before learning, the
+#     scripted IK expert (ur5_sim_bridge.envs.ScriptedExpert; on a cell: teleoperated
+#     episodes in a bag, trainer_node demo_bags) runs 400 episodes with Gaussian noise of
+#     std 0.1 added to each executed action (DART): the executed transitions go into the
+#     replay buffer and the LS2BR data, the expert's clean actions into a behaviour-cloning
+#     store. They count in the budget (400 of the 2,000 episodes). Noise-free
+#     demonstrations make a brittle policy (the clone drifts off the demonstrated states and
+#     touches the table); the noise shows it how to recover.
+#   * Behaviour cloning (actor.bc_pretrain_steps 8000, bc_weight 10): the actor is first
+#     fitted to the demonstrations, then every actor step adds
+#     10 * ||tanh(mean(s)) - a_E||^2 on demonstration states to Eq. (20).
+#   * actor.q_normalize: the Eq. (20) term is divided by mean|min Q| (TD3+BC), so the
+#     balance with the BC term does not depend on the reward scale. At bc_weight 1 the
+#     critic's action gradient takes the policy away from what works (place success 95 % ->
+#     41 % in 750 episodes): the LS2BR critic ranks candidate actions at chance
+#     (benchmarks/results/critic_ranking.md); at 10 it keeps the demonstrated level.
+#   * critic.window 6000: the whole-buffer solve (Eq. (19)) uses the demonstrations plus
+#     the newest 6,000 transitions, so its cost stops growing with the buffer.
+#   * From the earlier recipe (approach without demonstrations): gamma 0.7 (at 0.99 the
+#     positive per-step reward makes a table contact cost ~100 steps of value and the
+#     critic's gradient points away from the cube), a whole-buffer Eq. (19) solve every 50
+#     updates, wide kernels on data-fitted state bounds (sigma 4, mu 1e-3), reward_scale
+#     0.1, 10 actor steps per actor update.
 # Unknown keys or bad values raise ValueError naming the field. Every key is documented
-# in src/klsac_core/README.md.
+# in src/klsac_core/klsac_core/config.py.
 klsac:
   kernel:
     sigma: 4.0         # Gaussian width on the [-1,1]-normalised (state, action) vector, Eq. (7)
@@ -29,11 +41,12 @@ klsac:
     jitter: 1.0e-8
     dictionary: grow   # "once" = paper (build after warm-up); "grow" = keep adding atoms
     grow_interval: 200 # env steps between growth passes (10 episodes)
+    action_scale: 1.0  # kernel input concat(s, action_scale * a); 1 = the paper
   critic:
     gamma: 0.7         # Table 2 has 0.99: see above
     ridge: 1.0e-3      # lambda in A + lambda I
     form: fixed_point  # Eq. (19) w* = A^-1 b; "target" = regression on r + gamma V(s', w_bar)
-    data: buffer       # Eq. (19) over every stored transition; "batch" = one batch per solve (Algorithm 2)
+    data: buffer       # Eq. (19) over the stored transitions; "batch" = one batch per solve (Algorithm 2)
     batch_size: 256    # Table 2 (used by data: batch)
     n_action_samples: 1
     tau: 0.05          # target weights: w_bar <- (1 - tau) w_bar + tau w*
@@ -41,6 +54,7 @@ klsac:
     buffer_solve_interval: 50  # updates between whole-buffer solves
     chunk_size: 4096
     actor_weights: target
+    window: 6000       # demonstrations + the newest 6,000 transitions per solve (null: all)
   actor:
     hidden_sizes: [128, 256, 256]  # Table 1
     lr: 3.0e-4
@@ -54,11 +68,18 @@ klsac:
     grad_clip: null
     log_std_min: -5.0
     log_std_max: 2.0
+    q_weight: 1.0      # Eq. (20) term ...
+    q_normalize: true  # ... divided by mean|min Q| (TD3+BC)
+    bc_weight: 10.0    # + 10 ||tanh(mean(s)) - a_E||^2 on demonstration states
+    bc_pretrain_steps: 8000  # behaviour cloning alone before the first critic solve
+    bc_pretrain_lr: 1.0e-3
   buffer:
     capacity: 200000
   agent:
-    warmup_steps: 1000     # 50 episodes with the initial policy before the dictionary is built
+    warmup_steps: 1000     # the dictionary is built once this many transitions are stored (the demonstrations)
     warmup_policy: initial # Algorithm 2 line 1
     update_every: 1
     obs_bound_margin: 0.1
     obs_bounds: data       # fit every state bound on the warm-up data ("declared": the env's bounds)
+    demo_episodes: 400     # scripted-expert (or bag) demonstration episodes before learning
+    demo_noise: 0.1        # DART: std of the noise on the executed demonstration actions

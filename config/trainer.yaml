@@ -8,8 +8,11 @@
 #
 # ROS parameters of trainer_node only name files and resources (config_file, overrides,
 # checkpoint_dir, resume, workers, env_config, obstacles, torch_threads, blas_threads).
-# The klsac: section is config/klsac.yaml's recipe (a test keeps the two equal); the
-# paper's Table 2 settings are in config/klsac_paper.yaml.
+# The klsac: section is config/klsac.yaml's learning configuration (a test keeps the two
+# equal; its header says what and why); the paper's Table 2 settings are in
+# config/klsac_paper.yaml. Demonstrations come from the trainer_node parameter demo_bags
+# (rosbag2 bags of demonstration episodes; without one the trainer warns and trains
+# without demonstrations).
 klsac:
   kernel:
     sigma: 4.0         # Gaussian width on the [-1,1]-normalised (state, action) vector, Eq. (7)
@@ -18,11 +21,12 @@ klsac:
     jitter: 1.0e-8
     dictionary: grow   # "once" = paper (build after warm-up); "grow" = keep adding atoms
     grow_interval: 200 # env steps between growth passes (10 episodes)
+    action_scale: 1.0  # kernel input concat(s, action_scale * a); 1 = the paper
   critic:
     gamma: 0.7         # Table 2 has 0.99: see above
     ridge: 1.0e-3      # lambda in A + lambda I
     form: fixed_point  # Eq. (19) w* = A^-1 b; "target" = regression on r + gamma V(s', w_bar)
-    data: buffer       # Eq. (19) over every stored transition; "batch" = one batch per solve (Algorithm 2)
+    data: buffer       # Eq. (19) over the stored transitions; "batch" = one batch per solve (Algorithm 2)
     batch_size: 256    # Table 2 (used by data: batch)
     n_action_samples: 1
     tau: 0.05          # target weights: w_bar <- (1 - tau) w_bar + tau w*
@@ -30,6 +34,7 @@ klsac:
     buffer_solve_interval: 50  # updates between whole-buffer solves
     chunk_size: 4096
     actor_weights: target
+    window: 6000       # demonstrations + the newest 6,000 transitions per solve (null: all)
   actor:
     hidden_sizes: [128, 256, 256]  # Table 1
     lr: 3.0e-4
@@ -43,15 +48,21 @@ klsac:
     grad_clip: null
     log_std_min: -5.0
     log_std_max: 2.0
+    q_weight: 1.0      # Eq. (20) term ...
+    q_normalize: true  # ... divided by mean|min Q| (TD3+BC)
+    bc_weight: 10.0    # + 10 ||tanh(mean(s)) - a_E||^2 on demonstration states
+    bc_pretrain_steps: 8000  # behaviour cloning alone before the first critic solve
+    bc_pretrain_lr: 1.0e-3
   buffer:
     capacity: 200000
   agent:
-    warmup_steps: 1000     # 50 episodes with the initial policy before the dictionary is built
+    warmup_steps: 1000     # the dictionary is built once this many transitions are stored (the demonstrations)
     warmup_policy: initial # Algorithm 2 line 1
     update_every: 1
     obs_bound_margin: 0.1
     obs_bounds: data       # fit every state bound on the warm-up data ("declared": the env's bounds)
-
+    demo_episodes: 400     # scripted-expert (or bag) demonstration episodes before learning
+    demo_noise: 0.1        # DART: std of the noise on the executed demonstration actions
 trainer:
   mode: async             # async | lockstep (one worker, bit-for-bit the in-process reference)
   seed: 0                 # KLSAC(..., seed=)

@@ -210,3 +210,18 @@ def test_cli_trains_with_demonstrations_and_exports_a_model(tmp_path: Path, caps
                                   ActorPolicy.from_checkpoint(out / "checkpoint").predict(obs))
     assert main(["export", "--checkpoint", str(tmp_path / "nope"), "--out", str(model), "--provenance", str(prov)]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_critic_window_keeps_demonstrations_and_the_newest_rows() -> None:
+    agent = _agent(critic={"window": 30, "data": "buffer"})
+    demonstrate(PointReachEnv(), agent, LineController(), episodes=2, noise=0.1, seed=0)  # rows 0..39
+    env = PointReachEnv()
+    obs, _ = env.reset(seed=1)
+    for t in range(100):  # rows 40..139
+        agent.buffer.add(obs, np.zeros(2), 0.0, obs, False, t % 20 == 19)
+    np.testing.assert_array_equal(agent.critic_rows(), np.r_[0:40, 110:140])
+    unbounded = _agent(critic={"data": "buffer"})
+    unbounded.buffer = agent.buffer
+    np.testing.assert_array_equal(unbounded.critic_rows(), np.arange(140))
+    with pytest.raises(ValueError, match="critic.window"):
+        config_from_dict({**BASE, "critic": {"window": 0}})

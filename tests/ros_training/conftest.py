@@ -56,7 +56,8 @@ class Proc:
 
     @property
     def output(self) -> str:
-        self._fh.flush()
+        if not self._fh.closed:  # still running (stop() closes it)
+            self._fh.flush()
         try:
             return self.log.read_text(errors="replace")
         except OSError:
@@ -234,11 +235,12 @@ def worker_done(policy: object) -> int:
 
 
 def run_lockstep_graph(procs: Procs, tmp_path: Path, overrides: dict[str, Any], episodes: int, seed: int,
-                       actor_seed: int, timeout: float) -> tuple[Path, int, Proc]:
+                       actor_seed: int, timeout: float, trainer_extra: tuple[str, ...] = ()) -> tuple[Path, int, Proc]:
     """trainer_node (lock-step) + one full sim worker for ``episodes``; returns the checkpoint
-    folder, the transitions the worker sent and the (stopped) trainer process."""
+    folder, the transitions the worker sent and the (stopped) trainer process.
+    ``trainer_extra``: more ``-p name:=value`` arguments of trainer_node."""
     ckpt = tmp_path / "ckpt"
-    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, overrides))
+    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, overrides), *trainer_extra)
     trainer.wait_for("lockstep schedule", 90)
     policy = sim_worker(procs, "w0", episodes, seed, actor_seed, lockstep=True)
     policy.wait_for("training episodes done", timeout)  # type: ignore[attr-defined]

@@ -1,18 +1,20 @@
 """Learning over topics on klsac/UR5Grasp-v0, against in-process learning (slow).
 
-1. ``test_lockstep_graph_learns_to_approach`` -- the full graph (sim_node + policy_node in
+1. ``test_lockstep_graph_learns_to_place`` -- the full graph (sim_node + policy_node in
    training mode + trainer_node, three processes, lock-step schedule) trains with the
-   recipe of ``config/trainer.yaml`` (= ``config/klsac.yaml``) for ``LEARN_EPISODES``
-   episodes. Stated success (``training_configs.first_approach``; the paper's Fig. 2 / Table 3
-   metric, the gripper-cube distance at the end of each episode): some 25 consecutive
-   episodes end on average within 0.22 m of the cube with at most 25 % of them ending in a
-   table contact. The untrained policy ends ~0.31-0.38 m away (the uniform
-   random policy 0.38 m) with ~25 % collisions. This is *approach*, not grasping: no
-   episode grasps the cube yet (README, status). In process, the seed triples (trainer,
-   first reset, actor) (7, 21, 4), (3, 5, 2), (0, 0, 0), (1, 10, 1) first meet it at
-   episodes 141, 163, 134 and 131 (~1 min each). The lock-step run must equal the in-process run
-   (:func:`klsac_ros.training.reference.train_reference`) episode for episode, so "matches
-   in-process training" holds with zero tolerance.
+   learning configuration of ``config/trainer.yaml`` (= ``config/klsac.yaml``) from
+   ``DEMO_EPISODES`` demonstration episodes in a rosbag2 bag (the scripted expert with
+   action noise of std 0.1, written as ``sim_node`` would publish them;
+   ``trainer_node demo_bags:=``, the path a cell's teleoperated demonstrations take; the
+   label is the recorded command), ``PRETRAIN_STEPS`` behaviour-cloning steps, then
+   ``LEARN_EPISODES`` KLSAC episodes over topics. Stated success: the final policy,
+   deterministic, places the cube on at least ``MIN_PLACED`` of ``EVAL_LAYOUTS`` held-out
+   layouts (reset seeds ``EVAL_SEED + i``, never used for demonstrations or training; an
+   untrained policy places none). In process the same run places 32/40 (fewer demonstrations
+   and steps than ``config/klsac.yaml`` so that it fits the CI budget; with those,
+   ``benchmarks/results/learning_success.md``). The lock-step run must equal the
+   in-process run (:func:`klsac_ros.training.reference.train_reference` with the same bag)
+   episode for episode, with zero tolerance.
 2. ``test_async_learning_curve_matches_in_process`` -- the asynchronous graph (trainer +
    one acting worker at ~25 Hz) against the in-process reference from the same seeds.
    Weights reach the asynchronous actor a few steps later than in process, so the runs
@@ -29,11 +31,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, Procs, read_json, run_lockstep_graph, trainer_args
-from training_configs import LEARN, WINDOW, approach_from_history, first_approach, with_trainer
+from training_configs import LEARN, first_approach, with_trainer
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-LEARN_EPISODES = 250
+DEMO_EPISODES = 100
+PRETRAIN_STEPS = 3000
+LEARN_EPISODES = 25
+EVAL_LAYOUTS, EVAL_SEED, MIN_PLACED = 40, 1_000_000, 24
 TRAINER_SEED, LEARN_FIRST_SEED, LEARN_ACTOR_SEED = 7, 21, 4
 
 EPISODES = 40
@@ -51,11 +56,31 @@ def test_first_approach_by_hand() -> None:
     assert first_approach(np.full(4, 0.1), np.zeros(4, dtype=bool), window=5) is None
 
 
-def test_lockstep_graph_learns_to_approach(procs: Procs, tmp_path: Path) -> None:
-    cfg = with_trainer({}, mode="lockstep", seed=TRAINER_SEED, checkpoint_interval=120.0)
-    ckpt, sent, _ = run_lockstep_graph(procs, tmp_path, cfg, LEARN_EPISODES, LEARN_FIRST_SEED, LEARN_ACTOR_SEED,
-                                       1800)
+def _placed(policy: object, layouts: int, seed0: int) -> int:
+    from klsac_core.training import evaluate
+    from ur5_sim_bridge.envs import UR5GraspEnv
 
+    env = UR5GraspEnv()
+    try:
+        return sum(e.final_distances["dist_object_target"] <= env.cfg.success_tolerance  # on the target at the end
+                   for e in evaluate(env, policy, layouts, seed=seed0))  # type: ignore[arg-type]
+    finally:
+        env.close()
+
+
+def test_lockstep_graph_learns_to_place(procs: Procs, tmp_path: Path) -> None:
+    from klsac_ros.bag.rollouts import EpisodeSpec, write_rollout_bag
+
+    bag = tmp_path / "demos"
+    write_rollout_bag(bag, [EpisodeSpec("noisy", 0.1, seed=500_000 + i) for i in range(DEMO_EPISODES)], rng_seed=3)
+    cfg = with_trainer({"klsac": {"agent": {"demo_episodes": DEMO_EPISODES},
+                                  "actor": {"bc_pretrain_steps": PRETRAIN_STEPS}}},
+                       mode="lockstep", seed=TRAINER_SEED, checkpoint_interval=120.0)
+    ckpt, sent, trainer = run_lockstep_graph(procs, tmp_path, cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
+                                             LEARN_ACTOR_SEED, 900, trainer_extra=("-p", f"demo_bags:={bag}"))
+    assert f"demonstrations: {DEMO_EPISODES} episodes" in trainer.output
+
+    from klsac_ros.bag.dataset import load_bag_dataset
     from klsac_ros.training.config import load_training_config
     from klsac_ros.training.reference import train_reference
     from klsac_ros.training.resume import load_latest
@@ -65,24 +90,22 @@ def test_lockstep_graph_learns_to_approach(procs: Procs, tmp_path: Path) -> None
     final = load_latest(ckpt)
     assert final is not None
     ros_eps = final.state["episodes"]["history"]
-    assert len(ros_eps) == LEARN_EPISODES and final.agent.env_steps == sent
-    d = np.array([e["metrics"]["dist_object_gripper"] for e in ros_eps])
-    collided = np.array([e["terminated"] and not e["final_success"] for e in ros_eps])
-    hit = approach_from_history(ros_eps)
-    print(f"\nover topics: untrained (first {WINDOW}) final d(b,g) {d[:WINDOW].mean():.3f} m, collisions "
-          f"{collided[:WINDOW].mean():.2f}; approach criterion first met at episode {hit}; last {WINDOW}: "
-          f"{d[-WINDOW:].mean():.3f} m, collisions {collided[-WINDOW:].mean():.2f}; "
-          f"{len(final.agent.dictionary)} atoms, {final.agent.actor_updates} actor steps")
-    assert d[:WINDOW].mean() > 0.28  # the untrained policy is far from it
-    assert hit is not None, f"not met within {LEARN_EPISODES} episodes"
+    assert len(ros_eps) == LEARN_EPISODES and final.agent.demo_episodes == DEMO_EPISODES
+    assert final.agent.env_steps == sent + final.agent.demo_size
+    placed = _placed(final.agent.policy(), EVAL_LAYOUTS, EVAL_SEED)
+    print(f"\nover topics: {DEMO_EPISODES} demonstrations + {LEARN_EPISODES} episodes; the final policy places "
+          f"{placed}/{EVAL_LAYOUTS} held-out layouts; {len(final.agent.dictionary)} atoms, "
+          f"{final.agent.actor_updates} actor steps")
+    assert placed >= MIN_PLACED, f"placed {placed}/{EVAL_LAYOUTS} < {MIN_PLACED}"
 
     limit_threads(1, 1)
     klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", cfg)
+    demos, _ = load_bag_dataset([bag])
     ref = train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
-                          LEARN_ACTOR_SEED, keep_transitions=False)
+                          LEARN_ACTOR_SEED, keep_transitions=False, demonstrations=demos)
     assert [e["episode_return"] for e in ros_eps] == [e.episode_return for e in ref.episodes]
     assert [e["length"] for e in ros_eps] == [e.length for e in ref.episodes]
-    assert d.tolist() == [e.metrics["dist_object_gripper"] for e in ref.episodes]
+    assert ref.agent is not None and _placed(ref.agent.policy(), EVAL_LAYOUTS, EVAL_SEED) == placed
 
 
 def _z_ok(a: np.ndarray, b: np.ndarray, k: float = 3.0) -> tuple[bool, float, float]:

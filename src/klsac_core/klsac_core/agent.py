@@ -193,8 +193,19 @@ class KLSAC:
         return self.obs_normalizer.normalize(obs)
 
     def _sa(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """``c = concat(normalised s, a)`` (Section 3.1); actions are already in [-1, 1]."""
-        return np.concatenate([self._norm_obs(obs), np.clip(action, -1.0, 1.0)], axis=-1)
+        """``c = concat(normalised s, kappa a)`` (Section 3.1, ``kappa = kernel.action_scale``,
+        1 in the paper); actions are already in [-1, 1]."""
+        return self._c(self._norm_obs(obs), np.clip(action, -1.0, 1.0))
+
+    def _c(self, obs_norm: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """Kernel input from a normalised state and an action in [-1, 1]."""
+        kappa = self.config.kernel.action_scale
+        return np.concatenate([obs_norm, action if kappa == 1.0 else kappa * action], axis=-1)
+
+    def kernel_input_torch(self, obs_norm: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """:meth:`_sa` in torch (differentiable in ``action``)."""
+        kappa = self.config.kernel.action_scale
+        return torch.cat([obs_norm, action if kappa == 1.0 else kappa * action], dim=-1)
 
     # ------------------------------------------------------------------ acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -421,7 +432,7 @@ class KLSAC:
             t = torch.as_tensor(np.repeat(s_norm, k, axis=0), dtype=torch.float32)
             a, logp = self.actor.sample(t, self.torch_generator)
         a_np = a.numpy().astype(np.float64)
-        c_next = np.concatenate([np.repeat(s_norm, k, axis=0), a_np], axis=1)
+        c_next = self._c(np.repeat(s_norm, k, axis=0), a_np)
         phi_next = self.dictionary.features(c_next).reshape(n, k, -1).mean(axis=1)
         logp_mean = logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
         return phi_next, logp_mean
@@ -450,7 +461,7 @@ class KLSAC:
             return w, info, soft_bellman_residual(m, y, w), float(np.mean(phi @ w))
         acc = LS2BRAccumulator(len(self.dictionary))
         chunks = []
-        all_idx = self.buffer.ordered_indices()
+        all_idx = self.critic_rows()
         for start in range(0, all_idx.size, cfg.chunk_size):
             phi, m, y = self._critic_terms(all_idx[start : start + cfg.chunk_size], i)
             acc.add(phi, m, y)
@@ -458,6 +469,19 @@ class KLSAC:
         w, info = acc.solve(cfg.ridge)
         phi, m, y = chunks[0]
         return w, info, soft_bellman_residual(m, y, w), float(np.mean(phi @ w))
+
+    def critic_rows(self) -> np.ndarray:
+        """Buffer indices of the whole-buffer solve, oldest first: every stored transition,
+        or with ``critic.window`` the demonstrations still stored plus the newest
+        ``window`` others."""
+        idx = self.buffer.ordered_indices()
+        window = self.config.critic.window
+        if window is None or idx.size <= window:
+            return idx
+        overwritten = max(0, self.buffer.total_added - self.buffer.capacity)
+        n_demo = max(0, min(self.demo_size - overwritten, idx.size))  # demonstrations come first
+        rest = idx[n_demo:]
+        return np.concatenate([idx[:n_demo], rest[-window:]]) if rest.size > window else idx
 
     def update(self, atoms_added: int = 0, t0: float | None = None) -> UpdateStats:
         """One scheduled update: twin critic solves (Eq. 19) with EMA targets, then the
@@ -523,7 +547,7 @@ class KLSAC:
     def q_values_torch(self, obs_norm: torch.Tensor, action: torch.Tensor,
                        which: str = "online") -> tuple[torch.Tensor, torch.Tensor]:
         """Twin ``Q_i(s, a) = w_i^T phi(c)`` (Eq. (11)) in torch, differentiable in ``action``."""
-        phi = self.dictionary.features_torch(torch.cat([obs_norm, action], dim=-1))
+        phi = self.dictionary.features_torch(self.kernel_input_torch(obs_norm, action))
         w1, w2 = self._critic_weights_torch(which)
         return phi @ w1, phi @ w2
 

@@ -74,6 +74,11 @@ class KernelConfig:
         dictionary: ``"once"`` (paper: build after warm-up, then freeze) or ``"grow"``
             (keep running ALD on new transitions every ``grow_interval`` env steps).
         grow_interval: env steps between growth passes in ``"grow"`` mode.
+        action_scale: the kernel sees ``concat(norm(s), action_scale * a)``: 1 is the paper's
+            isotropic kernel on the concatenation; ``k > 1`` gives the action part the width
+            ``sigma / k`` (a product of a state and an action Gaussian), so ``Q(s, .)`` can
+            resolve how the action changes the return (measured in
+            ``benchmarks/results/critic_ranking.md``).
     """
 
     sigma: float = 1.0
@@ -82,9 +87,11 @@ class KernelConfig:
     jitter: float = 1e-8
     dictionary: Literal["once", "grow"] = "grow"
     grow_interval: int = 200
+    action_scale: float = 1.0
 
     def __post_init__(self) -> None:
         _check_positive("kernel.sigma", self.sigma)
+        _check_positive("kernel.action_scale", self.action_scale)
         _check_finite("kernel.mu", self.mu)
         if not 0.0 < self.mu < 1.0:
             _fail("kernel.mu", f"must lie in the open interval (0, 1), got {self.mu!r}")
@@ -117,6 +124,9 @@ class CriticConfig:
         chunk_size: rows per chunk when accumulating over the buffer.
         actor_weights: which weights the actor differentiates, ``"online"`` (``w*``) or
             ``"target"`` (``w_bar``).
+        window: ``"buffer"`` mode solves on the demonstrations plus the most recent
+            ``window`` transitions (``None``: every stored transition). Bounds the cost of a
+            solve, ``O(window d^2)``, which otherwise grows with the buffer.
     """
 
     gamma: float = 0.99
@@ -130,9 +140,12 @@ class CriticConfig:
     buffer_solve_interval: int = 10
     chunk_size: int = 4096
     actor_weights: Literal["online", "target"] = "target"
+    window: int | None = None
 
     def __post_init__(self) -> None:
         _check_finite("critic.gamma", self.gamma)
+        if self.window is not None:
+            _check_int("critic.window", self.window, 1)
         if not 0.0 <= self.gamma < 1.0:
             _fail("critic.gamma", f"must be in [0, 1), got {self.gamma!r}")
         _check_positive("critic.ridge", self.ridge)

@@ -219,10 +219,9 @@ def critic_quality(
             cfg.kernel.max_size if max_size is None else max_size,
             cfg.kernel.jitter,
         )
-        c_train = np.concatenate([norm(obs[~test]), np.clip(act[~test], -1, 1)], axis=1)
-        dictionary.update(c_train)
-    phi = dictionary.features(np.concatenate([norm(obs), np.clip(act, -1, 1)], axis=1))
-    phi_next = dictionary.features(np.concatenate([norm(nxt), a2_np], axis=1))
+        dictionary.update(agent._c(norm(obs[~test]), np.clip(act[~test], -1, 1)))
+    phi = dictionary.features(agent._c(norm(obs), np.clip(act, -1, 1)))
+    phi_next = dictionary.features(agent._c(norm(nxt), a2_np))
     discount = gamma * (1.0 - terminal.astype(np.float64))
     m, y = fixed_point_terms(phi, phi_next, rewards, discount, logp_np, agent.alpha)
     tr, te = ~test, test
@@ -269,7 +268,7 @@ def q_action_gradient(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
         raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
     s = torch.as_tensor(agent._norm_obs(o), dtype=torch.float64)
     at = torch.as_tensor(np.clip(a, -1.0, 1.0), dtype=torch.float64).requires_grad_(True)
-    phi = agent.dictionary.features_torch(torch.cat([s, at], dim=-1))
+    phi = agent.dictionary.features_torch(agent.kernel_input_torch(s, at))
     src = agent.w if which == "online" else agent.w_bar
     w1, w2 = (torch.as_tensor(w, dtype=torch.float64) for w in src)
     torch.minimum(phi @ w1, phi @ w2).sum().backward()

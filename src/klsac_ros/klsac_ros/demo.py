@@ -3,9 +3,11 @@
 ``bin/klsac-run klsac_ros demo`` (or, inside that environment,
 ``python -m klsac_ros.demo``):
 
-1. uses the checkpoint ``--checkpoint`` (default ``runs/demo/checkpoint``); if there is
-   none, trains one in-process first with ``klsac_core`` (``KLSAC`` + ``training.train``,
-   progress bar) and saves it there;
+1. uses the policy ``--checkpoint`` (default: the shipped trained policy,
+   ``models/ur5_grasp`` or with ``--obstacles`` ``models/ur5_grasp_obstacles``); with
+   ``--retrain`` (or when that folder is missing) it trains one in-process first with
+   ``klsac_core`` and the default config (``KLSAC`` + ``training.train``: scripted-expert
+   demonstrations, then KLSAC episodes; progress bar) into ``runs/demo/checkpoint``;
 2. brings up ``sim_node``, ``object_localizer`` and ``policy_node`` as separate processes
    (profile ``sim`` of ``config/nodes.yaml``: lock-step, perception in the loop) through
    the same supervisor as ``klsac_ros bringup``;
@@ -80,7 +82,7 @@ def train_checkpoint(
     from klsac_core.agent import KLSAC
     from klsac_core.config import load_config
     from klsac_core.training import train
-    from ur5_sim_bridge.envs import UR5GraspEnv
+    from ur5_sim_bridge.envs import UR5GraspEnv, make_demonstrator
 
     _single_threaded()
     env = UR5GraspEnv(str(env_config) if env_config else None, obstacles=obstacles)
@@ -97,14 +99,18 @@ def train_checkpoint(
         bar.update(1)
         return time.monotonic() - t0 < max_seconds
 
+    if agent.config.agent.demo_episodes:
+        print(f"demonstrations: {agent.config.agent.demo_episodes} scripted-expert episodes, then "
+              f"{agent.config.actor.bc_pretrain_steps} behaviour-cloning steps", flush=True)
     try:
-        stats = train(env, agent, episodes, callback=on_episode, seed=seed)
+        stats = train(env, agent, episodes, callback=on_episode, seed=seed, demonstrator=make_demonstrator(env))
     finally:
         bar.close()
         env.close()
     agent.save(path)
     return {
         "episodes": len(stats),
+        "demo_episodes": agent.demo_episodes,
         "requested_episodes": episodes,
         "seed": seed,
         "seconds": time.monotonic() - t0,
@@ -194,8 +200,12 @@ def plot_trajectory(result: EpisodeResult, path: Path, title: str = "") -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="klsac_ros demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", type=Path, default=None, help="default <repo>/runs/demo/checkpoint")
-    parser.add_argument("--train-episodes", type=int, default=1500, help="episodes if a checkpoint must be trained")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="policy to run (default: the shipped <repo>/models/ur5_grasp[_obstacles])")
+    parser.add_argument("--retrain", action="store_true",
+                        help="train a policy with the default config into <out>/checkpoint and run it")
+    parser.add_argument("--train-episodes", type=int, default=250,
+                        help="KLSAC episodes after the demonstrations when training")
     parser.add_argument("--train-minutes", type=float, default=9.0, help="stop training after this long")
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--klsac-config", type=Path, default=None, help="default <repo>/config/klsac.yaml if present")
@@ -224,12 +234,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     root = _repo_root()
     out = (args.out or root / "runs" / "demo").resolve()
     out.mkdir(parents=True, exist_ok=True)
-    checkpoint = (args.checkpoint or out / "checkpoint").resolve()
+    shipped = root / "models" / ("ur5_grasp_obstacles" if args.obstacles else "ur5_grasp")
+    if args.retrain:
+        checkpoint = (args.checkpoint or out / "checkpoint").resolve()
+    else:
+        checkpoint = (args.checkpoint or (shipped if is_checkpoint(shipped) else out / "checkpoint")).resolve()
     klsac_config = args.klsac_config or (root / "config" / "klsac.yaml")
     report: dict[str, Any] = {"profile": args.profile, "checkpoint": str(checkpoint)}
+    provenance = checkpoint / "provenance.json"
+    if not args.retrain and provenance.is_file():
+        report["provenance"] = json.loads(provenance.read_text(encoding="utf-8"))
+        print(f"policy {checkpoint} (shipped; provenance.json: {report['provenance'].get('summary', '')})",
+              flush=True)
 
-    if not is_checkpoint(checkpoint):
-        print(f"no checkpoint at {checkpoint}: training one ({args.train_episodes} episodes)", flush=True)
+    if args.retrain or not is_checkpoint(checkpoint):
+        print(f"training a policy into {checkpoint} ({args.train_episodes} episodes after the demonstrations)",
+              flush=True)
         report["training"] = train_checkpoint(
             checkpoint, args.train_episodes, args.train_seed, args.obstacles, klsac_config, args.env_config,
             max_seconds=60.0 * args.train_minutes,

@@ -100,6 +100,8 @@ TRAINER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("workers", ["w0"], "worker ids; worker w publishes on /<w>/klsac/transitions"),
     ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML of the workers' env ('' = defaults)"),
     ParamSpec("obstacles", False, "obstacle task (21-D state) instead of plain grasping (15-D)"),
+    ParamSpec("demo_bags", "", "rosbag2 bag(s) of demonstration episodes, ':'-separated, loaded before "
+              "training when the config asks for demonstrations (agent.demo_episodes)"),
     ParamSpec("torch_threads", 1, "torch intra-op threads of the trainer", (1, 64)),
     ParamSpec("blas_threads", 1, "OpenBLAS threads of numpy (the LS2BR solves)", (1, 64)),
     ParamSpec("transition_depth", TRANSITION_DEPTH, "keep-last depth of the transition subscriptions", (1, 10_000_000)),
@@ -196,6 +198,8 @@ class TrainerNode(Node):
             state = new_run_state()
             if ckpt_dir is None:
                 self._log.warning("checkpoint_dir is empty: no checkpoints, a restart starts from scratch")
+        if resumed is None:
+            self._load_demonstrations(agent, str(p["demo_bags"]), env_cfg, bool(p["obstacles"]))
         self.resumed_from = str(resumed.path) if resumed is not None else ""
         self.resume_age = resumed.age if resumed is not None else math.nan
 
@@ -251,6 +255,26 @@ class TrainerNode(Node):
             f"warm-up {agent.config.agent.warmup_steps} transitions, checkpoints "
             f"{f'every {trainer_cfg.checkpoint_interval:g} s in {ckpt_dir}' if ckpt_dir else 'off'}"
         )
+
+    def _load_demonstrations(self, agent: Any, spec: str, env_cfg: EnvConfig, obstacles: bool) -> None:
+        """``demo_bags`` into the fresh agent (replay buffer + BC store), then its pre-training."""
+        bags = [b for b in spec.split(":") if b]
+        wanted = agent.config.agent.demo_episodes
+        if not bags:
+            if wanted:
+                self._log.warning(f"agent.demo_episodes is {wanted} but the demo_bags parameter is empty: "
+                                  "training without demonstrations")
+            return
+        from .bag.dataset import load_bag_dataset
+        from .bag.offline import add_dataset_demonstrations
+
+        dataset, _ = load_bag_dataset([resolve_path(b) for b in bags], env_config=env_cfg, obstacles=obstacles)
+        out = add_dataset_demonstrations(agent, dataset)
+        self._log.info(f"demonstrations: {int(out['episodes'])} episodes, {int(out['transitions'])} transitions "
+                       f"from {', '.join(bags)}; {int(out['atoms_added'])} atoms, "
+                       f"{int(out['bc_steps'])} BC pre-training steps (loss {out['bc_loss']:.4f})")
+        if wanted and int(out["episodes"]) != wanted:
+            self._log.warning(f"agent.demo_episodes is {wanted}, the bag(s) hold {int(out['episodes'])} episodes")
 
     # ------------------------------------------------------------------ ingestion
     def _make_callback(self, worker: str) -> Callable[[bytes], None]:

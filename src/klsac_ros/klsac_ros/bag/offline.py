@@ -43,6 +43,7 @@ __all__ = [
     "load_klsac_config_or_default",
     "apply_overrides",
     "limit_blas_threads",
+    "add_dataset_demonstrations",
 ]
 
 
@@ -269,6 +270,38 @@ class _RegularisedActor:
             alpha_loss.backward()
             agent.alpha_optimizer.step()
         return {"actor_loss": float(loss.detach()), "bc_mse": float(bc.detach())}
+
+
+def add_dataset_demonstrations(agent: Any, dataset: Any, *, pretrain: bool = True) -> dict[str, float]:
+    """Demonstrations from a bag dataset into ``agent`` (``KLSAC.add_demonstration``: the
+    replay buffer and the behaviour-cloning store, the recorded command as the label, e.g. a
+    teleoperated or scripted-expert episode recorded on the cell or in ``sim_node``), then
+    ``KLSAC.pretrain`` (dictionary + BC pre-training) when ``pretrain``.
+
+    Observations are clipped to the agent's observation space (as ``train_offline`` does).
+
+    Returns:
+        ``{"episodes", "transitions", ...}`` plus what ``pretrain`` returned.
+
+    Raises:
+        TaskMismatchError: the dataset's observation size differs from the agent's.
+        BagError: empty dataset.
+    """
+    if not len(dataset):
+        raise BagError("no demonstration transitions in the bag(s)")
+    if dataset.obs_dim != agent.obs_dim:
+        raise TaskMismatchError(f"demonstrations are {dataset.obs_dim}-D, the task's observations {agent.obs_dim}-D")
+    lo = agent.observation_space.low.astype(np.float64)
+    hi = agent.observation_space.high.astype(np.float64)
+    for i in range(len(dataset)):
+        agent.add_demonstration(
+            np.clip(dataset.observations[i], lo, hi), np.clip(dataset.actions[i], -1.0, 1.0),
+            float(dataset.rewards[i]), np.clip(dataset.next_observations[i], lo, hi),
+            bool(dataset.terminated[i]), bool(dataset.truncated[i]))
+    out = {"episodes": float(dataset.num_episodes), "transitions": float(len(dataset))}
+    if pretrain:
+        out.update(agent.pretrain())
+    return out
 
 
 def _stats_row(stats: Any) -> dict[str, float]:

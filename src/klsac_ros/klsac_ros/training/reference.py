@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,6 +71,7 @@ def train_reference(
     worker_id: str = "w0",
     keep_transitions: bool = True,
     callback: Callable[[EpisodeResult], object] | None = None,
+    demonstrations: Any = None,
 ) -> ReferenceRun:
     """Train for ``episodes`` episodes in process, as the lock-step graph does.
 
@@ -83,10 +85,16 @@ def train_reference(
         worker_id: worker id in the records.
         keep_transitions: keep every record in the result.
         callback: called per episode; ``False`` stops.
+        demonstrations: a bag ``TransitionDataset`` loaded into the fresh agent before the
+            first episode (``trainer_node`` parameter ``demo_bags``), or None.
     """
     run = ReferenceRun()
     cfg = dataclasses.replace(trainer_cfg, mode="lockstep", weights_min_interval=0.0)
     agent = KLSAC(env.observation_space, env.action_space, klsac_cfg, seed=cfg.seed)
+    if demonstrations is not None:
+        from klsac_ros.bag.offline import add_dataset_demonstrations
+
+        add_dataset_demonstrations(agent, demonstrations)
     holder = PolicyHolder(seed=actor_seed)
     loop = TrainerLoop(
         agent,

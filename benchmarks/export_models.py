@@ -1,0 +1,65 @@
+"""Ship a trained policy: export one seed's checkpoint of a ``learning_success.py`` run as an
+inference-only model directory (``policy.safetensors`` + ``provenance.json``, with a SHA-256
+manifest), e.g. ``models/ur5_grasp``.
+
+Run::
+
+    .venv/bin/python benchmarks/export_models.py --results benchmarks/results/learning_success.json \\
+        --save-dir runs/ls_grasp --seed 0 --episode 500 --out models/ur5_grasp
+
+The provenance records the training command (from the results file), the commit, the seed,
+the checkpoint's full KLSAC config, the env id, and that checkpoint's deterministic
+evaluation row from the results file (place success on the held-out layouts, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--results", required=True, type=Path, help="learning_success JSON of the run")
+    p.add_argument("--save-dir", required=True, type=Path, help="the run's --save-dir")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episode", type=int, required=True, help="training episodes of the checkpoint")
+    p.add_argument("--out", required=True, type=Path)
+    args = p.parse_args()
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_to_dict
+    from klsac_core.policy import export_policy
+
+    res = json.loads(args.results.read_text(encoding="utf-8"))
+    rows = [r for r in res["rows"] if r["seed"] == args.seed and r["episode"] == args.episode]
+    if not rows:
+        p.error(f"--results: no row for seed {args.seed} at episode {args.episode}")
+    ckpt = args.save_dir / f"seed{args.seed}" / f"episode{args.episode}"
+    agent = KLSAC.load(ckpt)
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+                            check=False).stdout.strip()
+    row = rows[0]
+    provenance = {
+        "summary": (f"{res['env']}, seed {args.seed}, {row['demo_episodes']} demonstrations + {args.episode} "
+                    f"KLSAC episodes; deterministic place success {row['place_success']:.2f} on "
+                    f"{res['eval_episodes']} held-out layouts"),
+        "env": res["env"], "command": res["command"], "commit": commit, "seed": args.seed,
+        "training_episodes": args.episode, "demo_episodes": row["demo_episodes"],
+        "env_steps": agent.env_steps, "evaluation": row,
+        "evaluation_protocol": (f"deterministic tanh(mean) actions on {res['eval_episodes']} layouts reset with "
+                                f"seeds {res['eval_seed']}..{res['eval_seed'] + res['eval_episodes'] - 1}"),
+        "config": config_to_dict(agent.config), "machine": res["machine"],
+    }
+    print(export_policy(ckpt, args.out, provenance))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
