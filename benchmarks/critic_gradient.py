@@ -22,7 +22,8 @@ values are applied by relabelling the reward of collision steps, which is exact 
 Eq. (27) subtracts e3 once on those steps):
 
 * the configuration (``config/klsac_paper.yaml``: Table 2; the ``KLSACConfig`` defaults the
-  comparison ran; ``config/klsac.yaml``: the recipe that learns), and the recipe with one
+  comparison ran; ``config/klsac_nodemo.yaml``: the approach recipe, config/klsac.yaml
+  before demonstrations), and the recipe with one
   setting changed: the discount ``gamma`` (0 = the critic fits the one-step reward), the
   reward scale (at 1e-3 the entropy bonus outweighs the reward in the soft Bellman target),
   narrow kernels, the declared state bounds;
@@ -68,13 +69,13 @@ from ur5_sim_bridge.envs.kinematics import jacobian_tcp  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "results"
 
 #: (label, base config: a YAML under config/ or "defaults", overrides, e3, truncation)
-R = "klsac.yaml"
+R = "klsac_nodemo.yaml"
 VARIANTS: list[tuple[str, str, dict[str, dict[str, Any]], float, str]] = [
     ("config/klsac_paper.yaml", "klsac_paper.yaml", {}, 1000.0, "bootstrap"),
     ("config/klsac_paper.yaml", "klsac_paper.yaml", {}, 0.0, "bootstrap"),
     ("KLSACConfig defaults (the comparison)", "defaults", {}, 1000.0, "bootstrap"),
-    ("config/klsac.yaml (the recipe)", R, {}, 1000.0, "bootstrap"),
-    ("config/klsac.yaml (the recipe)", R, {}, 0.0, "bootstrap"),
+    ("config/klsac_nodemo.yaml (the approach recipe)", R, {}, 1000.0, "bootstrap"),
+    ("config/klsac_nodemo.yaml (the approach recipe)", R, {}, 0.0, "bootstrap"),
     ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 0.0, "bootstrap"),
     ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 1000.0, "bootstrap"),
     ("recipe, gamma 0.99", R, {"critic": {"gamma": 0.99}}, 0.0, "terminal"),

@@ -4,7 +4,7 @@ Writes ``benchmarks/results/learning_recipe.json`` and ``learning_recipe.md``.
 
 Run::
 
-    .venv/bin/python benchmarks/learning_recipe.py [--config config/klsac.yaml] [--seeds 0,1,2,3,4]
+    .venv/bin/python benchmarks/learning_recipe.py [--config config/klsac_nodemo.yaml] [--seeds 0,1,2,3,4]
         [--episodes 300] [--workers 2] [--set critic.gamma=0.99 ...] [--out benchmarks/results/learning_recipe]
 
 Each seed trains ``klsac_core.training.train`` (agent seed = reset seed = the seed) on the
@@ -141,7 +141,8 @@ def render(res: dict[str, Any]) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", default="config/klsac.yaml", help="YAML with a 'klsac' key, relative to the repo")
+    p.add_argument("--config", default="config/klsac_nodemo.yaml",
+                   help="YAML with a 'klsac' key, relative to the repo (default: the approach recipe, no demonstrations)")
     p.add_argument("--seeds", default="0,1,2,3,4")
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--workers", type=int, default=2)

@@ -50,3 +50,33 @@ def test_learning_recipe_script_small_run(tmp_path: Path) -> None:
         r = subprocess.run([sys.executable, script, *bad, "--out", str(out)], capture_output=True, text=True,
                            timeout=120)
         assert r.returncode != 0 and field in r.stderr
+
+
+def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
+    """learning_success: demonstrations + pre-training + 2 KLSAC episodes, evaluated on 2
+    held-out layouts at episodes 0 and 2, resumable rows, both files and a plot; then
+    critic_ranking on the saved checkpoint (replays reproduce the recorded states)."""
+    out, save = tmp_path / "ls", tmp_path / "ck"
+    script = str(ROOT / "benchmarks" / "learning_success.py")
+    sets = ["--set", "agent.demo_episodes=4", "--set", "agent.warmup_steps=40", "--set", "actor.bc_pretrain_steps=20",
+            "--set", "kernel.max_size=60"]
+    proc = subprocess.run([sys.executable, script, "--seeds", "0", "--episodes", "2", "--eval-every", "2",
+                           "--eval-episodes", "2", "--workers", "1", *sets, "--save-dir", str(save), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(Path(f"{out}.json").read_text())
+    assert [r["episode"] for r in res["rows"]] == [0, 2]
+    assert all(r["demo_episodes"] == 4 and r["total_episodes"] == 4 + r["episode"] for r in res["rows"])
+    assert all(0.0 <= r["place_success"] <= r["grasp_rate"] + 1e-9 <= 1.0 + 1e-9 for r in res["rows"])
+    assert Path(f"{out}.png").stat().st_size > 0 and "| 2 | 6 |" in Path(f"{out}.md").read_text()
+    assert len(Path(f"{out}.partial.jsonl").read_text().splitlines()) == 2
+    rank = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "critic_ranking.py"), "--checkpoint",
+                           str(save / "seed0" / "episode2"), "--layouts", "1", "--variant", "", "--out",
+                           str(tmp_path / "rank")], capture_output=True, text=True, timeout=300)
+    assert rank.returncode == 0, rank.stderr[-2000:]
+    r = json.loads(Path(f"{tmp_path / 'rank'}.json").read_text())["runs"][0]
+    assert r["replay_max_state_deviation"] == 0.0 and r["candidates"] == 9 and r["states"] >= 1
+    assert -1.0 <= r["critic"]["spearman"] <= 1.0 and "refit (same config)" in r["variants"]
+    bad = subprocess.run([sys.executable, script, "--eval-every", "0", "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "--eval-every" in bad.stderr
