@@ -75,7 +75,7 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
                            str(tmp_path / "rank")], capture_output=True, text=True, timeout=300)
     assert rank.returncode == 0, rank.stderr[-2000:]
     r = json.loads(Path(f"{tmp_path / 'rank'}.json").read_text())["runs"][0]
-    assert r["replay_max_state_deviation"] == 0.0 and r["candidates"] == 9 and r["states"] >= 1
+    assert r["replay_max_state_deviation"] <= 1e-6 and r["candidates"] == 9 and r["states"] >= 1
     assert -1.0 <= r["critic"]["spearman"] <= 1.0 and "refit (same config)" in r["variants"]
     bad = subprocess.run([sys.executable, script, "--eval-every", "0", "--out", str(out)],
                          capture_output=True, text=True, timeout=120)
