@@ -200,6 +200,14 @@ def test_cli_trains_with_demonstrations_and_exports_a_model(tmp_path: Path, caps
     assert main([*args, "--env-module", "point_env"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["demo_episodes"] == 5 and summary["episodes"] == 2 and summary["env_steps"] == 140
+    import csv
+
+    with open(out / "updates.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    # one row per update: warm-up 60 transitions = the 100 demonstration steps, then 40 steps
+    assert len(rows) == 40 and {"actor_loss", "q_mean", "alpha", "bc_loss", "q_entropy_ratio"} <= set(rows[0])
+    assert [int(r["env_steps"]) for r in rows] == list(range(101, 141))
+    assert any(r["actor_updated"] == "True" and float(r["bc_loss"]) >= 0 for r in rows)
     prov = tmp_path / "prov.json"
     prov.write_text(json.dumps({"seed": 0, "command": "klsac train ..."}))
     model = tmp_path / "model"

@@ -287,3 +287,21 @@ def test_make_with_a_config_mapping() -> None:
         UR5GraspEnv({"e3_typo": 1.0})
     with pytest.raises(ValueError, match="e3"):
         UR5GraspEnv({"e3": -1.0})
+
+
+def test_registered_ids_carry_the_episode_limit_and_the_module_form() -> None:
+
+    from ur5_sim_bridge.envs import GRASP_ID, GRASP_OBSTACLES_ID, MAX_EPISODE_STEPS
+
+    assert MAX_EPISODE_STEPS == 20
+    for env_id in (GRASP_ID, GRASP_OBSTACLES_ID):
+        assert gym.spec(env_id).max_episode_steps == 20
+    # gymnasium's "module:id" form imports the package in a fresh interpreter
+    code = ("import gymnasium as gym; e = gym.make('ur5_sim_bridge.envs:klsac/UR5Grasp-v0'); "
+            "print(e.spec.max_episode_steps, e.observation_space.shape)")
+    import os
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr[-1500:]
+    assert out.stdout.strip().splitlines()[-1] == "20 (15,)"

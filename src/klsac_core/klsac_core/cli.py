@@ -11,8 +11,9 @@ the first ``--env-module`` that has one, e.g. ``ur5_sim_bridge.envs.make_demonst
 scripted expert).
 
 Writes ``OUT/checkpoint/`` (full agent checkpoint, see ``KLSAC.save``),
-``OUT/episodes.jsonl`` (one :class:`~klsac_core.training.EpisodeStats` per line) and
-``OUT/summary.json``.
+``OUT/episodes.jsonl`` (one :class:`~klsac_core.training.EpisodeStats` per line),
+``OUT/updates.csv`` (one :class:`~klsac_core.agent.UpdateStats` per update: critic residual,
+Q mean, actor loss, alpha, entropy, BC loss, Q/entropy ratio, ...) and ``OUT/summary.json``.
 """
 
 from __future__ import annotations
@@ -115,7 +116,7 @@ def _train(args: argparse.Namespace) -> int:
     import torch
     from tqdm import tqdm
 
-    from .agent import KLSAC
+    from .agent import KLSAC, UpdateStats
     from .config import load_config
     from .training import train
 
@@ -136,7 +137,16 @@ def _train(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.episodes, disable=args.no_progress, unit="ep", dynamic_ncols=True)
     returns: list[float] = []
     successes: list[bool] = []
-    with open(out / "episodes.jsonl", "a", encoding="utf-8") as log:
+    import csv
+
+    fields = [f.name for f in dataclasses.fields(UpdateStats)]
+    updates_path = out / "updates.csv"
+    new_csv = not updates_path.exists() or updates_path.stat().st_size == 0
+    with open(out / "episodes.jsonl", "a", encoding="utf-8") as log, \
+            open(updates_path, "a", encoding="utf-8", newline="") as updates_file:
+        updates = csv.DictWriter(updates_file, fieldnames=fields)
+        if new_csv:
+            updates.writeheader()
 
         def callback(st: Any) -> None:
             log.write(json.dumps(_stats_dict(st)) + "\n")
@@ -156,7 +166,7 @@ def _train(args: argparse.Namespace) -> int:
 
         # resumed runs must not re-seed the env to the first episode's state
         train(env, agent, args.episodes, callback=callback, seed=None if args.resume else args.seed,
-              demonstrator=demonstrator)
+              demonstrator=demonstrator, update_callback=lambda st: updates.writerow(dataclasses.asdict(st)))
     bar.close()
     agent.save(ckpt)
     summary = {

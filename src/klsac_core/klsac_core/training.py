@@ -164,6 +164,7 @@ def train(
     callback: Callable[[EpisodeStats], Any] | None = None,
     seed: int | None = None,
     demonstrator: Demonstrator | None = None,
+    update_callback: Callable[[UpdateStats], Any] | None = None,
 ) -> list[EpisodeStats]:
     """Run ``episodes`` training episodes of Algorithm 2.
 
@@ -180,6 +181,8 @@ def train(
         seed: seed of the first ``env.reset`` (default: ``agent.seed``); later resets
             continue the env's own RNG.
         demonstrator: required when the config asks for demonstrations.
+        update_callback: called with every :class:`~klsac_core.agent.UpdateStats` (the
+            per-update scalars: losses, Q mean, Q/entropy ratio, BC loss, alpha).
 
     Returns:
         Stats of every episode run.
@@ -208,6 +211,8 @@ def train(
             up: UpdateStats | None = agent.observe(o, a, r, o2, te, tr)
             if up is not None:
                 residuals.append(up.critic_residual)
+                if update_callback is not None:
+                    update_callback(up)
 
         ret, length, te, tr, success, info = _run_episode(
             env, lambda o: agent.predict(o, deterministic=False), space,
