@@ -20,7 +20,7 @@ ENV_PATHS := PATH="$(abspath $(VENV))/bin:$$PATH" AMENT_PREFIX_PATH="$(abspath $
 .PHONY: help venv build test lint typecheck pytest demo bench lock clean
 
 help:
-	@echo "make demo   - train (if needed) and run the KLSAC pipeline on the simulated UR5"
+	@echo "make demo   - run the shipped KLSAC policy on the simulated UR5 (DEMO_ARGS=--retrain trains one first)"
 	@echo "make test   - ruff + mypy + the test suite (bootstraps .venv and ros2_ws)"
 	@echo "make bench  - run the benchmarks, writing benchmarks/results/"
 	@echo "make build  - colcon build of src/ into ros2_ws/install"
