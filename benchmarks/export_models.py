@@ -31,6 +31,8 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episode", type=int, required=True, help="training episodes of the checkpoint")
     p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--commit", default=None, help="commit the run trained with (default: the results file's "
+                   "'commit', else HEAD at export)")
     args = p.parse_args()
 
     from klsac_core.agent import KLSAC
@@ -43,8 +45,8 @@ def main() -> int:
         p.error(f"--results: no row for seed {args.seed} at episode {args.episode}")
     ckpt = args.save_dir / f"seed{args.seed}" / f"episode{args.episode}"
     agent = KLSAC.load(ckpt)
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                            check=False).stdout.strip()
+    commit = args.commit or res.get("commit") or subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=False).stdout.strip()
     row = rows[0]
     provenance = {
         "summary": (f"{res['env']}, seed {args.seed}, {row['demo_episodes']} demonstrations + {args.episode} "

@@ -296,6 +296,10 @@ def main() -> int:
     except ValueError as err:
         p.error(str(err))
     seeds = [int(s) for s in args.seeds.split(",")]
+    import subprocess
+
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+                            check=False).stdout.strip()
     partial = Path(f"{args.out}.partial.jsonl")
     partial.parent.mkdir(parents=True, exist_ok=True)
     done: dict[int, list[dict[str, Any]]] = {}
@@ -315,7 +319,7 @@ def main() -> int:
                             [str(partial)] * n, [args.save_dir] * n))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
-    res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "eval_episodes": args.eval_episodes,
+    res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit, "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))

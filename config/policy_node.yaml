@@ -13,6 +13,7 @@
     object_max_lag: 0.5               # perception pose may lag the joint state this much [s]
     object_wait: 0.0                  # wait for a pose of the state's own stamp first [s]
     object_hold: 0.0                  # act on the last pose this long when the marker is hidden [s] (0: off)
+    held_object: true                 # grasped (task status) + marker hidden: the object moves with the gripper
     object_source: perception         # perception | ground_truth
     gripper_source: fk                # fk | tcp_pose
     use_status: false                 # real robot: there is no /klsac/task/status

@@ -86,3 +86,33 @@ def test_forget_older_drops_previous_episode_pose() -> None:
 def test_to_base_link() -> None:
     np.testing.assert_array_equal(to_base_link([1.0, 2.0, 3.0], ""), [1.0, 2.0, 3.0])
     np.testing.assert_allclose(to_base_link([[1.0, 2.0, 3.0]], "base"), [[-1.0, -2.0, 3.0]])
+
+
+def test_held_object_moves_with_the_gripper_while_hidden() -> None:
+    """Hand example: cube seen at b0 while approaching, grasped with the gripper 1 cm above its
+    centre, carried 10 cm along x and 5 cm up with the marker hidden, released, seen again."""
+    from klsac_ros.state import HeldObject
+
+    held = HeldObject()
+    b0 = np.array([0.5, 0.1, 0.02])
+    g = np.array([0.5, 0.1, 0.12])
+    np.testing.assert_array_equal(held.position(False, g, b0, fresh=True), b0)  # not held: as perceived
+    np.testing.assert_array_equal(held.position(False, g, b0, fresh=False), b0)  # hidden, never held: last pose
+    g_grasp = b0 + np.array([0.0, 0.0, 0.01])
+    np.testing.assert_array_equal(held.position(True, g_grasp, b0, fresh=False), b0)  # first held state
+    g_moved = g_grasp + np.array([0.10, 0.0, 0.05])
+    np.testing.assert_allclose(held.position(True, g_moved, b0, fresh=False), b0 + [0.10, 0.0, 0.05], atol=1e-15)
+    # the first state after the release (the arm stood still while the fingers opened): the cube
+    # rests there, and stays there while the gripper retreats with the marker still hidden
+    placed = b0 + np.array([0.10, 0.0, 0.05])
+    np.testing.assert_allclose(held.position(False, g_moved, b0, fresh=False), placed, atol=1e-15)
+    g_up = g_moved + np.array([0.0, 0.0, 0.05])
+    np.testing.assert_allclose(held.position(False, g_up, b0, fresh=False), placed, atol=1e-15)
+    np.testing.assert_allclose(held.position(False, g_up + 0.01, b0, fresh=False), placed, atol=1e-15)
+    seen = np.array([0.601, 0.1, 0.02])  # the camera sees it again: perception wins
+    np.testing.assert_array_equal(held.position(False, g_up, seen, fresh=True), seen)
+    np.testing.assert_array_equal(held.position(False, g_up, seen, fresh=False), seen)
+    held.position(True, g_moved, seen, fresh=True)  # a fresh sighting while held anchors the offset
+    np.testing.assert_allclose(held.position(True, g_moved + [0.01, 0, 0], seen, fresh=False), seen + [0.01, 0, 0])
+    held.reset()
+    assert held.offset is None and held.released_at is None

@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 #: Layout of a ``TaskStatus`` as cached by the policy node (see :func:`status_to_array`).
-STATUS_FIELDS = ("terminated", "truncated", "step", "episode")
+STATUS_FIELDS = ("terminated", "truncated", "step", "episode", "grasped")
 
 
 def position_from_pose_msg(msg: Any) -> tuple[NDArray[np.float64], int]:
@@ -73,8 +73,9 @@ def tool_pose_to_gripper(msg: Any, tcp_offset: float) -> tuple[NDArray[np.float6
 
 
 def status_to_array(msg: Any) -> NDArray[np.float64]:
-    """``TaskStatus`` -> ``[terminated, truncated, step, episode]`` (floats)."""
-    return np.array([float(msg.terminated), float(msg.truncated), float(msg.step), float(msg.episode)])
+    """``TaskStatus`` -> ``[terminated, truncated, step, episode, grasped]`` (floats)."""
+    return np.array([float(msg.terminated), float(msg.truncated), float(msg.step), float(msg.episode),
+                     float(msg.grasped)])
 
 
 def trajectory_msg(

@@ -142,6 +142,8 @@ def evaluate_in_process(
                 {
                     "seed": int(s),
                     "success": bool(st.success),
+                    "final_success": bool(st.final_distances.get("dist_object_target", math.inf)
+                                          <= env.cfg.success_tolerance),
                     "length": st.length,
                     "episode_return": st.episode_return,
                     "final_gripper_object_distance": st.final_distances.get("dist_object_gripper", math.nan),
@@ -288,7 +290,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             res = runner.run_episode(s, executor, step_timeout=args.step_timeout)
             results.append(res)
             print(
-                f"  episode seed {s}: {res.length} steps, grasped {res.grasped}, placed {res.success}, "
+                f"  episode seed {s}: {res.length} steps, grasped {res.grasped}, placed {res.final_success} "
+                f"(reached the target: {res.success}), "
                 f"final d(b,g) {res.final_gripper_object_distance:.3f} m d(b,y) {res.final_object_target_distance:.3f} m"
                 + (" STALLED" if res.stalled else ""),
                 flush=True,
@@ -310,8 +313,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.try_shutdown()
 
     summary = summarize(results)
-    ref_success = float(np.mean([r["success"] for r in reference])) if reference else math.nan
-    agree = sum(r.success == ref["success"] for r, ref in zip(results, reference))
+    ref_success = float(np.mean([r["final_success"] for r in reference])) if reference else math.nan
+    agree = sum(r.final_success == ref["final_success"] for r, ref in zip(results, reference))
     report.update(
         summary=summary,
         episodes=[r.to_dict() for r in results],
@@ -330,7 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(f"KLSAC demo summary ({n} episodes over topics, profile '{args.profile}': {' + '.join(keys)})")
     print(f"  grasp success          {sum(r.grasped for r in results)}/{n} ({summary['grasp_success']:.0%})")
-    print(f"  place success          {sum(r.success for r in results)}/{n} ({summary['place_success']:.0%})")
+    print(f"  place success          {sum(r.final_success for r in results)}/{n} ({summary['final_place_success']:.0%}) "
+          f"cube on the target at the end; {sum(r.success for r in results)}/{n} reached it at some step")
     print(
         f"  mean final distance    gripper-object {summary['mean_final_gripper_object_distance']:.3f} m, "
         f"object-target {summary['mean_final_object_target_distance']:.3f} m"
@@ -345,7 +349,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "(inputs complete -> command publish)"
     )
     print(
-        f"  in-process reference   place success {ref_success:.0%} on the same seeds (ground truth); "
+        f"  in-process reference   place success {ref_success:.0%} on the same seeds (ground truth, at the end); "
         f"{agree}/{n} episodes agree"
     )
     print(f"  stalled episodes       {summary['stalled']}")

@@ -288,6 +288,7 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "episodes": n,
         "grasp_success": rate("grasped"),
         "place_success": rate("success"),
+        "final_place_success": rate("final_success"),
         "stalled": int(sum(r.stalled for r in results)),
         "collisions": int(sum(r.collision for r in results)),
         "mean_final_gripper_object_distance": float(np.mean([r.final_gripper_object_distance for r in results]))

@@ -54,6 +54,13 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
         (0.0, 3600.0),
     ),
     ParamSpec(
+        "held_object",
+        True,
+        "while the task status reports a grasp and the object pose is not of this state (the closed "
+        "gripper hides the marker), the object moves with the gripper: the last perceived offset to "
+        "the gripper centre is kept (klsac_ros.state.HeldObject); needs use_status",
+    ),
+    ParamSpec(
         "object_wait",
         0.0,
         "perception: wait this long [s] for an object pose with the state's own stamp first",

@@ -73,7 +73,7 @@ from klsac_ros.conversions import (
 )
 from klsac_ros.params import POLICY_PARAMETERS
 from klsac_ros.safety import SafetyLimits, clamp_increment, trajectory_duration
-from klsac_ros.state import InputCache, InputRule, Pairing, pair_inputs
+from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inputs
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     declare_parameters,
@@ -166,6 +166,7 @@ class PolicyNode(Node):
         self._last_decided_stamp = -1
         self._last_decision_ns = 0
         self._episode = -1
+        self._held = HeldObject()
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.decisions = 0
         self.sent = 0
@@ -335,6 +336,7 @@ class PolicyNode(Node):
                 # A new episode: an object pose seen before it belongs to the old layout.
                 self._episode = int(msg.episode)
                 self._cache.forget_older("object", stamp_ns)
+                self._held.reset()
             self._maybe_retry(now_ns)
 
     def _maybe_retry(self, now_ns: int) -> None:
@@ -364,7 +366,7 @@ class PolicyNode(Node):
         if result.verdict is Pairing.WAIT:
             return
         if self._training is not None and result.verdict is Pairing.READY and result.values is not None:
-            todo = self._training.step(self._observation(joints.value, result.values), stamp_ns)
+            todo = self._training.step(self._observation(joints.value, result.values, stamp_ns), stamp_ns)
             if todo == "wait":
                 return  # lock-step training: stays pending until the trainer caught up
             if todo == "skip":
@@ -384,11 +386,25 @@ class PolicyNode(Node):
             return
         self._decide(joints.value, values, stamp_ns, received_ns)
 
-    def _observation(self, q: np.ndarray, values: Any) -> np.ndarray:
+    def _object_position(self, g: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
+        """The object position of the state: the perceived pose, or with ``held_object`` and
+        a grasp reported by the task status, the held object carried by the gripper
+        (:class:`~klsac_ros.state.HeldObject`) while the marker is hidden."""
+        status = values.get("status")
+        if not self._p["held_object"] or status is None or len(status) < 5:
+            return np.asarray(values["object"], dtype=np.float64)
+        sample = self._cache.get("object")
+        if self._lockstep:
+            fresh = sample is not None and sample.stamp_ns == stamp_ns
+        else:
+            fresh = sample is not None and stamp_ns - sample.stamp_ns <= int(float(self._p["decision_period"]) * 1e9)
+        return self._held.position(bool(status[4] > 0), g, values["object"], fresh)
+
+    def _observation(self, q: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The state vector of a paired set of inputs, as ``_decide`` builds it."""
         g = values["gripper"] if "gripper" in values else gripper_centre(q)
         obstacles = values.get("obstacles") if self._obstacles else None
-        return build_observation(q, g, values["object"], values["target"], obstacles,
+        return build_observation(q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
                                  low=self._obs_low, high=self._obs_high)
 
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
@@ -398,7 +414,8 @@ class PolicyNode(Node):
         obstacles = values.get("obstacles") if self._obstacles else None
         try:
             obs = build_observation(
-                q, g, values["object"], values["target"], obstacles, low=self._obs_low, high=self._obs_high
+                q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
+                low=self._obs_low, high=self._obs_high,
             )
             action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
             action = action.reshape(6)
