@@ -56,7 +56,7 @@ EVAL_SEED = 1_000_000
 
 def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED) -> dict[str, float]:
     """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``."""
-    placed = grasped = contacts = 0
+    placed = grasped = contacts = obstacle_contacts = 0
     d_bg, d_by = [], []
     for i in range(episodes):
         obs, info = env.reset(seed=seed0 + i)
@@ -68,10 +68,12 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED)
         placed += bool(info["success"])
         grasped += held
         contacts += bool(info["collision"])
+        obstacle_contacts += bool(info.get("obstacle_collision", False))
         d_bg.append(info["dist_object_gripper"])
         d_by.append(info["dist_object_target"])
     return {"place_success": placed / episodes, "grasp_rate": grasped / episodes,
-            "contacts": contacts / episodes, "final_d_gripper_cube": float(np.mean(d_bg)),
+            "contacts": contacts / episodes, "obstacle_contacts": obstacle_contacts / episodes,
+            "final_d_gripper_cube": float(np.mean(d_bg)),
             "final_d_cube_target": float(np.mean(d_by))}
 
 
@@ -228,8 +230,8 @@ def render(res: dict[str, Any]) -> str:
         "evaluation excluded.",
         "",
         "| episode | total episodes | env steps | place success (mean ± std over seeds) | worst seed | grasp | "
-        "contacts | final d(gripper, cube) m | final d(cube, target) m | wall s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "contacts (all) | obstacle contacts | final d(gripper, cube) m | final d(cube, target) m | wall s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for ep in sorted({r["episode"] for r in rows}):
         sel = [r for r in rows if r["episode"] == ep]
@@ -237,6 +239,7 @@ def render(res: dict[str, Any]) -> str:
             f"| {ep} | {int(np.mean([r['total_episodes'] for r in sel]))} | {int(np.mean([r['env_steps'] for r in sel]))} "
             f"| {_mean_std([r['place_success'] for r in sel])} | {min(r['place_success'] for r in sel):.2f} "
             f"| {_mean_std([r['grasp_rate'] for r in sel])} | {_mean_std([r['contacts'] for r in sel])} "
+            f"| {_mean_std([r['obstacle_contacts'] for r in sel]) if all('obstacle_contacts' in r for r in sel) else 'n/a'} "
             f"| {np.mean([r['final_d_gripper_cube'] for r in sel]):.3f} "
             f"| {np.mean([r['final_d_cube_target'] for r in sel]):.3f} "
             f"| {np.mean([r['train_wall_s'] for r in sel]):.0f} |")
@@ -270,6 +273,33 @@ def plot(res: dict[str, Any], path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _reevaluate(args: argparse.Namespace) -> int:
+    """``--reevaluate``: the evaluation of every saved checkpoint again, rows updated in place."""
+    import torch
+
+    from klsac_core.agent import KLSAC
+    from ur5_sim_bridge.envs import UR5GraspEnv
+
+    if not args.save_dir:
+        raise SystemExit("--reevaluate needs --save-dir")
+    torch.set_num_threads(1)
+    res = json.loads(Path(f"{args.out}.json").read_text(encoding="utf-8"))
+    env = UR5GraspEnv(obstacles="Obstacles" in res["env"])
+    for row in res["rows"]:
+        agent = KLSAC.load(Path(args.save_dir) / f"seed{row['seed']}" / f"episode{row['episode']}")
+        new = evaluate_policy(env, agent, res["eval_episodes"], res["eval_seed"])
+        changed = {k for k in new if k in row and abs(new[k] - row[k]) > 1e-12}
+        if changed:
+            raise SystemExit(f"seed {row['seed']} episode {row['episode']}: re-evaluation differs in {sorted(changed)}")
+        row.update(new)
+    env.close()
+    res["reevaluated"] = " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])
+    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
+    _atomic_write(Path(f"{args.out}.md"), render(res))
+    print(Path(f"{args.out}.md"))
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--config", default="config/klsac.yaml", help="YAML with a 'klsac' key, relative to the repo")
@@ -286,7 +316,12 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
     p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "
                    "SAVE_DIR/seedS/episodeN (e.g. under runs/)")
+    p.add_argument("--reevaluate", action="store_true",
+                   help="no training: evaluate again every checkpoint of --save-dir listed in OUT.json (the "
+                        "evaluation is deterministic; adds metrics the run did not record) and rewrite the files")
     args = p.parse_args()
+    if args.reevaluate:
+        return _reevaluate(args)
     if args.episodes < 0 or args.eval_every < 1 or args.eval_episodes < 1:
         p.error("--episodes must be >= 0, --eval-every and --eval-episodes >= 1")
     if not (ROOT / args.config).is_file():

@@ -305,3 +305,26 @@ def test_registered_ids_carry_the_episode_limit_and_the_module_form() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert out.returncode == 0, out.stderr[-1500:]
     assert out.stdout.strip().splitlines()[-1] == "20 (15,)"
+
+
+def test_obstacle_contacts_are_told_apart_from_table_contacts() -> None:
+    """Driving the gripper down onto an obstacle box ends the episode with
+    ``obstacle_collision``; driving it onto the bare table does not set it."""
+    from ur5_sim_bridge.envs.kinematics import fk_tcp, ik_tcp
+
+    for obstacles in (True, False):
+        env = UR5GraspEnv(obstacles=obstacles)
+        obs, info = env.reset(seed=3)
+        assert info["obstacle_collision"] is False
+        q = env.joint_positions()
+        rot = fk_tcp(q)[:3, :3]
+        goal = obs[15:18].astype(float) if obstacles else np.array([0.30, -0.25, 0.0])
+        goal = goal + np.array([0.0, 0.0, -0.2])  # below the box top / the table top
+        q_goal, _ = ik_tcp(goal, rot, q)
+        for _ in range(env.cfg.max_episode_steps):
+            obs, _r, terminated, truncated, info = env.step(np.clip((q_goal - env.joint_positions()) / 0.12, -1, 1))
+            if terminated or truncated:
+                break
+        assert terminated and info["collision"], obstacles
+        assert info["obstacle_collision"] is obstacles
+        env.close()

@@ -127,6 +127,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._grasped = False
         self._released = False
         self._collision = False
+        self._obstacle_collision = False
         self._success = False
         self._extra_physics = False
 
@@ -151,6 +152,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._grasped = False
         self._released = False
         self._collision = False
+        self._obstacle_collision = False
         q = sc.joint_positions()
         g = gripper_centre(q)
         b, _ = sc.cube_pose()
@@ -303,7 +305,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         step = cfg.max_joint_step
         q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
         q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
-        collision = False
+        collision = obstacle_hit = False
         n = cfg.substeps
         command, physics_step, check = sc.command_arm, sc.step, sc.robot_collision
         # Straight joint-space line from q0 to q_t, one target per physics step.
@@ -313,6 +315,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             physics_step()
             if check():
                 collision = True
+                obstacle_hit = obstacle_hit or (self.obstacles and sc.obstacle_contact())
         q = sc.joint_positions()
         g = gripper_centre(q)
         b, _ = sc.cube_pose()
@@ -325,6 +328,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         self._steps += 1
         self._collision = collision
+        self._obstacle_collision = bool(obstacle_hit)
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, cfg)
         r = task.reward_from_distances(d_bg, d_by, task.penalised_collision(collision, self.obstacles, cfg), cfg)
@@ -399,6 +403,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "success": self._success,
             "is_success": self._success,
             "collision": self._collision,
+            "obstacle_collision": self._obstacle_collision,
             "released": self._released,
             "steps": self._steps,
         }

@@ -348,6 +348,11 @@ class Scene:
                 return True
         return False
 
+    def obstacle_contact(self) -> bool:
+        """Contact of any arm/gripper link with an obstacle box (the table does not count)."""
+        boxes = self._hazards - {self.table}
+        return any(pt[2] in boxes for pt in self._contacts(bodyA=self.robot))
+
     def finger_contacts(self) -> tuple[bool, bool]:
         """Whether the left / right finger touches the cube."""
         c = self.client
