@@ -228,3 +228,31 @@ def test_offline_policy_beats_random_in_sim(tmp_path: Path) -> None:
     assert again["mean_return"] == pytest.approx(trained["mean_return"])
     base = evaluate_in_sim(RandomPolicy(0), CFG, obstacles=False, episodes=20)
     assert base["mean_return"] == pytest.approx(random["mean_return"])
+
+
+def test_rollout_cli_writes_demonstrations_the_trainer_loads(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``bag rollout``: scripted-expert episodes with DART noise, in sim_node's layout; the
+    dataset the trainer's ``demo_bags`` reads has those episodes, and an agent takes them
+    as demonstrations (replay buffer + BC store)."""
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict
+    from klsac_ros.bag.offline import add_dataset_demonstrations
+    from ur5_sim_bridge.envs import UR5GraspEnv
+
+    out = tmp_path / "demos"
+    assert main(["rollout", "-o", str(out), "--episodes", "3", "--noise", "0.1", "--seed", "7"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["episodes"] == 3 and summary["steps"] > 0
+    data, _ = load_bag_dataset([out])
+    assert data.num_episodes == 3 and len(data) == summary["steps"]
+    env = UR5GraspEnv()
+    cfg = config_from_dict({"agent": {"warmup_steps": 10, "demo_episodes": 3}, "kernel": {"max_size": 50},
+                            "actor": {"hidden_sizes": [16], "bc_weight": 1.0, "bc_pretrain_steps": 3}})
+    agent = KLSAC(env.observation_space, env.action_space, cfg, seed=0)
+    res = add_dataset_demonstrations(agent, data)
+    assert res["episodes"] == 3 and agent.demo_size == len(data) == len(agent.buffer) and agent.warmed_up
+    assert res["bc_steps"] == 3
+    assert main(["rollout", "-o", str(out), "--episodes", "1"]) == 2  # the bag exists: refused
+    assert main(["rollout", "-o", str(tmp_path / "x"), "--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    env.close()

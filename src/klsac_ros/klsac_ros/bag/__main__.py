@@ -1,4 +1,7 @@
-"""``python -m klsac_ros.bag {record,play,info,repair,regress,train}``.
+"""``python -m klsac_ros.bag {record,play,info,repair,regress,train,dataset,rollout}``.
+
+``rollout`` writes simulated episodes of the scripted expert (with DART action noise) as a
+bag in sim_node's topic layout: the demonstrations ``trainer_node demo_bags:=`` loads.
 
 Each subcommand's defaults come from ``config/bag.yaml`` (``--config`` to choose another
 file); flags override them. Exit codes: 0 ok, 1 failed check (e.g. ``regress`` over its
@@ -110,6 +113,14 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--eval-episodes", type=int,
                     help="evaluate the result (and a random policy) in simulation")
 
+    ro = sub.add_parser("rollout", help="write scripted-expert demonstration episodes as a bag (sim_node topics)")
+    ro.add_argument("-o", "--output", required=True, type=Path, help="bag directory to create (must not exist)")
+    ro.add_argument("--episodes", type=int, default=400, help="demonstration episodes (config/klsac.yaml: 400)")
+    ro.add_argument("--noise", type=float, default=0.1, help="std of the action noise (DART; 0 = the expert)")
+    ro.add_argument("--seed", type=int, default=500_000, help="reset seed of the first episode (then +1 each)")
+    ro.add_argument("--obstacles", action="store_true", help="the obstacle task")
+    ro.add_argument("--env-config", type=Path, help="ur5_sim_bridge EnvConfig YAML")
+
     ds = sub.add_parser("dataset", help="export a bag's transitions as an .npz dataset")
     ds.add_argument("bag", type=Path, nargs="+")
     ds.add_argument("-o", "--output", required=True, type=Path)
@@ -148,6 +159,23 @@ def _cmd_play(args: argparse.Namespace, config: dict[str, Any]) -> int:
     options = _fill(PlayOptions, section, args, bag=args.bag, remap=_remap(args.remap) or None)
     stats = run_play(options)
     print(json.dumps(stats.summary(), indent=2))
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from .offline import load_env_config_or_default
+    from .rollouts import EpisodeSpec, write_rollout_bag
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
+    if not args.noise >= 0:
+        raise ValueError(f"--noise: must be >= 0, got {args.noise}")
+    behaviour = "noisy" if args.noise > 0 else "expert"
+    specs = [EpisodeSpec(behaviour, args.noise, seed=args.seed + i) for i in range(args.episodes)]
+    res = write_rollout_bag(args.output, specs, env_config=load_env_config_or_default(args.env_config),
+                            obstacles=args.obstacles, rng_seed=args.seed)
+    print(json.dumps({"bag": str(args.output), "episodes": args.episodes, "steps": res["steps"],
+                      "placed": int(sum(res["successes"]))}))
     return 0
 
 
@@ -232,6 +260,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_train(args, load_config(find_config(args.config)))
         if args.command == "dataset":
             return _cmd_dataset(args)
+        if args.command == "rollout":
+            return _cmd_rollout(args)
     except BagError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
