@@ -241,6 +241,23 @@ def critic_quality(
     return out
 
 
+def _state_action_rows(agent: KLSAC, obs: np.ndarray, action: np.ndarray, doing: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(obs, action)`` as float64 ``(n, obs_dim)`` / ``(n, act_dim)`` arrays of a built critic.
+
+    Raises:
+        ValueError: no dictionary yet, or wrong shapes (the message names the argument).
+    """
+    if not agent.warmed_up:
+        raise ValueError(f"dictionary: is empty; build it before {doing} the critic")
+    o = np.asarray(obs, dtype=np.float64)
+    a = np.asarray(action, dtype=np.float64)
+    if o.ndim != 2 or o.shape[1] != agent.obs_dim:
+        raise ValueError(f"obs: expected shape (n, {agent.obs_dim}), got {o.shape}")
+    if a.shape != (o.shape[0], agent.act_dim):
+        raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
+    return o, a
+
+
 def q_action_gradient(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
                       which: Literal["online", "target"] = "target") -> np.ndarray:
     """``d min(Q1, Q2)(s, a) / d a`` for every row: the critic term of the actor gradient
@@ -258,14 +275,7 @@ def q_action_gradient(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
     Raises:
         ValueError: no dictionary yet, or wrong shapes.
     """
-    if not agent.warmed_up:
-        raise ValueError("dictionary: is empty; build it before differentiating the critic")
-    o = np.asarray(obs, dtype=np.float64)
-    a = np.asarray(action, dtype=np.float64)
-    if o.ndim != 2 or o.shape[1] != agent.obs_dim:
-        raise ValueError(f"obs: expected shape (n, {agent.obs_dim}), got {o.shape}")
-    if a.shape != (o.shape[0], agent.act_dim):
-        raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
+    o, a = _state_action_rows(agent, obs, action, "differentiating")
     s = torch.as_tensor(agent._norm_obs(o), dtype=torch.float64)
     at = torch.as_tensor(np.clip(a, -1.0, 1.0), dtype=torch.float64).requires_grad_(True)
     phi = agent.dictionary.features_torch(agent.kernel_input_torch(s, at))
@@ -295,14 +305,7 @@ def q_values(agent: KLSAC, obs: np.ndarray, action: np.ndarray,
     Raises:
         ValueError: no dictionary yet, or wrong shapes.
     """
-    if not agent.warmed_up:
-        raise ValueError("dictionary: is empty; build it before evaluating the critic")
-    o = np.asarray(obs, dtype=np.float64)
-    a = np.asarray(action, dtype=np.float64)
-    if o.ndim != 2 or o.shape[1] != agent.obs_dim:
-        raise ValueError(f"obs: expected shape (n, {agent.obs_dim}), got {o.shape}")
-    if a.shape != (o.shape[0], agent.act_dim):
-        raise ValueError(f"action: expected shape ({o.shape[0]}, {agent.act_dim}), got {a.shape}")
+    o, a = _state_action_rows(agent, obs, action, "evaluating")
     phi = agent.dictionary.features(agent._sa(o, a))
     src = agent.w if which == "online" else agent.w_bar
     return np.minimum(phi @ src[0], phi @ src[1])
