@@ -331,6 +331,9 @@ def main() -> int:
     except ValueError as err:
         p.error(str(err))
     seeds = [int(s) for s in args.seeds.split(",")]
+    if min(args.workers, len(seeds)) > 1 and not any(s.startswith("critic.workers=") for s in args.set):
+        args.set.append("critic.workers=1")  # one core per training process (same result, critic.workers)
+        print("note: several trainings at once, so --set critic.workers=1", flush=True)
     import subprocess
 
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,

@@ -31,6 +31,8 @@
 #     critic's gradient points away from the cube), a whole-buffer Eq. (19) solve every 50
 #     updates, wide kernels on data-fitted state bounds (sigma 4, mu 1e-3), reward_scale
 #     0.1, 10 actor steps per actor update.
+#   * critic.workers 2: the two twin solves run on two threads (bit-identical to 1; a
+#     benchmark that trains several seeds at once sets 1).
 # Unknown keys or bad values raise ValueError naming the field. Every key is documented
 # in src/klsac_core/klsac_core/config.py.
 klsac:
@@ -55,6 +57,7 @@ klsac:
     chunk_size: 4096
     actor_weights: target
     window: 6000       # demonstrations + the newest 6,000 transitions per solve (null: all)
+    workers: 2         # threads of a solve (the twins side by side; same result for any value)
   actor:
     hidden_sizes: [128, 256, 256]  # Table 1
     lr: 3.0e-4

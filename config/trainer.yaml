@@ -35,6 +35,7 @@ klsac:
     chunk_size: 4096
     actor_weights: target
     window: 6000       # demonstrations + the newest 6,000 transitions per solve (null: all)
+    workers: 2         # threads of a solve (the twins side by side; same result for any value)
   actor:
     hidden_sizes: [128, 256, 256]  # Table 1
     lr: 3.0e-4

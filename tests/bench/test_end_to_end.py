@@ -56,6 +56,21 @@ def test_tiny_ur5_config_all_algorithms(tmp_path: Path) -> None:
             assert algo["transfer"]["perceived_success"]["n"] == 1, name
         expert = task["algorithms"]["expert"]
         assert expert["totals"]["final_success"]["mean"] == 1.0  # the tasks are solvable
+    # per-update scalars in TensorBoard event files: KLSAC's (klsac_core.eventlog), SB3's own logger
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    runs = tmp_path / "runs"
+    for pattern, tag in (("**/tensorboard/events.out.tfevents.*", "update/q_mean"),
+                         ("**/sb3_log/*/events.out.tfevents.*", "time/fps")):
+        files = sorted(runs.glob(pattern))
+        assert files, pattern
+        for f in files:
+            acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+            acc.Reload()
+            if tag in acc.Tags()["scalars"]:
+                break
+        else:
+            raise AssertionError(f"no {tag} in {files}")
 
 
 def test_dev_config_parallel_and_rerender(tmp_path: Path) -> None:

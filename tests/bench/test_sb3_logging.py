@@ -74,3 +74,33 @@ def test_callback_separates_termination_from_truncation(tmp_path: Path) -> None:
     ends = np.cumsum([3, 5, 3, 5, 3, 5]) - 1
     assert np.flatnonzero(dones).tolist() == ends.tolist()
     assert np.flatnonzero(timeouts).tolist() == ends[1::2].tolist()
+
+
+def test_sb3_logger_writes_csv_and_tensorboard_per_launch(tmp_path: Path) -> None:
+    """SB3's own logger (train/* losses) to CSV and TensorBoard, one folder per launch: a
+    resumed run adds a folder and overwrites nothing."""
+    import csv
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    def job(target: int) -> Job:
+        return Job(task=TaskSpec("count", COUNTING_ID),
+                   algo=AlgoSpec("sac", "sb3", sb3_class="SAC", kwargs={"learning_starts": 10, "batch_size": 8}),
+                   seed=0, target_episodes=target, episode_steps=5, env_imports=(), checkpoint_every=2,
+                   torch_threads=1, transfer=TransferSpec(enabled=False), run_dir=str(tmp_path / "run"))
+
+    assert run_job(job(6)).ok
+    assert run_job(job(8)).ok  # resumes from the episode-6 checkpoint
+    folders = sorted(p.name for p in (tmp_path / "run" / "sb3_log").iterdir())
+    assert folders == ["from_episode_0000000", "from_episode_0000006"]
+    first = tmp_path / "run" / "sb3_log" / folders[0]
+    with open(first / "progress.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6  # one dump per episode
+    losses = [float(r["train/actor_loss"]) for r in rows if r.get("train/actor_loss")]
+    assert losses  # gradient steps ran after learning_starts
+    (event_file,) = first.glob("events.out.tfevents.*")
+    acc = EventAccumulator(str(event_file), size_guidance={"scalars": 0})
+    acc.Reload()
+    tb = [e.value for e in acc.Scalars("train/actor_loss")]
+    np.testing.assert_allclose(tb, losses, rtol=1e-6)

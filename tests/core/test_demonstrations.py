@@ -208,6 +208,18 @@ def test_cli_trains_with_demonstrations_and_exports_a_model(tmp_path: Path, caps
     assert len(rows) == 40 and {"actor_loss", "q_mean", "alpha", "bc_loss", "q_entropy_ratio"} <= set(rows[0])
     assert [int(r["env_steps"]) for r in rows] == list(range(101, 141))
     assert any(r["actor_updated"] == "True" and float(r["bc_loss"]) >= 0 for r in rows)
+    # the same scalars as TensorBoard event files, read back by TensorBoard's own reader
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (event_file,) = (out / "tensorboard").glob("events.out.tfevents.*")
+    acc = EventAccumulator(str(event_file), size_guidance={"scalars": 0})
+    acc.Reload()
+    q = acc.Scalars("update/q_mean")
+    assert [e.step for e in q] == [int(r["env_steps"]) for r in rows]
+    np.testing.assert_allclose([e.value for e in q], [float(r["q_mean"]) for r in rows], rtol=1e-6)
+    bc = [(int(r["env_steps"]), float(r["bc_loss"])) for r in rows if r["bc_loss"] not in ("", "nan")]
+    assert [(e.step, pytest.approx(e.value, rel=1e-6)) for e in acc.Scalars("update/bc_loss")] == bc
+    assert [e.value for e in acc.Scalars("episode/length")] == [20.0, 20.0]
     prov = tmp_path / "prov.json"
     prov.write_text(json.dumps({"seed": 0, "command": "klsac train ..."}))
     model = tmp_path / "model"
@@ -233,3 +245,31 @@ def test_critic_window_keeps_demonstrations_and_the_newest_rows() -> None:
     np.testing.assert_array_equal(unbounded.critic_rows(), np.arange(140))
     with pytest.raises(ValueError, match="critic.window"):
         config_from_dict({**BASE, "critic": {"window": 0}})
+
+
+@pytest.mark.parametrize("form", ["fixed_point", "target"])
+def test_parallel_twin_solves_equal_the_sequential_ones(form: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """critic.workers only changes speed: the twins solved on two threads (and the phi(c)
+    shared between them) give bit-identical weights and actors to solving one after the
+    other with the kernel recomputed, over several chunks and with the target form."""
+    import klsac_core.agent as agent_mod
+
+    def run(workers: int, cache_bytes: int) -> KLSAC:
+        monkeypatch.setattr(agent_mod, "_PHI_CACHE_BYTES", cache_bytes)
+        agent = _agent(critic={"data": "buffer", "form": form, "chunk_size": 37, "buffer_solve_interval": 5,
+                               "workers": workers},
+                       agent={"demo_episodes": 4, "demo_noise": 0.1}, actor={"bc_weight": 1.0, "bc_pretrain_steps": 10})
+        train(PointReachEnv(), agent, 8, seed=3, demonstrator=LineController())
+        return agent
+
+    ref = run(1, 0)  # sequential, no phi cache: the kernel is evaluated per twin
+    for workers, cache in ((1, 1 << 30), (2, 1 << 30)):
+        other = run(workers, cache)
+        assert other.critic_updates == ref.critic_updates > 20
+        for i in range(2):
+            np.testing.assert_array_equal(other.w[i], ref.w[i])
+            np.testing.assert_array_equal(other.w_bar[i], ref.w_bar[i])
+        for p, q in zip(other.actor.parameters(), ref.actor.parameters()):
+            assert torch.equal(p, q)
+    with pytest.raises(ValueError, match="critic.workers"):
+        config_from_dict({**BASE, "critic": {"workers": 0}})

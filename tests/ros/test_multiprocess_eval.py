@@ -85,6 +85,7 @@ def test_ground_truth_lockstep_equals_in_process(domain_id: int, trained: Path, 
         assert topic["final_gripper_object_distance"] == pytest.approx(ref["final_gripper_object_distance"], abs=1e-9)
         assert topic["final_object_target_distance"] == pytest.approx(ref["final_object_target_distance"], abs=1e-9)
     s = report["summary"]
+    assert s["unanswered_states"] == 0, episodes
     assert s["commands"] == sum(e["length"] for e in episodes)  # one command per control step
     assert s["place_success"] == np.mean([r["success"] for r in in_process])
 

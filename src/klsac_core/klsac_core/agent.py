@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,9 @@ _STATE_FILE = "agent.json"
 _ARRAYS_FILE = "arrays.safetensors"
 _BUFFER_FILE = "buffer.safetensors"
 _TORCH_FILE = "optim.pt"
+#: Largest phi(c) matrix (bytes) kept between the twin solves of one update (~1 GB; beyond it
+#: twin 1 recomputes the kernel).
+_PHI_CACHE_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -160,6 +164,7 @@ class KLSAC:
         self._ald_mark = 0  # buffer.total_added at the last ALD pass
         self._last_grow_step = 0
         self._force_solve = False
+        self._pool: ThreadPoolExecutor | None = None  # critic.workers > 1: the twin solves
         self._last_solve: tuple[float, str, float] = (float("nan"), "none", float("nan"))
         self._torch_w: dict[str, torch.Tensor] = {}
         self._sync_predict_cache()
@@ -423,8 +428,9 @@ class KLSAC:
                     lst[i] = new
         self._torch_w.clear()
 
-    def _next_action_terms(self, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """K samples ``a' ~ pi(.|s')``: averaged ``phi(c')`` and ``log pi(a'|s')``."""
+    def _next_action_samples(self, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """K samples ``a' ~ pi(.|s')`` (the torch generator): kernel inputs ``c'`` of the
+        ``n K`` pairs and ``log pi(a'|s')`` averaged over the K samples."""
         k = self.config.critic.n_action_samples
         n = next_obs.shape[0]
         s_norm = self._norm_obs(next_obs)
@@ -433,26 +439,70 @@ class KLSAC:
             a, logp = self.actor.sample(t, self.torch_generator)
         a_np = a.numpy().astype(np.float64)
         c_next = self._c(np.repeat(s_norm, k, axis=0), a_np)
-        phi_next = self.dictionary.features(c_next).reshape(n, k, -1).mean(axis=1)
-        logp_mean = logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
-        return phi_next, logp_mean
+        return c_next, logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
 
-    def _critic_terms(self, idx: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _next_features(self, c_next: np.ndarray, n: int) -> np.ndarray:
+        """``phi(c')`` averaged over the K samples of each next state."""
+        return self.dictionary.features(c_next).reshape(n, self.config.critic.n_action_samples, -1).mean(axis=1)
+
+    def _next_action_terms(self, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """K samples ``a' ~ pi(.|s')``: averaged ``phi(c')`` and ``log pi(a'|s')``."""
+        c_next, logp_mean = self._next_action_samples(next_obs)
+        return self._next_features(c_next, next_obs.shape[0]), logp_mean
+
+    def _row_terms(self, b: Any, phi: np.ndarray, phi_next: np.ndarray, logp: np.ndarray,
+                   i: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, y)`` of Eqs. (17)-(18) for twin ``i`` on the transitions ``b``."""
         cfg = self.config.critic
-        b = self.buffer.get(idx)
-        phi = self.dictionary.features(self._sa(b.obs, b.action))
-        phi_next, logp = self._next_action_terms(b.next_obs)
         discount = cfg.gamma * (1.0 - b.terminated.astype(np.float64))  # truncation bootstraps
         reward = cfg.reward_scale * b.reward
         if cfg.form == "fixed_point":
-            m, y = fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
-        else:
-            m, y = target_terms(phi, phi_next, reward, discount, logp, self.alpha, self.w_bar[i])
+            return fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
+        return target_terms(phi, phi_next, reward, discount, logp, self.alpha, self.w_bar[i])
+
+    def _solve_twins_parallel(self, pool: ThreadPoolExecutor) -> list[tuple[np.ndarray, SolveInfo, float, float]]:
+        """Both twins' buffer-mode Eq. (19) solves on ``pool``'s threads, equal to the
+        sequential :meth:`_solve_critic` calls: the next-action samples are drawn first in
+        the same order (twin 0's chunks, then twin 1's), the numpy work (kernels and the
+        ``Phi^T M`` accumulation, which release the GIL) then runs side by side."""
+        cfg = self.config.critic
+        all_idx = self.critic_rows()
+        batches = [self.buffer.get(all_idx[s : s + cfg.chunk_size]) for s in range(0, all_idx.size, cfg.chunk_size)]
+        samples = [[self._next_action_samples(b.next_obs) for b in batches] for _ in range(2)]
+        phis = list(pool.map(lambda b: self.dictionary.features(self._sa(b.obs, b.action)), batches))
+
+        def twin(i: int) -> tuple[np.ndarray, SolveInfo, float, float]:
+            acc = LS2BRAccumulator(len(self.dictionary))
+            first: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+            for b, phi, (c_next, logp) in zip(batches, phis, samples[i]):
+                m, y = self._row_terms(b, phi, self._next_features(c_next, phi.shape[0]), logp, i)
+                acc.add(phi, m, y)
+                if first is None:
+                    first = (phi[:256], m[:256], y[:256])
+            w, info = acc.solve(cfg.ridge)
+            assert first is not None
+            phi0, m0, y0 = first
+            return w, info, soft_bellman_residual(m0, y0, w), float(np.mean(phi0 @ w))
+
+        return list(pool.map(twin, range(2)))
+
+    def _critic_terms(self, idx: np.ndarray, i: int,
+                      phi: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        b = self.buffer.get(idx)
+        if phi is None:
+            phi = self.dictionary.features(self._sa(b.obs, b.action))
+        phi_next, logp = self._next_action_terms(b.next_obs)
+        m, y = self._row_terms(b, phi, phi_next, logp, i)
         return phi, m, y
 
-    def _solve_critic(self, i: int) -> tuple[np.ndarray, SolveInfo, float, float]:
+    def _solve_critic(self, i: int, phi_cache: list[np.ndarray] | None = None,
+                      ) -> tuple[np.ndarray, SolveInfo, float, float]:
         """Eq. (19) for twin ``i``: batch mode on an independent batch, buffer mode over
-        every stored transition (chunked accumulation of Eqs. (17)-(18))."""
+        every stored transition (chunked accumulation of Eqs. (17)-(18)).
+
+        In buffer mode both twins use the same rows, so ``phi(c)`` of each chunk is the
+        same for both: twin 0 fills ``phi_cache`` (a list, when given) and twin 1 reads it
+        back instead of recomputing the kernel (only the next-action samples differ)."""
         cfg = self.config.critic
         if cfg.data == "batch":
             idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
@@ -462,8 +512,12 @@ class KLSAC:
         acc = LS2BRAccumulator(len(self.dictionary))
         chunks = []
         all_idx = self.critic_rows()
-        for start in range(0, all_idx.size, cfg.chunk_size):
-            phi, m, y = self._critic_terms(all_idx[start : start + cfg.chunk_size], i)
+        reuse = phi_cache is not None and len(phi_cache) > 0
+        for k, start in enumerate(range(0, all_idx.size, cfg.chunk_size)):
+            cached = phi_cache[k] if reuse and phi_cache is not None else None
+            phi, m, y = self._critic_terms(all_idx[start : start + cfg.chunk_size], i, cached)
+            if phi_cache is not None and not reuse:
+                phi_cache.append(phi)
             acc.add(phi, m, y)
             chunks.append((phi[:256], m[:256], y[:256]))
         w, info = acc.solve(cfg.ridge)
@@ -498,8 +552,17 @@ class KLSAC:
             self.critic_updates % cfg.critic.buffer_solve_interval == 0)
         if solve:
             residuals, methods, q_mean = [], [], float("nan")
-            for i in range(2):
-                w, info, res, qm = self._solve_critic(i)
+            # phi(c) of the solve's rows, shared by the twins while it fits in memory
+            rows = 0 if cfg.critic.data == "batch" else len(self.critic_rows())
+            fits = rows * len(self.dictionary) * 8 <= _PHI_CACHE_BYTES
+            if cfg.critic.data == "buffer" and fits and cfg.critic.workers > 1:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(cfg.critic.workers, thread_name_prefix="klsac-solve")
+                solved = self._solve_twins_parallel(self._pool)
+            else:
+                phi_cache: list[np.ndarray] | None = [] if fits else None
+                solved = [self._solve_critic(i, phi_cache) for i in range(2)]
+            for i, (w, info, res, qm) in enumerate(solved):
                 first = not np.any(self.w_bar[i])
                 self.w[i] = w
                 if cfg.critic.form == "fixed_point" and first:

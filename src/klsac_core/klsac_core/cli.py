@@ -13,7 +13,9 @@ scripted expert).
 Writes ``OUT/checkpoint/`` (full agent checkpoint, see ``KLSAC.save``),
 ``OUT/episodes.jsonl`` (one :class:`~klsac_core.training.EpisodeStats` per line),
 ``OUT/updates.csv`` (one :class:`~klsac_core.agent.UpdateStats` per update: critic residual,
-Q mean, actor loss, alpha, entropy, BC loss, Q/entropy ratio, ...) and ``OUT/summary.json``.
+Q mean, actor loss, alpha, entropy, BC loss, Q/entropy ratio, ...), the same scalars and
+the episode returns/successes as TensorBoard event files in ``OUT/tensorboard/`` (step =
+env steps; ``tensorboard --logdir OUT/tensorboard``) and ``OUT/summary.json``.
 """
 
 from __future__ import annotations
@@ -118,7 +120,8 @@ def _train(args: argparse.Namespace) -> int:
 
     from .agent import KLSAC, UpdateStats
     from .config import load_config
-    from .training import train
+    from .eventlog import ScalarEventWriter
+    from .training import episode_scalars, train, update_scalars
 
     torch.set_num_threads(max(1, args.threads))
     config = load_config(args.config)
@@ -143,14 +146,21 @@ def _train(args: argparse.Namespace) -> int:
     updates_path = out / "updates.csv"
     new_csv = not updates_path.exists() or updates_path.stat().st_size == 0
     with open(out / "episodes.jsonl", "a", encoding="utf-8") as log, \
-            open(updates_path, "a", encoding="utf-8", newline="") as updates_file:
+            open(updates_path, "a", encoding="utf-8", newline="") as updates_file, \
+            ScalarEventWriter(out / "tensorboard") as events:
         updates = csv.DictWriter(updates_file, fieldnames=fields)
         if new_csv:
             updates.writeheader()
 
+        def on_update(st: Any) -> None:
+            row = dataclasses.asdict(st)
+            updates.writerow(row)
+            events.add(st.env_steps, update_scalars(st))
+
         def callback(st: Any) -> None:
             log.write(json.dumps(_stats_dict(st)) + "\n")
             log.flush()
+            events.add(agent.env_steps, episode_scalars(st))
             returns.append(st.episode_return)
             if st.success is not None:
                 successes.append(bool(st.success))
@@ -166,7 +176,7 @@ def _train(args: argparse.Namespace) -> int:
 
         # resumed runs must not re-seed the env to the first episode's state
         train(env, agent, args.episodes, callback=callback, seed=None if args.resume else args.seed,
-              demonstrator=demonstrator, update_callback=lambda st: updates.writerow(dataclasses.asdict(st)))
+              demonstrator=demonstrator, update_callback=on_update)
     bar.close()
     agent.save(ckpt)
     summary = {

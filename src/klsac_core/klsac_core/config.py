@@ -127,6 +127,11 @@ class CriticConfig:
         window: ``"buffer"`` mode solves on the demonstrations plus the most recent
             ``window`` transitions (``None``: every stored transition). Bounds the cost of a
             solve, ``O(window d^2)``, which otherwise grows with the buffer.
+        workers: threads of a ``"buffer"`` solve (the kernel and the ``Phi^T M``
+            accumulation of the two twins run side by side; the actor's next-action samples
+            are drawn first, in the sequential order, so the result is the same for any
+            value). 1 on a machine that runs several trainings at once; 2 for one training
+            on two cores.
     """
 
     gamma: float = 0.99
@@ -141,9 +146,11 @@ class CriticConfig:
     chunk_size: int = 4096
     actor_weights: Literal["online", "target"] = "target"
     window: int | None = None
+    workers: int = 1
 
     def __post_init__(self) -> None:
         _check_finite("critic.gamma", self.gamma)
+        _check_int("critic.workers", self.workers, 1)
         if self.window is not None:
             _check_int("critic.window", self.window, 1)
         if not 0.0 <= self.gamma < 1.0:

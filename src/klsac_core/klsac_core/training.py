@@ -16,7 +16,8 @@ import numpy as np
 
 from .agent import KLSAC, UpdateStats
 
-__all__ = ["Demonstrator", "EpisodeStats", "demonstrate", "evaluate", "scale_action", "train"]
+__all__ = ["Demonstrator", "EpisodeStats", "demonstrate", "episode_scalars", "evaluate", "scale_action", "train",
+           "update_scalars"]
 
 
 class _Predictor(Protocol):
@@ -64,6 +65,27 @@ class EpisodeStats:
     critic_residual: float = math.nan
     dictionary_size: int = 0
     alpha: float = math.nan
+
+
+#: UpdateStats fields logged as TensorBoard scalars (``update/<field>``).
+_UPDATE_SCALARS = ("critic_residual", "q_mean", "dictionary_size", "actor_loss", "alpha_loss", "alpha", "entropy",
+                   "bc_loss", "q_entropy_ratio", "seconds")
+
+
+def update_scalars(stats: Any) -> dict[str, float]:
+    """The per-update scalars of an :class:`~klsac_core.agent.UpdateStats` as
+    ``{"update/<field>": value}`` (NaN for a part that did not run; writers drop those)."""
+    return {f"update/{k}": float(getattr(stats, k)) for k in _UPDATE_SCALARS}
+
+
+def episode_scalars(stats: EpisodeStats) -> dict[str, float]:
+    """The scalars of one training episode: return, length, success (if reported) and the
+    final ``dist*`` entries, as ``{"episode/<name>": value}``."""
+    out = {"episode/return": float(stats.episode_return), "episode/length": float(stats.length)}
+    if stats.success is not None:
+        out["episode/success"] = float(bool(stats.success))
+    out.update({f"episode/{k}": float(v) for k, v in stats.final_distances.items()})
+    return out
 
 
 def scale_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:

@@ -41,7 +41,7 @@ __all__ = ["EpisodeResult", "EpisodeRunner", "distinct_steps", "summarize"]
 
 
 #: Longest wait, after an episode ends, for the commands of its last states [s].
-_COMMAND_GRACE_S = 2.0
+_COMMAND_GRACE_S = 10.0  # only spent when a command record is still missing (a loaded machine)
 
 @dataclass
 class EpisodeResult:
@@ -61,6 +61,8 @@ class EpisodeResult:
         latencies_ms: policy node ``/joint_states`` receipt -> command publish [ms].
         compute_ms: policy node inputs complete -> command publish [ms].
         blocked: JointIncrement messages that were not sent, by reason.
+        unanswered: non-terminal states whose JointIncrement record never arrived here
+            (within the grace period after the episode end).
         gripper_path / object_path / perceived_path: (n, 3) positions per step.
         target: target position.
     """
@@ -81,6 +83,7 @@ class EpisodeResult:
     latencies_ms: list[float] = field(default_factory=list)
     compute_ms: list[float] = field(default_factory=list)
     blocked: dict[str, int] = field(default_factory=dict)
+    unanswered: int = 0
     gripper_path: list[list[float]] = field(default_factory=list)
     object_path: list[list[float]] = field(default_factory=list)
     perceived_path: list[list[float]] = field(default_factory=list)
@@ -227,6 +230,8 @@ class EpisodeRunner(Node):
 
         if not result.stalled:
             self.spin_until(answered, _COMMAND_GRACE_S, executor)
+        have = {stamp_to_ns(c.header.stamp) for c in self._commands}
+        result.unanswered = sum(k not in have for k in sorted({stamp_to_ns(s.header.stamp) for s in episode_status()})[:-1])
         result.wall_time = time.monotonic() - t0
         statuses = {stamp_to_ns(s.header.stamp): s for s in episode_status()}
         ordered = [statuses[k] for k in sorted(statuses)]
@@ -304,5 +309,6 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "compute_ms_p50": float(np.percentile(comp, 50)) if comp.size else math.nan,
         "compute_ms_p99": float(np.percentile(comp, 99)) if comp.size else math.nan,
         "commands": int(lat.size),
+        "unanswered_states": int(sum(r.unanswered for r in results)),
         "mean_episode_wall_time": float(np.mean([r.wall_time for r in results])) if n else math.nan,
     }

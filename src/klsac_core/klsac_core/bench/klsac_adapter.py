@@ -7,7 +7,8 @@ the remaining ``AlgoSpec.kwargs`` merged section by section (``{agent: {warmup_s
 The episode loop is the library's own ``training.train``; a thin wrapper records the last
 ``info`` and any collision of each episode so that the log has exactly the same fields and
 definitions as the SB3 runs (final-step ``success`` and distances). The agent's atomic
-checkpoint (``KLSAC.save``) goes into ``<ckpt>/agent``.
+checkpoint (``KLSAC.save``) goes into ``<ckpt>/agent``; the per-update scalars
+(``training.update_scalars``) into TensorBoard event files in ``<run>/tensorboard/``.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from klsac_core.bench.adapters import Adapter, EnvFactory, EpisodicPolicy, State
 from klsac_core.bench.config import AlgoSpec
 from klsac_core.bench.context import RunContext
 from klsac_core.config import KLSACConfig, config_from_dict, config_to_dict, load_config
-from klsac_core.training import EpisodeStats, scale_action, train
+from klsac_core.eventlog import ScalarEventWriter
+from klsac_core.training import EpisodeStats, scale_action, train, update_scalars
 
 __all__ = ["KLSACAdapter", "klsac_config_from_kwargs"]
 
@@ -91,8 +93,11 @@ class KLSACAdapter(Adapter):
                 ctx.commit(self.save)
             return not ctx.finished
 
-        train(self.env, self.agent, ctx.remaining, callback=on_episode,
-              seed=ctx.first_reset_seed())
+        # per-update scalars (TensorBoard, step = env steps), as ``klsac train`` writes them
+        with ScalarEventWriter(ctx.run_dir / "tensorboard") as events:
+            train(self.env, self.agent, ctx.remaining, callback=on_episode,
+                  seed=ctx.first_reset_seed(),
+                  update_callback=lambda st: events.add(st.env_steps, update_scalars(st)))
 
     def save(self, directory: Path) -> None:
         self.agent.save(directory / "agent")

@@ -16,6 +16,9 @@ replay buffer (it is stored *after* ``_on_step``) and no gradient step for it ha
 consistent state to resume from. The replay buffer is saved compactly (filled rows only,
 ``.npz``). Reaching the budget raises :class:`_BudgetReached` out of ``learn`` right after
 the final commit, so no extra env step is taken.
+
+SB3's own logger writes ``<run>/sb3_log/from_episode_N/progress.csv`` and TensorBoard event
+files there (``train/*`` losses every episode), one folder per launch.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -152,12 +156,16 @@ class SB3Adapter(Adapter):
         if ctx.finished:
             return
         callback = EpisodeLogCallback(ctx, self.save)
+        # SB3's own logger (train/actor_loss, critic_loss, ent_coef, ...): CSV + TensorBoard,
+        # dumped every episode; one folder per launch, so a resumed run overwrites nothing.
+        folder = ctx.run_dir / "sb3_log" / f"from_episode_{ctx.log.n_episodes:07d}"
+        self.model.set_logger(configure(str(folder), ["csv", "tensorboard"]))
         # Each remaining episode takes at most max_steps / budget steps; the callback stops
         # learn() at the budget, total_timesteps is only a safety bound.
         bound = self.max_steps + 1
         try:
             self.model.learn(
-                total_timesteps=bound, callback=callback, log_interval=None,  # type: ignore[arg-type]
+                total_timesteps=bound, callback=callback, log_interval=1,
                 reset_num_timesteps=False,
             )
         except _BudgetReached:
