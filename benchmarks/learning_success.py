@@ -78,14 +78,14 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED)
 
 
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
-             obstacles: bool, partial: str, save_dir: str | None = None) -> list[dict[str, Any]]:
+             obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
     import torch
 
     from klsac_core.agent import KLSAC
     from klsac_core.training import train
     from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     cfg = _config(config, sets)
     env = UR5GraspEnv(obstacles=obstacles)
     eval_env = UR5GraspEnv(obstacles=obstacles)
@@ -139,7 +139,7 @@ class _SB3Predictor:
 
 
 def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
-                 obstacles: bool, partial: str, save_dir: str | None = None) -> list[dict[str, Any]]:
+                 obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
     """SB3 SAC with the config's training aids (``benchmarks/sb3_aids.py``), same protocol."""
     import torch
     from sb3_aids import DemoSink, make_aided_sac
@@ -149,7 +149,7 @@ def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_ev
     from klsac_core.training import demonstrate
     from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     cfg = _config(config, sets)
     demo_env = UR5GraspEnv(obstacles=obstacles)
     eval_env = UR5GraspEnv(obstacles=obstacles)
@@ -226,8 +226,9 @@ def render(res: dict[str, Any]) -> str:
         f"{EVAL_SEED}..{EVAL_SEED + res['eval_episodes'] - 1} (disjoint from the training streams, which start "
         "at the seeds below). Episode = training episodes after the demonstrations; total = demonstrations + "
         "training episodes (the budget). Place: cube on the target at the end; grasp: the gripper held the cube; "
-        "contacts: episodes ended by a table/obstacle contact. Wall: training time in one process (one core), "
-        "evaluation excluded.",
+        f"contacts: episodes ended by a table/obstacle contact. Wall: training time of one process "
+        f"({res.get('threads', 1)} torch thread(s), the solve on critic.workers threads; several seeds may have "
+        "run at once), evaluation excluded.",
         "",
         "| episode | total episodes | env steps | place success (mean ± std over seeds) | worst seed | grasp | "
         "contacts (all) | obstacle contacts | final d(gripper, cube) m | final d(cube, target) m | wall s |",
@@ -307,7 +308,9 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=1800, help="training episodes after the demonstrations")
     p.add_argument("--eval-every", type=int, default=250)
     p.add_argument("--eval-episodes", type=int, default=100)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="training processes at once (one seed each)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads per training process (the actor's "
+                   "gradient steps; critic.workers sets the solve's threads)")
     p.add_argument("--algo", choices=("klsac", "sac"), default="klsac",
                    help="sac: SB3 SAC with the config's training aids (benchmarks/sb3_aids.py)")
     p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
@@ -354,10 +357,11 @@ def main() -> int:
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
         new = list(pool.map(run_seed if args.algo == "klsac" else run_seed_sac, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
-                            [str(partial)] * n, [args.save_dir] * n))
+                            [str(partial)] * n, [args.save_dir] * n, [args.threads] * n))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
-    res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit, "eval_episodes": args.eval_episodes,
+    res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit,
+           "threads": args.threads, "workers": args.workers, "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))

@@ -70,3 +70,11 @@ def make_demonstrator(env: Any) -> LineController:
 ENV_ID = "klsac_test/PointReach-v0"
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point=PointReachEnv)
+
+
+def predicted_goal_offset(obs: Any, action: Any) -> Any:
+    """Kernel input map of the point task (``kernel.input_map: point_env:predicted_goal_offset``):
+    where the action takes the point, relative to the goal (torch, differentiable)."""
+    import torch
+
+    return obs[:, :2] + 0.15 * torch.clamp(action, -1.0, 1.0) - obs[:, 2:4]

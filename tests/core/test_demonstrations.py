@@ -273,3 +273,43 @@ def test_parallel_twin_solves_equal_the_sequential_ones(form: str, monkeypatch: 
             assert torch.equal(p, q)
     with pytest.raises(ValueError, match="critic.workers"):
         config_from_dict({**BASE, "critic": {"workers": 0}})
+
+
+def test_kernel_input_map_is_appended_and_differentiable() -> None:
+    """kernel.input_map: the kernel input is concat(norm(s), a, map_scale * f(s, a)) on the
+    raw state; the torch path (the actor's gradient) agrees with the numpy path (the solve)
+    and its action gradient with central finite differences of the numpy Q."""
+    agent = _agent(kernel={"input_map": "point_env:predicted_goal_offset", "map_scale": 5.0},
+                   agent={"demo_episodes": 3, "demo_noise": 0.1}, actor={"bc_weight": 1.0, "bc_pretrain_steps": 5})
+    train(PointReachEnv(), agent, 3, seed=0, demonstrator=LineController())
+    rng = np.random.default_rng(1)
+    obs = rng.uniform(-0.9, 0.9, size=(6, 4))
+    act = rng.uniform(-1, 1, size=(6, 2))
+    c = agent._sa(obs, act)
+    want = np.concatenate([agent._norm_obs(obs), act, 5.0 * (obs[:, :2] + 0.15 * act - obs[:, 2:])], axis=1)
+    np.testing.assert_allclose(c, want, atol=1e-12)
+    assert agent.dictionary.atoms.shape[1] == 8
+
+    s = torch.as_tensor(agent._norm_obs(obs), dtype=torch.float64)
+    a = torch.tensor(act, dtype=torch.float64, requires_grad=True)
+    w = torch.as_tensor(agent.w[0])
+    q = agent.dictionary.features_torch(agent.kernel_input_torch(s, a)) @ w
+    np.testing.assert_allclose(q.detach().numpy(), agent.dictionary.features(c) @ agent.w[0], rtol=1e-9, atol=1e-9)
+    (grad,) = torch.autograd.grad(q.sum(), a)
+    eps = 1e-6
+    for j in range(2):
+        d = np.zeros(2)
+        d[j] = eps
+        fd = (agent.dictionary.features(agent._sa(obs, act + d)) - agent.dictionary.features(agent._sa(obs, act - d))) \
+            @ agent.w[0] / (2 * eps)
+        np.testing.assert_allclose(grad.numpy()[:, j], fd, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize(("value", "match"), [("no_colon", "module:callable"), ("nosuchmodule_xyz:f", "cannot load"),
+                                              ("point_env:PointReachEnv.max_steps", "cannot load"),
+                                              ("point_env:__doc__", "not callable")])
+def test_bad_kernel_input_map_names_the_field(value: str, match: str) -> None:
+    with pytest.raises(ValueError, match=f"kernel.input_map.*{match}"):
+        _agent(kernel={"input_map": value})
+    with pytest.raises(ValueError, match="kernel.map_scale"):
+        config_from_dict({**BASE, "kernel": {"map_scale": 0.0}})

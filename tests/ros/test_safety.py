@@ -71,3 +71,46 @@ def test_trajectory_duration_respects_velocity() -> None:
     assert trajectory_duration([0.0], np.pi, 1.0, 0.1) == 0.1
     with pytest.raises(ValueError):
         trajectory_duration([0.1], 0.0)
+
+
+def test_random_states_up_to_1_3x_the_limits_never_give_an_unsafe_target() -> None:
+    """Issue 16 #2: 1,000 random states up to 1.3x the joint limits and increments up to
+    +-1e6: either no command (StateOutsideLimitsError, exactly when a joint is more than the
+    tolerance outside) or a target inside the limits within max_delta + tolerance of the
+    measured state, also with a workspace box."""
+    from klsac_ros.safety import StateOutsideLimitsError
+
+    rng = np.random.default_rng(16)
+    g0 = gripper_centre(HOME_Q)
+    boxed = SafetyLimits(np.full(6, 0.12), JOINT_LOWER, JOINT_UPPER, g0 - 0.3, g0 + 0.3)
+    refused = commanded = 0
+    for i in range(1000):
+        limits = boxed if i % 2 else LIMITS
+        q = rng.uniform(1.3 * JOINT_LOWER, 1.3 * JOINT_UPPER)
+        if i % 3 == 0:  # near a limit: inside, within the tolerance, or just beyond it
+            j = rng.integers(6)
+            q[j] = JOINT_UPPER[j] + rng.uniform(-0.1, 0.1)
+        delta = rng.uniform(-1, 1, 6) * 10.0 ** rng.integers(-2, 7)
+        outside = np.maximum(JOINT_LOWER - q, 0) + np.maximum(q - JOINT_UPPER, 0)
+        try:
+            res = clamp_increment(q, delta, limits, gripper_centre)
+        except StateOutsideLimitsError as err:
+            assert np.any(outside > limits.limit_tolerance), q
+            assert "jog the arm back" in str(err)
+            refused += 1
+            continue
+        commanded += 1
+        assert np.all(outside <= limits.limit_tolerance)
+        assert np.all(res.target >= JOINT_LOWER) and np.all(res.target <= JOINT_UPPER), (q, res.target)
+        assert np.all(np.abs(res.target - q) <= 0.12 + limits.limit_tolerance + 1e-12), (q, res.target)
+        np.testing.assert_allclose(res.delta, res.target - q)
+    assert refused > 100 and commanded > 100  # both branches exercised
+
+
+def test_overshoot_within_the_tolerance_is_taken_at_the_limit() -> None:
+    q = HOME_Q.copy()
+    q[2] = np.pi + 0.03  # the sim overshoots a limit by up to 0.03 rad
+    res = clamp_increment(q, np.full(6, 0.12), LIMITS, gripper_centre, gripper_centre(q))
+    assert res.target[2] == np.pi and "joint_limits" in res.clamped
+    with pytest.raises(ValueError, match="limit_tolerance"):
+        SafetyLimits(np.full(6, 0.12), JOINT_LOWER, JOINT_UPPER, limit_tolerance=-1.0)

@@ -162,3 +162,34 @@ def test_urdf_tcp_offset_matches_kinematics() -> None:
     assert origin is not None
     xyz = [float(v) for v in origin.get("xyz", "").split()]
     assert xyz == pytest.approx([0.0, 0.0, kin.TCP_OFFSET])
+
+
+def test_gripper_centre_torch_equals_numpy_and_its_gradient_the_jacobian() -> None:
+    """The torch closed form equals the numpy DH chain, and its derivative in q equals the
+    position rows of the geometric Jacobian (an independent construction)."""
+    import torch
+
+    qs = torch.as_tensor(np.stack(RNG_QS), dtype=torch.float64)
+    g = kin.gripper_centre_torch(qs)
+    for q, gi in zip(RNG_QS, g):
+        np.testing.assert_allclose(gi.numpy(), kin.fk_tcp(q)[:3, 3], atol=1e-12)
+    jac = torch.autograd.functional.jacobian(kin.gripper_centre_torch, qs[0])
+    np.testing.assert_allclose(jac.numpy(), kin.jacobian_tcp(RNG_QS[0])[:3], atol=1e-10)
+
+
+def test_predicted_gripper_offsets_is_where_the_commanded_target_puts_the_gripper() -> None:
+    import torch
+
+    from ur5_sim_bridge.envs.task import build_observation, predicted_gripper_offsets
+
+    rng = np.random.default_rng(5)
+    obs, acts, want = [], [], []
+    for q in RNG_QS[:4]:
+        b, y, a = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.5, 0.5, 3), rng.uniform(-1.5, 1.5, 6)
+        obs.append(build_observation(q, kin.gripper_centre(q), b, y))
+        acts.append(a)
+        g_next = kin.fk_tcp(q + 0.12 * np.clip(a, -1, 1))[:3, 3]
+        want.append(np.r_[g_next - b, g_next - y])
+    out = predicted_gripper_offsets(torch.as_tensor(np.stack(obs), dtype=torch.float64),
+                                    torch.as_tensor(np.stack(acts)))
+    np.testing.assert_allclose(out.numpy(), np.stack(want), atol=2e-6)  # the state is float32

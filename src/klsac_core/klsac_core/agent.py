@@ -47,6 +47,26 @@ _TORCH_FILE = "optim.pt"
 _PHI_CACHE_BYTES = 1 << 30
 
 
+def _resolve_input_map(spec: str | None) -> Any:
+    """The callable named by ``kernel.input_map`` (``"module:callable"``), or None.
+
+    Raises:
+        ValueError: the module or attribute cannot be loaded, or is not callable.
+    """
+    if spec is None:
+        return None
+    import importlib
+
+    mod, _, attr = spec.partition(":")
+    try:
+        fn = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f"kernel.input_map: cannot load {spec!r} ({err})") from err
+    if not callable(fn):
+        raise ValueError(f"kernel.input_map: {spec!r} is not callable")
+    return fn
+
+
 @dataclass(frozen=True)
 class UpdateStats:
     """Result of one scheduled update (returned by :meth:`KLSAC.observe`).
@@ -146,7 +166,8 @@ class KLSAC:
         self.target_entropy = (
             float(cfg.actor.target_entropy) if cfg.actor.target_entropy is not None else -float(self.act_dim)
         )
-        self.dictionary = ALDDictionary(self.obs_dim + self.act_dim, cfg.kernel.sigma, cfg.kernel.mu,
+        self._input_map = _resolve_input_map(cfg.kernel.input_map)
+        self.dictionary = ALDDictionary(self.obs_dim + self.act_dim + self._map_dim(), cfg.kernel.sigma, cfg.kernel.mu,
                                         cfg.kernel.max_size, cfg.kernel.jitter)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg.buffer.capacity)
         # Demonstration store for the behaviour-cloning term: states and the demonstrator's
@@ -203,14 +224,45 @@ class KLSAC:
         return self._c(self._norm_obs(obs), np.clip(action, -1.0, 1.0))
 
     def _c(self, obs_norm: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Kernel input from a normalised state and an action in [-1, 1]."""
+        """Kernel input from a normalised state and an action in [-1, 1] (plus, with
+        ``kernel.input_map``, ``map_scale * f(s, a)`` on the de-normalised state)."""
         kappa = self.config.kernel.action_scale
-        return np.concatenate([obs_norm, action if kappa == 1.0 else kappa * action], axis=-1)
+        parts = [obs_norm, action if kappa == 1.0 else kappa * action]
+        if self._input_map is not None:
+            with torch.no_grad():
+                extra = self._mapped(torch.as_tensor(self.obs_normalizer.denormalize(obs_norm)),
+                                     torch.as_tensor(np.asarray(action, dtype=np.float64)))
+            parts.append(extra.numpy().astype(np.float64))
+        return np.concatenate(parts, axis=-1)
+
+    def _map_dim(self) -> int:
+        """Width ``k`` of the ``kernel.input_map`` output (0 without one), from one probe
+        call at the centre of the observation space (0 where a bound is infinite)."""
+        if self._input_map is None:
+            return 0
+        low, high = self.observation_space.low, self.observation_space.high
+        mid = np.where(np.isfinite(low) & np.isfinite(high), 0.5 * (low.astype(np.float64) + high), 0.0)
+        out = self._mapped(torch.as_tensor(mid[None, :]), torch.zeros((1, self.act_dim), dtype=torch.float64))
+        return int(out.shape[1])
+
+    def _mapped(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``map_scale * input_map(obs, action)``, checked for shape."""
+        assert self._input_map is not None
+        out = self._input_map(obs, action)
+        if not isinstance(out, torch.Tensor) or out.ndim != 2 or out.shape[0] != obs.shape[0]:
+            raise ValueError(f"kernel.input_map: must return a (batch, k) tensor, got "
+                             f"{getattr(out, 'shape', type(out).__name__)} for batch {obs.shape[0]}")
+        return self.config.kernel.map_scale * out
 
     def kernel_input_torch(self, obs_norm: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """:meth:`_sa` in torch (differentiable in ``action``)."""
         kappa = self.config.kernel.action_scale
-        return torch.cat([obs_norm, action if kappa == 1.0 else kappa * action], dim=-1)
+        parts = [obs_norm, action if kappa == 1.0 else kappa * action]
+        if self._input_map is not None:
+            half = torch.as_tensor(self.obs_normalizer.half_range, dtype=obs_norm.dtype)
+            center = torch.as_tensor(self.obs_normalizer.center, dtype=obs_norm.dtype)
+            parts.append(self._mapped(obs_norm.detach() * half + center, action))
+        return torch.cat(parts, dim=-1)
 
     # ------------------------------------------------------------------ acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:

@@ -79,6 +79,15 @@ class KernelConfig:
             ``sigma / k`` (a product of a state and an action Gaussian), so ``Q(s, .)`` can
             resolve how the action changes the return (measured in
             ``benchmarks/results/critic_ranking.md``).
+        input_map: ``None`` (the paper) or ``"module:callable"``, a function
+            ``f(obs, action) -> (B, k)`` on torch tensors (raw observations, actions in
+            [-1, 1]; differentiable in the action) whose output, times ``map_scale``, is
+            appended to the kernel input: features of what the action does (e.g. the
+            gripper position it leads to, ``ur5_sim_bridge.envs.task:predicted_gripper_offsets``),
+            so the kernel can tell actions apart by their effect rather than by raw joint
+            increments. Resolved by import when the agent is built.
+        map_scale: multiplier of the ``input_map`` output in the kernel input (units: the
+            map's units per normalised unit; e.g. 20 makes 5 cm one unit).
     """
 
     sigma: float = 1.0
@@ -88,9 +97,16 @@ class KernelConfig:
     dictionary: Literal["once", "grow"] = "grow"
     grow_interval: int = 200
     action_scale: float = 1.0
+    input_map: str | None = None
+    map_scale: float = 1.0
 
     def __post_init__(self) -> None:
         _check_positive("kernel.sigma", self.sigma)
+        _check_positive("kernel.map_scale", self.map_scale)
+        if self.input_map is not None:
+            mod, sep, attr = str(self.input_map).partition(":") if isinstance(self.input_map, str) else ("", "", "")
+            if not sep or not mod or not attr:
+                _fail("kernel.input_map", f"expected null or 'module:callable', got {self.input_map!r}")
         _check_positive("kernel.action_scale", self.action_scale)
         _check_finite("kernel.mu", self.mu)
         if not 0.0 < self.mu < 1.0:

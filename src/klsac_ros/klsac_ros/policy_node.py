@@ -72,7 +72,7 @@ from klsac_ros.conversions import (
     trajectory_msg,
 )
 from klsac_ros.params import POLICY_PARAMETERS
-from klsac_ros.safety import SafetyLimits, clamp_increment, trajectory_duration
+from klsac_ros.safety import SafetyLimits, StateOutsideLimitsError, clamp_increment, trajectory_duration
 from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inputs
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
@@ -425,6 +425,10 @@ class PolicyNode(Node):
             # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
             action = np.clip(scale_action(action, self._action_space).astype(np.float64), -1.0, 1.0)
             result = clamp_increment(q, action * self._max_step, self._limits, gripper_centre, g_fk)
+        except StateOutsideLimitsError as err:
+            self._log.error(str(err), throttle_duration_sec=self._throttle)
+            self._block("state_outside_joint_limits")
+            return
         except Exception as err:  # noqa: BLE001 - never die on one bad state
             self._block(f"error:{err}")
             return

@@ -4,11 +4,19 @@ The UR driver's ``/forward_position_controller`` moves "as fast as possible, wit
 command limits", so every command the policy node sends passes through
 :func:`clamp_increment` first:
 
+0. the measured state itself: a joint more than ``limit_tolerance`` outside its limits
+   raises :class:`StateOutsideLimitsError` (no command: a policy trained inside the limits
+   is out of its data there, and no target can be both one step away and inside the
+   limits; the operator jogs the arm back). Within the tolerance (a controller's
+   overshoot) the state is taken at the limit for the next two rules;
 1. per-joint increment ``|delta_i| <= max_delta_i`` (the env's per-step maximum),
 2. joint position limits ``lower <= q + delta <= upper``,
 3. a workspace box for the gripper centre (UR5 forward kinematics): the increment is
    shortened along its own direction until the gripper stays in the box (or, if it is
    already outside, until it gets no further out).
+
+So every target lies inside the joint limits and at most ``max_delta + limit_tolerance``
+from the measured state (property-tested over random states up to 1.3x the limits).
 
 :func:`trajectory_duration` gives the ``time_from_start`` of a trajectory point so the
 fastest joint stays under the velocity limit.
@@ -22,7 +30,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ClampResult", "SafetyLimits", "box_violation", "clamp_increment", "trajectory_duration"]
+__all__ = ["ClampResult", "SafetyLimits", "StateOutsideLimitsError", "box_violation", "clamp_increment",
+           "trajectory_duration"]
+
+
+class StateOutsideLimitsError(ValueError):
+    """The measured joint state is further outside the joint limits than the tolerance."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +49,8 @@ class SafetyLimits:
         workspace_min: lower corner of the gripper-centre box in base_link [m], shape (3,).
         workspace_max: upper corner of the box [m], shape (3,).
         bisection_steps: iterations of the workspace line search (precision 2**-n).
+        limit_tolerance: how far [rad] a measured joint may lie outside its limits and
+            still be commanded (taken at the limit); beyond it no command is computed.
     """
 
     max_delta: NDArray[np.float64]
@@ -44,8 +59,11 @@ class SafetyLimits:
     workspace_min: NDArray[np.float64] = field(default_factory=lambda: np.full(3, -np.inf))
     workspace_max: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.inf))
     bisection_steps: int = 20
+    limit_tolerance: float = 0.05
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.limit_tolerance) and self.limit_tolerance >= 0):
+            raise ValueError(f"limit_tolerance must be a finite number >= 0, got {self.limit_tolerance!r}")
         for name in ("max_delta", "lower", "upper", "workspace_min", "workspace_max"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64).ravel())
         if self.max_delta.shape != self.lower.shape or self.lower.shape != self.upper.shape:
@@ -103,6 +121,7 @@ def clamp_increment(
 
     Raises:
         ValueError: ``q`` or ``delta`` has the wrong shape or is not finite.
+        StateOutsideLimitsError: ``q`` is more than ``limit_tolerance`` outside the limits.
     """
     qa = np.asarray(q, dtype=np.float64).ravel()
     da = np.asarray(delta, dtype=np.float64).ravel()
@@ -110,17 +129,26 @@ def clamp_increment(
         raise ValueError(f"q {qa.shape} and delta {da.shape} must match limits {limits.lower.shape}")
     if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(da))):
         raise ValueError("q and delta must be finite")
+    outside = np.maximum(limits.lower - qa, 0.0) + np.maximum(qa - limits.upper, 0.0)
+    if np.any(outside > limits.limit_tolerance):
+        bad = ", ".join(f"joint {i}: {qa[i]:+.4f} rad outside [{limits.lower[i]:+.4f}, {limits.upper[i]:+.4f}]"
+                        for i in np.flatnonzero(outside > limits.limit_tolerance))
+        raise StateOutsideLimitsError(f"state outside the joint limits by more than "
+                                      f"{limits.limit_tolerance} rad ({bad}); jog the arm back")
+    qa_measured = qa
+    qa = np.clip(qa, limits.lower, limits.upper)  # within the tolerance: at the limit
     clamped: list[str] = []
     d = np.clip(da, -limits.max_delta, limits.max_delta)
     if np.any(d != da):
         clamped.append("step")
     # target = q + d exactly as the env computes it (no round trip through target - q).
     target = np.clip(qa + d, limits.lower, limits.upper)
-    if np.any(target != qa + d):
+    if np.any(target != qa + d) or np.any(qa != qa_measured):
         clamped.append("joint_limits")
     if fk is not None and (np.isfinite(limits.workspace_min).any() or np.isfinite(limits.workspace_max).any()):
         lo, hi = limits.workspace_min, limits.workspace_max
-        v0 = box_violation(fk(qa) if g_current is None else g_current, lo, hi)
+        g0 = fk(qa) if g_current is None or np.any(qa != qa_measured) else g_current
+        v0 = box_violation(g0, lo, hi)
         step = target - qa
 
         def ok(s: float) -> bool:
@@ -136,7 +164,7 @@ def clamp_increment(
                     s_bad = mid
             target = qa + s_ok * step
             clamped.append("workspace")
-    return ClampResult(delta=target - qa, target=target, clamped=tuple(clamped))
+    return ClampResult(delta=target - qa_measured, target=target, clamped=tuple(clamped))
 
 
 def trajectory_duration(

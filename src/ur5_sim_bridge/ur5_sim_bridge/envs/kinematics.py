@@ -20,6 +20,7 @@ from ``/joint_states`` with this module.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,6 +40,7 @@ __all__ = [
     "fk_flange",
     "fk_tcp",
     "gripper_centre",
+    "gripper_centre_torch",
     "ik_tcp",
     "jacobian_tcp",
     "tool_down_rotation",
@@ -160,6 +162,28 @@ def gripper_centre(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.f
     pz = d1 + a2 * math.sin(q2) + a3 * math.sin(q23) - d5 * c234 - length * s5 * s234
     # base (DH) -> base_link: rotation by pi about z.
     return np.array([-px, -py, pz])
+
+
+def gripper_centre_torch(q: Any, tcp_offset: float = TCP_OFFSET) -> Any:
+    """:func:`gripper_centre` for a torch tensor of joint vectors ``(..., 6)`` -> ``(..., 3)``
+    (same closed form; differentiable; dtype of ``q``). torch is imported only here."""
+    import torch
+
+    q1, q2, q3, q4, q5 = (q[..., i] for i in range(5))
+    c1, s1 = torch.cos(q1), torch.sin(q1)
+    c5, s5 = torch.cos(q5), torch.sin(q5)
+    q23 = q2 + q3
+    q234 = q23 + q4
+    c234, s234 = torch.cos(q234), torch.sin(q234)
+    d1, d4, d5, d6 = float(DH_D[0]), float(DH_D[3]), float(DH_D[4]), float(DH_D[5])
+    a2, a3 = float(DH_A[1]), float(DH_A[2])
+    length = d6 + tcp_offset
+    r = a2 * torch.cos(q2) + a3 * torch.cos(q23) + d5 * s234 - length * s5 * c234
+    lateral = d4 + length * c5
+    px = c1 * r + s1 * lateral
+    py = s1 * r - c1 * lateral
+    pz = d1 + a2 * torch.sin(q2) + a3 * torch.sin(q23) - d5 * c234 - length * s5 * s234
+    return torch.stack([-px, -py, pz], dim=-1)
 
 
 def jacobian_tcp(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.float64]:

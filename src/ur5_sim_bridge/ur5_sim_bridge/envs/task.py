@@ -15,14 +15,15 @@ The functions take plain arrays and a parameter object with the named attributes
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .kinematics import DH_A, DH_D, JOINT_LOWER, JOINT_UPPER, TCP_OFFSET
+from .kinematics import DH_A, DH_D, JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre_torch
 
 __all__ = [
+    "predicted_gripper_offsets",
     "OBS_DIM",
     "OBS_DIM_OBSTACLES",
     "REACH",
@@ -260,3 +261,25 @@ def observation_bounds(cfg: BoundsParams, obstacles: bool) -> tuple[NDArray[np.f
         low += [o_lo, o_lo]
         high += [o_hi, o_hi]
     return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
+
+
+#: Joint increment of a full action (``EnvConfig.max_joint_step`` default) [rad].
+_MAX_JOINT_STEP = 0.12
+
+
+def predicted_gripper_offsets(obs: Any, action: Any, max_joint_step: float = _MAX_JOINT_STEP) -> Any:
+    """Kernel input map for ``klsac_core`` (``kernel.input_map:
+    ur5_sim_bridge.envs.task:predicted_gripper_offsets``): where the commanded increment
+    takes the gripper, relative to the cube and to the target,
+    ``[g(theta + a dq) - b, g(theta + a dq) - y]`` [m], shape ``(B, 6)``.
+
+    ``obs`` is a batch of states ``[theta, g, b, y, ...]`` (15-D or 21-D) and ``action`` the
+    batch of actions in [-1, 1] (clipped), both torch tensors; differentiable in ``action``.
+    The gripper position is the exact forward kinematics of the commanded joint target
+    (the simulator may fall short of it near the table or a joint limit).
+    """
+    import torch
+
+    target = obs[:, :6] + max_joint_step * torch.clamp(action, -1.0, 1.0)
+    g = gripper_centre_torch(target)
+    return torch.cat([g - obs[:, 9:12], g - obs[:, 12:15]], dim=-1)
