@@ -72,7 +72,12 @@ from klsac_ros.conversions import (
     trajectory_msg,
 )
 from klsac_ros.params import POLICY_PARAMETERS
-from klsac_ros.safety import SafetyLimits, StateOutsideLimitsError, clamp_increment, trajectory_duration
+from klsac_ros.safety import (
+    SafetyLimits,
+    StateOutsideLimitsError,
+    clamp_increment,
+    trajectory_duration,
+)
 from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inputs
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
