@@ -70,6 +70,16 @@ def test_ur_driver_client_moves_simulated_arm(ros, launch) -> None:  # type: ign
         count = client.joint_state_count
         assert client.spin_until(lambda: client.joint_state_count > count + 10, 10.0)
         np.testing.assert_allclose(client.joints(), goal, atol=TOL)
+
+        # issue 16 #1: finite values whose sum overflows (1e308 x 6) by both controllers: the
+        # node keeps serving and moves at most one step per control period, inside the limits
+        for send in (lambda: client.send_forward([1e308] * 6),
+                     lambda: client.send_trajectory(list(UR_JOINTS), [-1e308] * 6, 0.5)):
+            send()
+            count = client.joint_state_count
+            assert client.spin_until(lambda c=count: client.joint_state_count > c + 10, 10.0), logs_of(sup)
+            q = np.array(client.joints())
+            assert np.all(np.abs(q) <= 2 * np.pi + 0.05) and abs(q[2]) <= np.pi + 0.05, q
         assert sup.exited() == []
     finally:
         client.destroy_node()
@@ -94,5 +104,13 @@ def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ig
         # each command advances exactly one step of at most max_joint_step (0.12 rad)
         steps = np.diff([home[0], *positions])
         np.testing.assert_allclose(steps, 0.12, atol=5e-3)
+        # issue 16 #1: a command whose sum overflows is one clamped step, not the node's end
+        for value in (1e308, -1e308):
+            before = np.array(client.joints())
+            count = client.joint_state_count
+            client.send_forward([value] * 6)
+            assert client.spin_until(lambda c=count: client.joint_state_count > c, 10.0), logs_of(sup)
+            assert np.max(np.abs(np.array(client.joints()) - before)) <= 0.12 + 5e-3
+        assert sup.exited() == []
     finally:
         client.destroy_node()

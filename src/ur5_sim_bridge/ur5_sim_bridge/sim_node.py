@@ -244,7 +244,7 @@ class SimNode(Node):
             self._reject(f"{TOPICS['forward']}: {err!r}")
             return
         if self._lockstep:
-            self._step_once(q)
+            self._step_guarded(q, TOPICS["forward"])
         else:
             self._hold, self._trajectory = q, None
 
@@ -262,12 +262,20 @@ class SimNode(Node):
             if 0 < stamp_ns < self._sim_ns:
                 self._reject(f"stale trajectory (stamp {stamp_ns} ns < state {self._sim_ns} ns)")
                 return
-            self._step_once(points[-1].positions)
+            self._step_guarded(points[-1].positions, TOPICS["trajectory"])
         else:
             start = stamp_ns if stamp_ns > 0 else self._sim_ns
             q_now = self._hold if self._hold is not None else self.env.joint_positions()
             self._trajectory = (start, np.array(q_now), points)
             self._hold = None
+
+    def _step_guarded(self, q_target: np.ndarray, source: str) -> None:
+        """:meth:`_step_once`, a failure of which drops the command (logged, counted) and
+        keeps the node serving: no input may kill the simulator."""
+        try:
+            self._step_once(q_target)
+        except Exception as err:  # noqa: BLE001 - report, keep serving
+            self._reject(f"{source}: step failed ({err!r})")
 
     def _step_once(self, q_target: np.ndarray) -> None:
         if self._episode_over and self._p["end_episodes"]:
@@ -305,7 +313,11 @@ class SimNode(Node):
         if self._episode_over and self._p["end_episodes"]:
             self._publish_state(camera=False)
             return
-        self._step_once(target)
+        try:
+            self._step_once(target)
+        except Exception as err:  # noqa: BLE001 - the held command is bad: drop it, keep serving
+            self._hold = self._trajectory = None
+            self._reject(f"control step failed ({err!r}); command dropped, holding")
 
     def _on_camera_timer(self) -> None:
         self._publish_camera(ns_to_time(self._sim_ns))

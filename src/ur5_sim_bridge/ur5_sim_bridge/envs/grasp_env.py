@@ -24,7 +24,6 @@ One control step (``step`` or ``set_joint_targets``):
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,7 +171,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,), got shape {a.shape}")
-        if not math.isfinite(float(a.sum())):  # NaN/inf propagate through the sum
+        if not np.all(np.isfinite(a)):  # not the sum: finite values may overflow it (1e308 * 6)
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         a = np.minimum(np.maximum(a, -1.0), 1.0)
         q = self._scene.joint_positions()
@@ -214,7 +213,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         q_t = np.asarray(q_abs, dtype=np.float64)
         if q_t.shape != (6,):
             raise ValueError(f"joint target must have shape (6,), got shape {q_t.shape}")
-        if not math.isfinite(float(q_t.sum())):
+        if not np.all(np.isfinite(q_t)):  # not the sum: finite values may overflow it (1e308 * 6)
             raise ValueError(f"joint target contains NaN or inf: {q_t.tolist()}")
         return self._control_step(q_t, self._scene.joint_positions())
 
