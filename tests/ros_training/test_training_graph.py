@@ -135,3 +135,35 @@ def test_two_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
         assert max(r["versions_used"]) > 0  # both workers act with trained versions
     assert d["episodes"] == "12" and d["lost"] == "0" and d["rejected"] == "0"
     assert int(d["critic_updates"]) == total - 100 + 1
+
+
+def test_a_failed_checkpoint_write_is_logged_and_retried(procs: Procs, tmp_path: Path) -> None:
+    """Issue 16 #3: the checkpoint directory replaced by a file mid-run. Each failed write
+    is logged as an error (an error after info lines once killed the training thread in
+    rclpy's logger), training goes on, and once the directory is back the next interval
+    writes a generation again."""
+    ckpt = tmp_path / "ckpt"
+    cfg = with_trainer(TINY, checkpoint_interval=1.0, max_backlog=None)
+    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, cfg))
+    trainer.wait_for("trainer_node: run", 90)
+    mon = tmp_path / "monitor.json"
+    procs.script("monitor", "rt_monitor", "--out", str(mon))
+    out = tmp_path / "actor.json"
+    actor = procs.script("actor", "rt_actor", "--worker", "w0", "--episodes", "40", "--step-delay", "0.03",
+                         "--out", str(out))
+    assert wait_until(lambda: (ckpt / "LATEST").exists(), 60), trainer.tail()
+    moved = tmp_path / "ckpt.moved"
+    ckpt.rename(moved)
+    ckpt.write_text("not a directory")
+    trainer.wait_for("checkpoint failed", 30)
+    steps_then = int(_diag(mon).get("transitions", "0"))
+    ckpt.unlink()
+    moved.rename(ckpt)
+    gen = (ckpt / "LATEST").read_text()
+    assert wait_until(lambda: (ckpt / "LATEST").read_text() != gen, 30), trainer.tail()  # written again
+    assert actor.wait(300) == 0, actor.tail() + "\n" + trainer.tail()
+    res = read_json(out)
+    assert res["processed"] == res["sent"]  # the training thread kept consuming
+    assert wait_until(lambda: _diag(mon).get("transitions") == str(res["sent"]), 30), _diag(mon)
+    assert int(_diag(mon)["transitions"]) > steps_then
+    assert trainer.alive()

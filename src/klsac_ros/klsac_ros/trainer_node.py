@@ -109,8 +109,6 @@ TRAINER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
 )
 
-_LOG_LEVELS = ("debug", "info", "warn", "error")
-
 
 def resolve_path(path: str) -> Path:
     """A config path as given, else relative to ``$KLSAC_REPO_ROOT`` (set by ``bin/klsac-run``)."""
@@ -359,8 +357,16 @@ class TrainerNode(Node):
             )
 
     def _log_from_loop(self, level: str, text: str) -> None:
-        level = level if level in _LOG_LEVELS else "info"
-        getattr(self._log, "warning" if level == "warn" else level)(text)
+        # One call site per severity: rclpy caches the severity of a call site and raises
+        # "Logger severity cannot be changed between calls" if one line logs two levels.
+        if level == "error":
+            self._log.error(text)
+        elif level in ("warn", "warning"):
+            self._log.warning(text)
+        elif level == "debug":
+            self._log.debug(text)
+        else:
+            self._log.info(text)
 
     # ------------------------------------------------------------------ diagnostics
     def stats(self) -> dict[str, Any]:

@@ -19,6 +19,7 @@ version -- changes; checkpoints are written between rounds every ``checkpoint_in
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 import uuid
@@ -194,7 +195,7 @@ class TrainerLoop:
         if self._thread is not None:
             self._thread.join(timeout)
             if self._thread.is_alive():
-                self.cb.log("error", f"trainer thread still busy after {timeout:.0f} s: no final checkpoint")
+                self._log("error", f"trainer thread still busy after {timeout:.0f} s: no final checkpoint")
                 return
         self.process(self.queue.drain())
         self.publish_weights()
@@ -273,14 +274,14 @@ class TrainerLoop:
                 st = agent.observe(rec.obs, rec.action, rec.reward, rec.next_obs, rec.terminated, rec.truncated)
             except Exception as err:  # noqa: BLE001 - one bad solve must not end training
                 self.update_errors += 1
-                self.cb.log("error", f"update failed at transition {agent.env_steps}: {err!r}")
+                self._log("error", f"update failed at transition {agent.env_steps}: {err!r}")
                 st = None
             if st is not None:
                 self.last = st
                 self.update_time.add(st.seconds)
                 if not was_warm and agent.warmed_up:
                     self.dictionary_build_s = st.seconds
-                    self.cb.log(
+                    self._log(
                         "info",
                         f"warm-up done after {agent.env_steps} transitions: dictionary of "
                         f"{len(agent.dictionary)} atoms built (Algorithm 1), first LS2BR solve "
@@ -374,15 +375,23 @@ class TrainerLoop:
         )
         return state
 
+    def _log(self, level: str, text: str) -> None:
+        """``callbacks.log``, whose failure is never the training thread's end."""
+        try:
+            self.cb.log(level, text)
+        except Exception as err:  # noqa: BLE001 - a logger must not stop training
+            print(f"trainer log failed ({err!r}): [{level}] {text}", file=sys.stderr, flush=True)
+
     def checkpoint(self) -> Path | None:
-        """Write a generation now (trainer thread, or after ``stop``)."""
+        """Write a generation now (trainer thread, or after ``stop``); a failure is logged
+        and the next interval tries again."""
         if self.checkpoint_dir is None:
             return None
         t0 = time.perf_counter()
         try:
             path = save_generation(self.checkpoint_dir, self.agent, self.trainer_state(), self.cfg.checkpoint_keep)
         except Exception as err:  # noqa: BLE001 - a full disk must not end training
-            self.cb.log("error", f"checkpoint failed: {err!r}")
+            self._log("error", f"checkpoint failed: {err!r}")
             self._last_ckpt_t = self._clock()
             return None
         dt = time.perf_counter() - t0
@@ -390,7 +399,7 @@ class TrainerLoop:
         self.checkpoint_time.add(dt)
         self._last_ckpt_t = self._clock()
         self._last_ckpt_path = path
-        self.cb.log(
+        self._log(
             "info",
             f"checkpoint {path.name}: {self.agent.env_steps} transitions, {self.episodes.episodes} episodes, "
             f"policy v{self.agent.actor_updates}, {dt * 1e3:.0f} ms",
