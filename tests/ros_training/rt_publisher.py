@@ -37,6 +37,9 @@ MALFORMED = {
     "action_range": "action_range",
     "wrong_worker": "unknown_worker",
     "duplicate": "duplicate",
+    "huge_obs": "obs_range",  # issue 16 #4: finite but absurd values
+    "huge_next_obs": "obs_range",
+    "huge_reward": "reward_range",
 }
 
 
@@ -76,6 +79,16 @@ def malformed(kind: str, base: TransitionRecord) -> TransitionRecord:
         return replace(r, **{"worker_id": "w_unknown"})
     if kind == "duplicate":
         return replace(r, **{"seq": max(1, r.seq - 3)})
+    if kind == "huge_obs":
+        obs = r.obs.copy()
+        obs[2] = 1e300
+        return replace(r, **{"obs": obs})
+    if kind == "huge_next_obs":
+        nxt = r.next_obs.copy()
+        nxt[9] = -1e300
+        return replace(r, **{"next_obs": nxt})
+    if kind == "huge_reward":
+        return replace(r, **{"reward": 1e300})
     raise ValueError(kind)
 
 

@@ -174,6 +174,39 @@ def test_validator(change: dict[str, Any], reason: str | None) -> None:
     assert v.check(replace(rec(), **change)) == reason
 
 
+def test_validator_checks_declared_ranges_with_margin() -> None:
+    """Issue 16 #4: finite but absurd observations and rewards are rejected against the
+    declared bounds plus 10 % of their width; infinite bounds are not checked."""
+    low, high = np.zeros(OBS), np.ones(OBS)
+    high[0] = math.inf
+    v = TransitionValidator(OBS, ACT, obs_low=low, obs_high=high, reward_low=-10.0, reward_high=90.0)
+    base = rec()
+    inside = replace(base, obs=np.full(OBS, 0.5), next_obs=np.full(OBS, 1.09), reward=-19.0)
+    assert v.check(inside) is None
+    for obs in (np.r_[1e300, np.full(OBS - 1, 0.5)], np.full(OBS, 0.5)):
+        assert v.check(replace(inside, obs=obs)) is None  # obs[0] has no finite bound
+    assert v.check(replace(inside, obs=np.r_[0.5, 1.11, np.full(OBS - 2, 0.5)])) == "obs_range"
+    assert v.check(replace(inside, next_obs=np.r_[0.5, -0.11, np.full(OBS - 2, 0.5)])) == "obs_range"
+    assert v.check(replace(inside, reward=100.0)) is None and v.check(replace(inside, reward=100.1)) == "reward_range"
+    assert v.check(replace(inside, reward=-1e300)) == "reward_range"
+    with pytest.raises(ValueError, match="obs_low / obs_high"):
+        TransitionValidator(OBS, ACT, obs_low=low)
+
+
+def test_reward_bounds_contain_every_reward_the_task_pays() -> None:
+    from ur5_sim_bridge.envs import EnvConfig
+    from ur5_sim_bridge.envs.task import reward_bounds, reward_from_distances
+
+    cfg = EnvConfig()
+    lo, hi = reward_bounds(cfg)
+    rng = np.random.default_rng(0)
+    values = [reward_from_distances(float(a), float(b), bool(c), cfg)
+              for a, b, c in zip(rng.uniform(0, 2, 2000), rng.uniform(0, 2, 2000), rng.integers(0, 2, 2000))]
+    values += [reward_from_distances(0.0, 0.0, False, cfg), reward_from_distances(1e9, 1e9, True, cfg)]
+    assert lo <= min(values) and max(values) <= hi
+    assert max(values) == pytest.approx(hi) and min(values) == pytest.approx(lo, abs=(cfg.e1 + cfg.e2) * 1e-8)
+
+
 def test_validator_checks_the_topic_worker() -> None:
     v = TransitionValidator(OBS, ACT, frozenset({"w0", "w1"}))
     assert v.check(rec(worker="w1"), topic_worker="w0") == "unknown_worker"

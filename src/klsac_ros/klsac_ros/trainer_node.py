@@ -88,7 +88,7 @@ from klsac_ros.training.task_metrics import final_distances
 from klsac_ros.training.threads import limit_threads
 from ur5_sim_bridge.conversions import ParamSpec, declare_parameters
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
-from ur5_sim_bridge.envs.task import observation_bounds
+from ur5_sim_bridge.envs.task import observation_bounds, reward_bounds
 
 __all__ = ["TRAINER_PARAMETERS", "TrainerNode", "main", "resolve_path", "take_pending"]
 
@@ -203,7 +203,11 @@ class TrainerNode(Node):
 
         # -- ingestion state ---------------------------------------------------------------
         self.queue = IngestQueue()
-        self.validator = TransitionValidator(agent.obs_dim, agent.act_dim, frozenset(workers))
+        r_low, r_high = reward_bounds(env_cfg)
+        self.validator = TransitionValidator(agent.obs_dim, agent.act_dim, frozenset(workers),
+                                             obs_low=low.astype(np.float64), obs_high=high.astype(np.float64),
+                                             reward_low=r_low,
+                                             reward_high=r_high)
         self.seq = SequenceTracker(state.get("worker_next_seq", {}))
         self._resume_pending = set(workers) if resumed is not None else set()
         self.received = 0

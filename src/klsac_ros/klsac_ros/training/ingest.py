@@ -44,6 +44,8 @@ REJECT_REASONS = (
     "next_obs_size",
     "non_finite",  # NaN/inf in obs, action, next_obs or reward
     "action_range",  # |a| > 1 (actions are the actor's raw output in [-1, 1])
+    "obs_range",  # obs / next_obs outside the declared observation bounds (plus the margin)
+    "reward_range",  # reward outside what the task's reward can pay (plus the margin)
     "duplicate",  # seq already received from this worker
     "malformed",  # the message could not be read at all
 )
@@ -57,12 +59,36 @@ class TransitionValidator:
         obs_dim / act_dim: expected sizes.
         workers: accepted worker ids (empty: any).
         action_tolerance: slack on the ``[-1, 1]`` action bound.
+        obs_low / obs_high: declared observation bounds (None: not checked; infinite
+            entries are not checked). A finite but absurd value (1e300) would otherwise set
+            the normaliser's data-fitted bounds and make every action NaN.
+        reward_low / reward_high: what the task's reward can pay (None: not checked).
+        margin: slack on both ranges, as a fraction of their width (finite-width dims).
     """
 
     obs_dim: int
     act_dim: int
     workers: frozenset[str] = frozenset()
     action_tolerance: float = 1e-6
+    obs_low: np.ndarray | None = None
+    obs_high: np.ndarray | None = None
+    reward_low: float | None = None
+    reward_high: float | None = None
+    margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        if (self.obs_low is None) != (self.obs_high is None):
+            raise ValueError("obs_low / obs_high: give both or neither")
+        if self.obs_low is not None and self.obs_high is not None:
+            low = np.asarray(self.obs_low, dtype=np.float64).ravel()
+            high = np.asarray(self.obs_high, dtype=np.float64).ravel()
+            if low.shape != (self.obs_dim,) or high.shape != (self.obs_dim,) or np.any(low > high):
+                raise ValueError(f"obs_low / obs_high: expected {self.obs_dim} bounds with low <= high")
+            slack = np.where(np.isfinite(high - low), self.margin * (high - low), 0.0)
+            object.__setattr__(self, "obs_low", low - slack)
+            object.__setattr__(self, "obs_high", high + slack)
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"margin: must be a finite number >= 0, got {self.margin!r}")
 
     def check(self, rec: TransitionRecord, topic_worker: str | None = None) -> str | None:
         """Reject reason (one of :data:`REJECT_REASONS`) or None when the transition is fine.
@@ -86,6 +112,14 @@ class TransitionValidator:
             return "non_finite"
         if np.abs(rec.action).max() > 1.0 + self.action_tolerance:
             return "action_range"
+        if self.obs_low is not None and self.obs_high is not None:
+            for x in (rec.obs, rec.next_obs):
+                if np.any(x < self.obs_low) or np.any(x > self.obs_high):
+                    return "obs_range"
+        if self.reward_low is not None and self.reward_high is not None:
+            slack = self.margin * (self.reward_high - self.reward_low)
+            if not self.reward_low - slack <= rec.reward <= self.reward_high + slack:
+                return "reward_range"
         return None
 
 

@@ -36,6 +36,7 @@ __all__ = [
     "observation_bounds",
     "penalised_collision",
     "reward",
+    "reward_bounds",
     "reward_from_distances",
     "success_from_distance",
 ]
@@ -111,6 +112,13 @@ def reward_from_distances(d_bg: float, d_by: float, collision: bool, cfg: Reward
     if collision:
         r -= cfg.e3
     return float(r)
+
+
+def reward_bounds(cfg: RewardParams) -> tuple[float, float]:
+    """Every reward Eq. (26)/(27) can pay: ``[-e3, (e1 + e2) / min_distance]`` (both 1/d terms
+    are truncated at ``min_distance``; the collision penalty is the only negative part)."""
+    high = (cfg.e1 + cfg.e2) / cfg.min_distance
+    return float(-max(cfg.e3, 0.0)), float(high)
 
 
 def reward(
