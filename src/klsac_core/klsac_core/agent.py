@@ -768,13 +768,33 @@ class KLSAC:
             CheckpointError: missing, corrupted or inconsistent checkpoint.
         """
         files = read_checkpoint(directory, [_STATE_FILE, _ARRAYS_FILE, _BUFFER_FILE, POLICY_FILE, _TORCH_FILE])
+        part = _STATE_FILE
         try:
             state = json.loads(files[_STATE_FILE].decode("utf-8"))
+            if not isinstance(state, dict):
+                raise TypeError(f"expected a JSON object, got {type(state).__name__}")
+            part = _ARRAYS_FILE
             arrays = np_load(files[_ARRAYS_FILE])
+            part = _BUFFER_FILE
             buffer_arrays = np_load(files[_BUFFER_FILE])
+            part = _TORCH_FILE
+            # weights_only: a pickle payload is refused (UnpicklingError), never run
             torch_state = torch.load(io.BytesIO(files[_TORCH_FILE]), weights_only=True)
+            part = POLICY_FILE
             policy = ActorPolicy.from_state_bytes(files[POLICY_FILE])
+            part = "the checkpoint's content"
             config = config_from_dict(state["config"])
+            # the actor the config describes, on the meta device (no memory), must be the
+            # stored one: a doctored hidden size is refused before it is allocated
+            with torch.device("meta"):
+                planned = SquashedGaussianActor(arrays["obs_space_low"].size, arrays["act_space_low"].size,
+                                                config.actor.hidden_sizes, config.actor.log_std_min,
+                                                config.actor.log_std_max, generator=torch.Generator())
+            want = {k: tuple(v.shape) for k, v in planned.state_dict().items()}
+            have = {k: tuple(v.shape) for k, v in policy.actor.state_dict().items()}
+            if want != have:
+                raise ValueError(f"actor.hidden_sizes {list(config.actor.hidden_sizes)} does not match the stored "
+                                 f"actor {have}")
             obs_space = gym.spaces.Box(arrays["obs_space_low"], arrays["obs_space_high"],
                                        dtype=np.dtype(state["obs_dtype"]))
             act_space = gym.spaces.Box(arrays["act_space_low"], arrays["act_space_high"],
@@ -811,6 +831,8 @@ class KLSAC:
             agent._last_solve = (float(r), str(m), float(q))
         except CheckpointError:
             raise
-        except (KeyError, ValueError, TypeError, RuntimeError, json.JSONDecodeError) as err:
-            raise CheckpointError(f"checkpoint {directory}: inconsistent content ({err})") from err
+        except MemoryError as err:
+            raise CheckpointError(f"checkpoint {directory}: {part}: too large to load") from err
+        except Exception as err:  # noqa: BLE001 - KeyError, TypeError, UnpicklingError, ...: all one error kind
+            raise CheckpointError(f"checkpoint {directory}: {part}: inconsistent or unreadable ({err!r})") from err
         return agent

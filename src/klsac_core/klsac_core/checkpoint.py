@@ -81,6 +81,11 @@ def write_checkpoint(directory: str | Path, files: Mapping[str, bytes]) -> Path:
     return target
 
 
+def _safe_name(name: str) -> bool:
+    """A plain file name inside the checkpoint directory (no path, not the manifest)."""
+    return "/" not in name and "\\" not in name and name not in ("", ".", "..", MANIFEST)
+
+
 def read_checkpoint(directory: str | Path, names: Iterable[str] | None = None) -> dict[str, bytes]:
     """Read and verify checkpoint ``directory``.
 
@@ -103,6 +108,12 @@ def read_checkpoint(directory: str | Path, names: Iterable[str] | None = None) -
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {root}: unknown format (expected {FORMAT})")
     entries = manifest.get("files", {})
+    if not isinstance(entries, dict) or not all(
+        isinstance(k, str) and _safe_name(k) and isinstance(v, dict) and isinstance(v.get("sha256"), str)
+        and isinstance(v.get("bytes"), int) for k, v in entries.items()
+    ):
+        raise CheckpointError(f"checkpoint {root}: {MANIFEST} has the wrong shape (expected files: "
+                              "{name: {sha256: str, bytes: int}} with plain file names)")
     wanted = list(entries) if names is None else list(names)
     out: dict[str, bytes] = {}
     for name in wanted:

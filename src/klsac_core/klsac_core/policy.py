@@ -101,14 +101,31 @@ class ActorPolicy:
             meta = header.get("__metadata__", {})
         except Exception as err:
             raise ValueError(f"policy bytes: not a safetensors blob ({err})") from err
-        if meta.get("format") != _FORMAT:
-            raise ValueError(f"policy bytes: unknown format {meta.get('format')!r}")
-        cfg = json.loads(meta["actor"])
-        actor = SquashedGaussianActor(
-            cfg["obs_dim"], cfg["act_dim"], cfg["hidden_sizes"], cfg["log_std_min"], cfg["log_std_max"],
-            generator=torch.Generator().manual_seed(0),
-        )
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise ValueError(f"policy bytes: unknown format {meta.get('format') if isinstance(meta, dict) else meta!r}")
+        try:
+            cfg = json.loads(meta["actor"])
+            obs_dim, act_dim = int(cfg["obs_dim"]), int(cfg["act_dim"])
+            hidden = [int(h) for h in cfg["hidden_sizes"]]
+            std_lo, std_hi = float(cfg["log_std_min"]), float(cfg["log_std_max"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"policy bytes: actor metadata malformed ({err!r})") from err
         state = {k[len("actor."):]: v for k, v in tensors.items() if k.startswith("actor.")}
+        # The shapes the metadata implies, without allocating them (meta device): a
+        # metadata that disagrees with the stored tensors (e.g. a huge hidden size) is
+        # refused before any memory is taken.
+        try:
+            with torch.device("meta"):
+                planned = SquashedGaussianActor(obs_dim, act_dim, hidden, std_lo, std_hi, generator=torch.Generator())
+            shapes = {k: tuple(v.shape) for k, v in planned.state_dict().items()}
+        except (RuntimeError, ValueError, TypeError) as err:
+            raise ValueError(f"policy bytes: actor metadata invalid ({err})") from err
+        stored = {k: tuple(v.shape) for k, v in state.items()}
+        if shapes != stored:
+            raise ValueError(f"policy bytes: the actor metadata {cfg} does not match the stored parameters {stored}")
+        if "obs_low" not in tensors or "obs_high" not in tensors:
+            raise ValueError("policy bytes: obs_low / obs_high missing")
+        actor = SquashedGaussianActor(obs_dim, act_dim, hidden, std_lo, std_hi, generator=torch.Generator().manual_seed(0))
         try:
             actor.load_state_dict(state, strict=True)
         except RuntimeError as err:

@@ -43,6 +43,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import sys
 import time
 from collections import deque
 from typing import Any
@@ -60,6 +61,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from klsac_core.errors import CheckpointError
 from klsac_core.training import scale_action
 from klsac_interfaces.msg import JointIncrement, TaskStatus
 from klsac_ros.conversions import (
@@ -481,6 +483,7 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point ``policy_node``."""
     rclpy.init(args=args)
     node: PolicyNode | None = None
+    code = 0
     try:
         node = PolicyNode()
         # Everything allocated so far (torch, the actor, the env code) is long-lived: keep
@@ -490,10 +493,15 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (CheckpointError, ValueError) as err:  # a bad checkpoint or parameter: one clear line
+        print(f"policy_node: cannot start: {err}", file=sys.stderr, flush=True)
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -55,6 +56,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
+from klsac_core.errors import CheckpointError
 from klsac_interfaces.msg import PolicyWeights, TrainerProgress, Transition
 from klsac_ros.training.config import TrainerConfig, load_training_config, trainer_config_from_dict
 from klsac_ros.training.conversions import (
@@ -454,6 +456,7 @@ def main(args: list[str] | None = None) -> None:
     signal.signal(signal.SIGINT, _raise_interrupt)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     node: TrainerNode | None = None
+    code = 0
     executor = SingleThreadedExecutor()
     try:
         node = TrainerNode()
@@ -461,6 +464,9 @@ def main(args: list[str] | None = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (CheckpointError, ValueError) as err:  # a bad checkpoint or parameter: one clear line
+        print(f"trainer_node: cannot start: {err}", file=sys.stderr, flush=True)
+        code = 2
     finally:
         if node is not None:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -468,6 +474,8 @@ def main(args: list[str] | None = None) -> None:
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":
