@@ -7,6 +7,7 @@
     torch_threads: 1
     sched_priority: 0                 # >0: SCHED_FIFO (real-time) priority, needs CAP_SYS_NICE
     env_config: ""                    # must match the simulator's / the training env's
+    extra_joints: ""                  # e.g. "finger_joint": names /joint_states may carry besides the UR joints
     mode: realtime                    # realtime | lockstep
     decision_period: 0.1              # realtime: seconds between decisions
     input_timeout: 0.5                # watchdog [s]

@@ -7,6 +7,7 @@ and leave the node alive (checked by a good input afterwards).
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,8 @@ class Feeder:
         self.decisions: list[Any] = []
         self.node.create_subscription(Float64MultiArray, "/forward_position_controller/commands", self.forward.append, 10)
         self.node.create_subscription(JointIncrement, "/klsac/policy/command", self.decisions.append, 10)
-        self.stamp_ns = 1_000_000_000
+        # stamps follow the wall clock (the node checks /joint_states stamps against its clock)
+        self.stamp_ns = time.time_ns()
 
     def _stamp(self) -> Any:
         from ur5_sim_bridge.conversions import ns_to_time
@@ -60,9 +62,13 @@ class Feeder:
         msg.position = [float(v) for v in q]
         self.js.publish(msg)
 
+    def advance(self) -> None:
+        """The next stamp: one 24 Hz period later, and never behind the wall clock."""
+        self.stamp_ns = max(self.stamp_ns + 41_666_667, time.time_ns())
+
     def step(self, **kw: Any) -> None:
         """Fresh poses, then joint states (the trigger)."""
-        self.stamp_ns += 41_666_667
+        self.advance()
         self.poses()
         spin_for(self.node, 0.05)
         self.joints(**kw)
@@ -194,7 +200,7 @@ def test_object_hold_acts_on_the_last_pose_then_stops(policy: Any, launch_module
     from ur5_sim_bridge.conversions import pose_msg
 
     def step_without_object() -> None:  # the marker is hidden: target and joints only
-        feeder.stamp_ns += 41_666_667
+        feeder.advance()
         feeder.target.publish(pose_msg([0.40, 0.0, 0.02], feeder._stamp(), "base_link"))
         spin_for(feeder.node, 0.05)
         feeder.joints()
@@ -229,7 +235,7 @@ def test_lockstep_resent_state_keeps_its_wait(policy: Any, launch_module: Any, c
 
     earlier = decided()  # decisions of other nodes of this module without a controller topic
     assert spin_until(feeder.node, lambda: (feeder.step(), len(decided() - earlier) >= 1)[1], 60.0), logs_of(sup)
-    feeder.stamp_ns += 41_666_667
+    feeder.advance()
     stamp = feeder.stamp_ns
     feeder.target.publish(pose_msg([0.40, 0.0, 0.02], feeder._stamp(), "base_link"))  # no object pose
     t_end = 4 * wait
@@ -247,7 +253,7 @@ def test_lockstep_resent_state_keeps_its_wait(policy: Any, launch_module: Any, c
 def test_stale_perception_sends_nothing(policy: Any) -> None:
     feeder, sup = policy
     spin_for(feeder.node, TIMEOUT + 0.3)  # no new object pose for longer than the watchdog
-    feeder.stamp_ns += 41_666_667
+    feeder.advance()
     feeder.joints()
     feeder.expect_silence()
     assert "no command: stale:object" in _log(sup)
@@ -259,7 +265,7 @@ def test_stale_perception_sends_nothing(policy: Any) -> None:
 def test_object_in_unknown_frame_is_dropped(policy: Any) -> None:
     feeder, sup = policy
     spin_for(feeder.node, TIMEOUT + 0.3)
-    feeder.stamp_ns += 41_666_667
+    feeder.advance()
     feeder.poses(frame="camera_color_optical_frame")
     feeder.joints()
     feeder.expect_silence()
@@ -291,5 +297,58 @@ def test_dry_run_computes_but_sends_nothing(policy: Any) -> None:
     assert len(feeder.decisions) > n
     assert not feeder.decisions[-1].sent and feeder.decisions[-1].blocked_reason == "dry_run"
     set_dry_run(False)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_a_dropped_object_pose_invalidates_the_previous_one(policy: Any) -> None:
+    """Issue 16 #7: a pose in an unknown frame right after a good one: the good one must not
+    be used any more (it was, for up to input_timeout)."""
+    feeder, sup = policy
+    feeder.step()
+    feeder.expect_command()
+    feeder.advance()
+    feeder.poses(frame="camera_color_optical_frame")
+    spin_for(feeder.node, 0.05)
+    feeder.joints()
+    feeder.expect_silence(0.2)  # < input_timeout: the earlier pose would still be fresh
+    assert "dropped object_pose" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_old_future_and_frozen_joint_stamps_send_nothing(policy: Any) -> None:
+    """Issue 16 #7: /joint_states stamps 100 s old or ahead of the node's clock, and a frozen
+    driver repeating the stamp of a state already answered, command nothing."""
+    feeder, sup = policy
+    for offset in (-100_000_000_000, +5_000_000_000):
+        feeder.advance()
+        feeder.poses()
+        spin_for(feeder.node, 0.05)
+        stamp = feeder.stamp_ns
+        feeder.stamp_ns = stamp + offset
+        feeder.joints()
+        feeder.stamp_ns = stamp
+        feeder.expect_silence(0.4)
+    assert "stale:joint_states (stamp" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+    for _ in range(3):  # the same stamp again: no new state
+        feeder.joints()
+        feeder.expect_silence(0.15)
+    assert "the stamp of a state already answered" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_unknown_extra_joint_is_dropped(policy: Any) -> None:
+    """Issue 16 #7: a 7th joint not named in extra_joints makes the message unusable."""
+    feeder, sup = policy
+    feeder.step(q=[*HOME_Q, 0.0], names=[*JOINT_NAMES, "mystery_joint"])
+    feeder.expect_silence()
+    assert "unknown joint names ['mystery_joint']" in _log(sup)
     feeder.step()
     feeder.expect_command()

@@ -27,6 +27,12 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
         (0, 99),
     ),
     ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML ('' = defaults): step size, bounds"),
+    ParamSpec(
+        "extra_joints",
+        "",
+        "comma-separated joint names /joint_states may carry besides the six UR joints (e.g. a "
+        "gripper's finger joint); a message with any other name is dropped",
+    ),
     # timing
     ParamSpec(
         "mode",

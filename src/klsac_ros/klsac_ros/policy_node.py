@@ -171,6 +171,8 @@ class PolicyNode(Node):
         self._cache = InputCache(_INPUTS)
         self._pending: tuple[int, int] | None = None  # (stamp_ns, received_ns) of the trigger
         self._last_decided_stamp = -1
+        self._joint_age_ns = int(float(p["input_timeout"]) * 1e9)  # real time: /joint_states stamp age
+        self._extra_joints = frozenset(n.strip() for n in str(p["extra_joints"]).split(",") if n.strip())
         self._last_decision_ns = 0
         self._episode = -1
         self._held = HeldObject()
@@ -252,9 +254,14 @@ class PolicyNode(Node):
         return SetParametersResult(successful=True)
 
     # -- input callbacks -------------------------------------------------------------------
-    def _drop(self, what: str, err: object) -> None:
+    def _drop(self, what: str, err: object, cache: str | None = None) -> None:
+        """Count and log a message that cannot be used; with ``cache``, the input's last
+        value is forgotten too: a bad message (e.g. a pose in an unknown frame) says the
+        source is wrong now, so no decision may go on using the value before it."""
         self.dropped[what] = self.dropped.get(what, 0) + 1
         self._log.warning(f"dropped {what} message: {err}", throttle_duration_sec=self._throttle)
+        if cache is not None and cache in self._cache.names:
+            self._cache.invalidate(cache, "dropped")
 
     def _store(self, name: str, value: Any, stamp_ns: int, now_ns: int) -> bool:
         try:
@@ -267,11 +274,17 @@ class PolicyNode(Node):
     def _on_joint_state(self, msg: JointState) -> None:
         now_ns = time.perf_counter_ns()
         try:
-            q = joint_positions_by_name(msg.name, msg.position, JOINT_NAMES)
+            q = joint_positions_by_name(msg.name, msg.position, JOINT_NAMES, allow_extra=True)
+            unknown = [n for n in msg.name if n not in JOINT_NAMES and n not in self._extra_joints]
+            if unknown:
+                raise ValueError(f"unknown joint names {unknown} (not UR joints, not in extra_joints)")
         except Exception as err:  # noqa: BLE001 - JointNameError, bad types: drop, keep running
             self._drop("joint_states", err)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        if not self._lockstep and not self._fresh_joint_stamp(stamp_ns):
+            self._pending = None
+            return
         if not self._store("joints", q, stamp_ns, now_ns):
             self._pending = None
             return
@@ -291,12 +304,28 @@ class PolicyNode(Node):
                 self._pending = (stamp_ns, self._pending[1])
         self._try_decide(now_ns)
 
+    def _fresh_joint_stamp(self, stamp_ns: int) -> bool:
+        """Real time: a ``/joint_states`` stamp further than ``input_timeout`` from this
+        node's clock (ROS time: the driver's wall clock, or /clock with use_sim_time), or the
+        stamp of a state already answered (a frozen driver repeating itself), is no new
+        state: nothing is decided on it. (Lock-step re-sends are handled by the pairing.)"""
+        if stamp_ns == self._last_decided_stamp:
+            self.blocked["stale"] = self.blocked.get("stale", 0) + 1
+            self._log.warning("no command: stale:joint_states (the stamp of a state already answered)",
+                              throttle_duration_sec=self._throttle)
+            return False
+        now = self.get_clock().now().nanoseconds
+        if now > 0 and abs(now - stamp_ns) > self._joint_age_ns:
+            self._block(f"stale:joint_states (stamp {(now - stamp_ns) * 1e-9:+.3f} s from the node clock)")
+            return False
+        return True
+
     def _on_tcp_pose(self, msg: PoseStamped) -> None:
         now_ns = time.perf_counter_ns()
         try:
             g, stamp_ns = tool_pose_to_gripper(msg, self._tcp_offset)
         except Exception as err:  # noqa: BLE001
-            self._drop("tcp_pose", err)
+            self._drop("tcp_pose", err, "gripper")
             return
         if self._store("gripper", g, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
@@ -306,7 +335,7 @@ class PolicyNode(Node):
         try:
             b, stamp_ns = position_from_pose_msg(msg)
         except Exception as err:  # noqa: BLE001
-            self._drop("object_pose", err)
+            self._drop("object_pose", err, "object")
             return
         if self._store("object", b, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
@@ -316,7 +345,7 @@ class PolicyNode(Node):
         try:
             y, stamp_ns = position_from_pose_msg(msg)
         except Exception as err:  # noqa: BLE001
-            self._drop("target_pose", err)
+            self._drop("target_pose", err, "target")
             return
         if self._store("target", y, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
@@ -326,7 +355,7 @@ class PolicyNode(Node):
         try:
             o, stamp_ns = obstacles_from_msg(msg, self._n_obstacles)
         except Exception as err:  # noqa: BLE001
-            self._drop("obstacles", err)
+            self._drop("obstacles", err, "obstacles")
             return
         if self._store("obstacles", o, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
@@ -336,7 +365,7 @@ class PolicyNode(Node):
         try:
             value, stamp_ns = status_to_array(msg), stamp_to_ns(msg.header.stamp)
         except Exception as err:  # noqa: BLE001
-            self._drop("status", err)
+            self._drop("status", err, "status")
             return
         if self._store("status", value, stamp_ns, now_ns):
             if msg.step == 0 and msg.episode != self._episode:
