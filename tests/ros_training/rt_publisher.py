@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import secrets
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -40,7 +41,11 @@ MALFORMED = {
     "huge_obs": "obs_range",  # issue 16 #4: finite but absurd values
     "huge_next_obs": "obs_range",
     "huge_reward": "reward_range",
+    "replay_seq0": "duplicate",  # issue 16 #5: seq 0 again in the same session is a replay, not a restart
 }
+
+#: This publisher process's worker session (a real worker draws one at start).
+SESSION = secrets.randbits(63) | 1
 
 
 def valid(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, worker: str, seq: int, ep_len: int = 20
@@ -50,6 +55,7 @@ def valid(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, worker: str,
         worker_id=worker, seq=seq, policy_version=0, episode=seq // ep_len + 1, step=step, episode_seed=-1,
         obs=rng.uniform(lo, hi), action=rng.uniform(-1, 1, 6), reward=float(rng.normal(100.0, 10.0)),
         next_obs=rng.uniform(lo, hi), terminated=False, truncated=step == ep_len - 1, success=False,
+        session=SESSION,
     )
 
 
@@ -89,6 +95,8 @@ def malformed(kind: str, base: TransitionRecord) -> TransitionRecord:
         return replace(r, **{"next_obs": nxt})
     if kind == "huge_reward":
         return replace(r, **{"reward": 1e300})
+    if kind == "replay_seq0":
+        return replace(r, **{"seq": 0})
     raise ValueError(kind)
 
 

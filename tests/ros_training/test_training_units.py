@@ -228,6 +228,43 @@ def test_sequence_tracker_counts_gaps_duplicates_and_restarts() -> None:
     assert v.accepted and v.lost == 30  # lost since the checkpoint
 
 
+def test_sequence_tracker_sessions_tell_a_restart_from_a_replay() -> None:
+    """Issue 16 #5: a replayed seq 0 of the same worker session is a duplicate; seq 0 of a
+    new session is a restart (nothing counted lost); the sessions survive a checkpoint."""
+    t = SequenceTracker()
+    for i in range(10):
+        assert t.accept("w0", i, session=7).accepted
+    for _ in range(3):
+        assert not t.accept("w0", 0, session=7).accepted  # replay
+    assert t.lost() == {"w0": 0} and t.received() == {"w0": 10}
+    v = t.accept("w0", 0, session=9)  # the worker process restarted
+    assert v.accepted and v.restarted and v.lost == 0
+    assert not t.accept("w0", 0, session=9).accepted
+    v = t.accept("w1", 0, session=5)
+    assert v.accepted and not v.restarted
+    resumed = SequenceTracker(t.next_seq(), t.sessions())
+    assert not resumed.accept("w0", 0, session=9).accepted  # still a replay after a resume
+    v = resumed.accept("w0", 1, session=3)  # restarted while the trainer was down, continuing the count
+    assert v.accepted and v.restarted and v.lost == 0
+    legacy = SequenceTracker()  # session 0: unknown (old bags): seq 0 stays a restart
+    legacy.accept("w0", 0)
+    legacy.accept("w0", 1)
+    assert legacy.accept("w0", 0).restarted
+
+
+def test_transition_session_round_trips_through_cdr(workspace: Path) -> None:
+    from rclpy.serialization import serialize_message
+
+    from klsac_interfaces.msg import Transition
+    from klsac_ros.training.conversions import record_from_cdr, record_from_msg, transition_msg
+
+    for session in (0, 1, 2**63 - 1, 2**64 - 1):
+        r = replace(rec(3), session=session)
+        msg = transition_msg(Transition, r)
+        assert record_from_msg(msg).session == session
+        assert record_from_cdr(serialize_message(msg)).session == session
+
+
 def test_episode_tracker() -> None:
     t = EpisodeTracker(window=2)
     for i in range(3):

@@ -20,3 +20,4 @@ float64[] next_observation
 bool terminated         # task end (success / collision): no bootstrap
 bool truncated          # time limit: bootstrap from next_observation
 bool success            # the task's success test after this step (ur5_sim_bridge.envs.task.is_success)
+uint64 session          # random id the worker draws at start (0: unknown): seq 0 in a new session is a restart, in the same session a replay

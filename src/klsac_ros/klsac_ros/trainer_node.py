@@ -210,7 +210,7 @@ class TrainerNode(Node):
                                              obs_low=low.astype(np.float64), obs_high=high.astype(np.float64),
                                              reward_low=r_low,
                                              reward_high=r_high)
-        self.seq = SequenceTracker(state.get("worker_next_seq", {}))
+        self.seq = SequenceTracker(state.get("worker_next_seq", {}), state.get("worker_session", {}))
         self._resume_pending = set(workers) if resumed is not None else set()
         self.received = 0
         self.accepted = 0
@@ -311,12 +311,12 @@ class TrainerNode(Node):
             self._reject(reason, worker, f"worker_id={rec.worker_id!r} seq={rec.seq} "
                          f"sizes obs={rec.obs.size} action={rec.action.size} next_obs={rec.next_obs.size}")
             return
-        verdict = self.seq.accept(rec.worker_id, rec.seq)
+        verdict = self.seq.accept(rec.worker_id, rec.seq, rec.session)
         if not verdict.accepted:
             self._reject("duplicate", worker, f"seq {rec.seq} already received")
             return
         if verdict.restarted:
-            self._log.info(f"worker {worker} restarted its sequence (seq 0)")
+            self._log.info(f"worker {worker} restarted (new session {rec.session:x}) at seq {rec.seq}")
         if rec.worker_id in self._resume_pending:
             self._resume_pending.discard(rec.worker_id)
             self.lost_since_resume += verdict.lost

@@ -15,6 +15,7 @@ training mode, by the in-process reference run and by the tests' acting loops.
 
 from __future__ import annotations
 
+import secrets
 import threading
 from dataclasses import dataclass
 
@@ -161,11 +162,14 @@ class TransitionAssembler:
     Args:
         worker_id: the worker's id.
         first_seq: the first ``seq``.
+        session: this worker process's id in every transition (default: 63 random bits
+            from the OS, drawn once; it names the process, it takes no part in learning).
     """
 
-    def __init__(self, worker_id: str, first_seq: int = 0) -> None:
+    def __init__(self, worker_id: str, first_seq: int = 0, session: int | None = None) -> None:
         self.worker_id = worker_id
         self.next_seq = int(first_seq)
+        self.session = int(session) if session is not None else secrets.randbits(63) | 1
         self._decision: _Decision | None = None
 
     @property
@@ -221,6 +225,7 @@ class TransitionAssembler:
             truncated=bool(truncated),
             success=bool(success),
             stamp_ns=int(stamp_ns),
+            session=self.session,
         )
         self.next_seq += 1
         return rec

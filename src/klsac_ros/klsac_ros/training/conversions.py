@@ -65,6 +65,8 @@ class TransitionRecord:
         terminated / truncated: the end flags (only ``terminated`` stops the bootstrap).
         success: the task's success test after the step.
         stamp_ns: header stamp [ns] (sim time of ``next_obs`` in lock-step).
+        session: the worker process's random id (0: unknown, e.g. an old bag); a new one
+            means the worker restarted its ``seq`` counter.
     """
 
     worker_id: str
@@ -81,6 +83,7 @@ class TransitionRecord:
     truncated: bool
     success: bool = False
     stamp_ns: int = 0
+    session: int = 0
 
     @property
     def done(self) -> bool:
@@ -107,6 +110,7 @@ def transition_msg(msg_type: Any, rec: TransitionRecord, stamp: Any | None = Non
     msg.terminated = bool(rec.terminated)
     msg.truncated = bool(rec.truncated)
     msg.success = bool(rec.success)
+    msg.session = int(rec.session)
     return msg
 
 
@@ -128,6 +132,7 @@ def record_from_msg(msg: Any) -> TransitionRecord:
         truncated=bool(msg.truncated),
         success=bool(msg.success),
         stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+        session=int(getattr(msg, "session", 0)),
     )
 
 
@@ -139,6 +144,7 @@ _U32 = struct.Struct("<I")
 _HEAD = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, len(frame_id)
 _IDS = struct.Struct("<QIII")  # seq, policy_version, episode, step
 _SEED = struct.Struct("<qI")  # episode_seed, len(observation)
+_U64 = struct.Struct("<Q")  # session
 _F64 = struct.Struct("<d")
 
 
@@ -191,6 +197,8 @@ def record_from_cdr(data: bytes) -> TransitionRecord:
         if off + 3 > size:
             raise CdrError("truncated before the end flags")
         terminated, truncated, success = b[4 + off] != 0, b[5 + off] != 0, b[6 + off] != 0
+        off = (off + 3 + 7) & ~7
+        (session,) = _U64.unpack_from(b, 4 + off)
     except (struct.error, ValueError) as err:
         if isinstance(err, CdrError):
             raise
@@ -210,6 +218,7 @@ def record_from_cdr(data: bytes) -> TransitionRecord:
         truncated=truncated,
         success=success,
         stamp_ns=int(sec) * 1_000_000_000 + int(nanosec),
+        session=int(session),
     )
 
 

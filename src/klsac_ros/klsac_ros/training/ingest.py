@@ -129,6 +129,7 @@ class _WorkerSeq:
     received: int = 0
     lost: int = 0
     restarts: int = 0
+    session: int = 0
 
 
 @dataclass(frozen=True)
@@ -149,23 +150,40 @@ class SeqVerdict:
 class SequenceTracker:
     """Per-worker ``seq`` bookkeeping: counts received, lost (gaps) and duplicate transitions.
 
-    A transition with ``seq`` below the next expected one is a duplicate and rejected,
-    except ``seq == 0``, which means the worker process restarted its counter. A jump
+    A transition with ``seq`` below the next expected one is a duplicate and rejected. A
+    new ``session`` (the worker process's random id) means the worker restarted: its
+    counter starts again (a replayed ``seq 0`` of the same session stays a duplicate).
+    Session 0 (unknown: old bags, old workers) keeps the older rule, ``seq == 0`` below
+    the expected one = a restart. A jump
     ahead means transitions were lost in between (e.g. while the trainer was down between
     its last checkpoint and a restart): they are counted, the transition is accepted.
     Not thread-safe (one caller: the subscription callbacks of one executor thread, or
     guard it).
     """
 
-    def __init__(self, state: Mapping[str, int] | None = None) -> None:
+    def __init__(self, state: Mapping[str, int] | None = None, sessions: Mapping[str, int] | None = None) -> None:
         self._w: dict[str, _WorkerSeq] = {}
         for worker, next_seq in (state or {}).items():
             self._w[worker] = _WorkerSeq(next_seq=int(next_seq))
+        for worker, session in (sessions or {}).items():
+            self._w.setdefault(worker, _WorkerSeq()).session = int(session)
 
-    def accept(self, worker: str, seq: int) -> SeqVerdict:
+    def accept(self, worker: str, seq: int, session: int = 0) -> SeqVerdict:
         w = self._w.setdefault(worker, _WorkerSeq())
+        if session and w.session and session != w.session:  # the worker process restarted
+            w.session = session
+            w.restarts += 1
+            # it numbers from 0 or continues from the trainer's count: either way the gap
+            # to where it starts is what never arrived
+            lost = seq - w.next_seq if seq >= w.next_seq else seq
+            w.lost += lost
+            w.next_seq = seq + 1
+            w.received += 1
+            return SeqVerdict(True, lost, True)
+        if session and not w.session:
+            w.session = session
         if seq < w.next_seq:
-            if seq == 0:
+            if seq == 0 and not session:
                 w.restarts += 1
                 w.next_seq = 1
                 w.received += 1
@@ -180,6 +198,10 @@ class SequenceTracker:
     def next_seq(self) -> dict[str, int]:
         """``worker -> next expected seq``."""
         return {k: v.next_seq for k, v in self._w.items()}
+
+    def sessions(self) -> dict[str, int]:
+        """``worker -> its current session`` (known ones only)."""
+        return {k: v.session for k, v in self._w.items() if v.session}
 
     def received(self) -> dict[str, int]:
         return {k: v.received for k, v in self._w.items()}

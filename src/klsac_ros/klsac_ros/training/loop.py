@@ -71,6 +71,7 @@ def new_run_state() -> dict[str, Any]:
         "created_wall_time": time.time(),
         "restarts": 0,
         "worker_next_seq": {},
+        "worker_session": {},
         "episodes": {"episodes": 0, "history": []},
         "updates_skipped": 0,
         "update_errors": 0,
@@ -151,6 +152,7 @@ class TrainerLoop:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
         self._clock = clock
         self.worker_next_seq: dict[str, int] = {k: int(v) for k, v in state.get("worker_next_seq", {}).items()}
+        self.worker_session: dict[str, int] = {k: int(v) for k, v in state.get("worker_session", {}).items()}
         self.episodes = EpisodeTracker.from_state(
             state.get("episodes", {}), window=cfg.stats_window, metrics=episode_metrics
         )
@@ -298,6 +300,8 @@ class TrainerLoop:
             if agent.warmed_up:
                 self.updates_skipped += 1
         self.worker_next_seq[rec.worker_id] = rec.seq + 1
+        if rec.session:
+            self.worker_session[rec.worker_id] = rec.session
         res = self.episodes.add(rec)
         if res is not None:
             self.cb.on_episode(res)
@@ -364,6 +368,7 @@ class TrainerLoop:
             {
                 "run_id": self.run_id,
                 "worker_next_seq": dict(self.worker_next_seq),
+                "worker_session": dict(self.worker_session),
                 "episodes": self.episodes.state(),
                 "updates_skipped": self.updates_skipped,
                 "update_errors": self.update_errors,
