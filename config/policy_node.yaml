@@ -2,6 +2,7 @@
 /**:
   ros__parameters:
     checkpoint: ""                    # klsac_core checkpoint directory (required)
+    signing_key_file: ""              # only checkpoints signed with this key load ("" = off)
     deterministic: true
     seed: 0
     torch_threads: 1

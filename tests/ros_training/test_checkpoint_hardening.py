@@ -132,3 +132,76 @@ def test_nodes_print_one_line_and_exit_non_zero_on_a_doctored_checkpoint(tmp_pat
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith(f"{node}: cannot start:")]
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
     assert not (tmp_path / "PWNED").exists()
+
+
+# ------------------------------------------------------------------------ signing (issue 16 #10)
+def test_signed_checkpoints_refuse_tampering_wrong_keys_and_unsigned(tmp_path: Path) -> None:
+    """The SHA-256 manifest alone catches accidents: a doctored file with a matching hash
+    loads. With a key, the HMAC catches it, and unsigned or otherwise-signed ones too."""
+    from klsac_core.checkpoint import read_checkpoint, sign_checkpoint, verify_signature
+
+    key, other = b"k" * 32, b"o" * 32
+    ckpt = _saved(tmp_path)
+    with pytest.raises(CheckpointError, match="not signed"):
+        ActorPolicy.from_checkpoint(ckpt, key=key)
+    sign_checkpoint(ckpt, key)
+    ActorPolicy.from_checkpoint(ckpt, key=key)
+    KLSAC.load(ckpt)  # signing changes nothing for a reader without a key
+    with pytest.raises(CheckpointError, match="signature mismatch"):
+        verify_signature(ckpt, other)
+    # a doctored policy with a matching hash: fine without a key (that is the limit of
+    # hashes), refused with it
+    data = bytearray((ckpt / "policy.safetensors").read_bytes())
+    data[-1] ^= 0x01
+    _rewrite(ckpt, "policy.safetensors", bytes(data))
+    read_checkpoint(ckpt)
+    with pytest.raises(CheckpointError, match="signature mismatch"):
+        ActorPolicy.from_checkpoint(ckpt, key=key)
+    with pytest.raises(CheckpointError, match="at least 16"):
+        sign_checkpoint(ckpt, b"short")
+
+
+def test_cli_sign_verify_and_signed_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from klsac_core.cli import main
+
+    ckpt = _saved(tmp_path)
+    keyfile = tmp_path / "key"
+    keyfile.write_bytes(os.urandom(32).hex().encode() + b"\n")
+    assert main(["verify", "--checkpoint", str(ckpt), "--key-file", str(keyfile)]) == 2
+    assert "not signed" in capsys.readouterr().err
+    assert main(["sign", "--checkpoint", str(ckpt), "--key-file", str(keyfile)]) == 0
+    assert main(["verify", "--checkpoint", str(ckpt), "--key-file", str(keyfile)]) == 0
+    assert "signature valid" in capsys.readouterr().out
+    prov = tmp_path / "prov.json"
+    prov.write_text(json.dumps({"seed": 0}))
+    model = tmp_path / "model"
+    assert main(["export", "--checkpoint", str(ckpt), "--out", str(model), "--provenance", str(prov),
+                 "--key-file", str(keyfile)]) == 0
+    from klsac_core.checkpoint import load_signing_key
+
+    ActorPolicy.from_checkpoint(model, key=load_signing_key(keyfile))
+    (tmp_path / "short").write_text("abc")
+    assert main(["sign", "--checkpoint", str(ckpt), "--key-file", str(tmp_path / "short")]) == 2
+    assert "at least 16" in capsys.readouterr().err
+
+
+def test_trainer_generations_are_signed_with_the_key(tmp_path: Path) -> None:
+    from klsac_core.checkpoint import verify_signature
+
+    key = b"t" * 20
+    gen = save_generation(tmp_path, _agent(), {"run_id": "x"}, signing_key=key)
+    verify_signature(gen / "agent", key)
+    assert load_latest(tmp_path) is not None
+
+
+@pytest.mark.ros
+def test_policy_node_with_a_key_refuses_an_unsigned_checkpoint(tmp_path: Path, workspace: Path) -> None:
+    ckpt = _saved(tmp_path)
+    keyfile = tmp_path / "key"
+    keyfile.write_bytes(b"x" * 32)
+    proc = subprocess.run([str(ROOT / "bin" / "klsac-run"), "-m", "klsac_ros.policy_node", "--ros-args",
+                           "-p", f"checkpoint:={ckpt}", "-p", f"signing_key_file:={keyfile}"],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          env={**os.environ, "ROS_DOMAIN_ID": "232"})
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "policy_node: cannot start:" in proc.stderr and "not signed" in proc.stderr

@@ -37,6 +37,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
+from .checkpoint import load_signing_key, read_checkpoint, sign_checkpoint  # noqa: E402
 from .errors import CheckpointError  # noqa: E402
 
 __all__ = ["build_parser", "main"]
@@ -70,6 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--checkpoint", required=True, help="agent checkpoint directory (KLSAC.save)")
     ex.add_argument("--out", required=True, help="model directory to write, e.g. models/ur5_grasp")
     ex.add_argument("--provenance", required=True, help="JSON file: command, commit, seed, config, evaluation")
+    ex.add_argument("--key-file", default=None, help="sign the model (HMAC-SHA256 of its manifest) with this key; "
+                    "policy_node signing_key_file then refuses anything else")
+    sg = sub.add_parser("sign", help="sign a checkpoint or model directory (HMAC-SHA256 of its manifest)")
+    sg.add_argument("--checkpoint", required=True, help="checkpoint or model directory")
+    sg.add_argument("--key-file", required=True, help="file holding the key (>= 16 bytes)")
+    vf = sub.add_parser("verify", help="verify a checkpoint's files (and, with --key-file, its signature)")
+    vf.add_argument("--checkpoint", required=True)
+    vf.add_argument("--key-file", default=None)
     from .bench.cli import add_bench_commands  # the comparison harness (Tables 3-4)
 
     bench = sub.add_parser("bench", help="KLSAC vs SB3 baselines comparison (docs/benchmark.md)")
@@ -213,7 +222,21 @@ def _export(args: argparse.Namespace) -> int:
         raise ValueError(f"--provenance: {args.provenance} is not JSON ({err})") from err
     if not isinstance(provenance, dict):
         raise ValueError(f"--provenance: {args.provenance} must hold a JSON object")
-    print(export_policy(args.checkpoint, args.out, provenance))
+    out = export_policy(args.checkpoint, args.out, provenance)
+    if args.key_file:
+        sign_checkpoint(out, load_signing_key(args.key_file))
+    print(out)
+    return 0
+
+
+def _sign(args: argparse.Namespace) -> int:
+    print(sign_checkpoint(args.checkpoint, load_signing_key(args.key_file)))
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    files = read_checkpoint(args.checkpoint, key=load_signing_key(args.key_file) if args.key_file else None)
+    print(f"{args.checkpoint}: {len(files)} files verified" + (", signature valid" if args.key_file else ""))
     return 0
 
 
@@ -227,6 +250,10 @@ def main(argv: list[str] | None = None) -> int:
             return int(args.func(args))
         if args.command == "export":
             return _export(args)
+        if args.command == "sign":
+            return _sign(args)
+        if args.command == "verify":
+            return _verify(args)
         return _eval(args)
     except (ValueError, FileNotFoundError, CheckpointError) as err:
         print(f"klsac: error: {err}", file=sys.stderr)

@@ -134,13 +134,16 @@ class ActorPolicy:
                    version=int(meta.get("version", 0)), seed=seed)
 
     @classmethod
-    def from_checkpoint(cls, directory: str | Path, seed: int = 0) -> ActorPolicy:
+    def from_checkpoint(cls, directory: str | Path, seed: int = 0, key: bytes | None = None) -> ActorPolicy:
         """Load the policy of an agent checkpoint written by ``KLSAC.save``.
 
+        Args:
+            key: signing key: refuse the checkpoint unless its manifest's HMAC verifies.
+
         Raises:
-            CheckpointError: missing or corrupted checkpoint.
+            CheckpointError: missing, corrupted or (with ``key``) unsigned / wrongly signed.
         """
-        data = read_checkpoint(directory, [POLICY_FILE])[POLICY_FILE]
+        data = read_checkpoint(directory, [POLICY_FILE], key=key)[POLICY_FILE]
         try:
             return cls.from_state_bytes(data, seed=seed)
         except ValueError as err:

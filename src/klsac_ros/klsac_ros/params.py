@@ -16,6 +16,12 @@ __all__ = ["POLICY_PARAMETERS"]
 POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     # policy
     ParamSpec("checkpoint", "", "klsac_core checkpoint directory (ActorPolicy.from_checkpoint)"),
+    ParamSpec(
+        "signing_key_file",
+        "",
+        "file with the checkpoint signing key: only a checkpoint signed with it loads (klsac sign / "
+        "klsac export --key-file / trainer_node signing_key_file); '' = no signature check",
+    ),
     ParamSpec("deterministic", True, "use the mean action (tanh(mu)) instead of sampling"),
     ParamSpec("seed", 0, "seed of the action sampler when deterministic is false", (0, 2**31 - 1)),
     ParamSpec("torch_threads", 1, "torch intra-op threads of the actor (1: lowest latency)", (1, 64)),

@@ -97,11 +97,18 @@ __all__ = ["PolicyNode", "load_policy", "main"]
 _INPUTS = ("joints", "gripper", "object", "target", "obstacles", "status")
 
 
-def load_policy(checkpoint: str, seed: int = 0) -> Any:
-    """Load the KLSAC actor (``klsac_core.policy.ActorPolicy``) from a checkpoint directory."""
+def load_policy(checkpoint: str, seed: int = 0, signing_key_file: str = "") -> Any:
+    """Load the KLSAC actor (``klsac_core.policy.ActorPolicy``) from a checkpoint directory;
+    with ``signing_key_file`` only a checkpoint signed with that key (``klsac sign``).
+
+    Raises:
+        CheckpointError: missing, corrupted, or unsigned / wrongly signed with a key.
+    """
+    from klsac_core.checkpoint import load_signing_key
     from klsac_core.policy import ActorPolicy
 
-    return ActorPolicy.from_checkpoint(checkpoint, seed=seed)
+    key = load_signing_key(signing_key_file) if signing_key_file else None
+    return ActorPolicy.from_checkpoint(checkpoint, seed=seed, key=key)
 
 
 def _policy_obs_dim(policy: Any) -> int | None:
@@ -149,7 +156,7 @@ class PolicyNode(Node):
         if policy is None:
             if not p["checkpoint"]:
                 raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
-            policy = load_policy(str(p["checkpoint"]), int(p["seed"]))
+            policy = load_policy(str(p["checkpoint"]), int(p["seed"]), str(p["signing_key_file"]))
         self.policy = policy
         obs_dim = _policy_obs_dim(policy)
         self._obstacles = obs_dim == OBS_DIM_OBSTACLES

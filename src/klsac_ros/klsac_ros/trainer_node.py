@@ -98,6 +98,8 @@ TRAINER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("config_file", "", "YAML with sections klsac: (KLSACConfig) and trainer: ('' = built-in defaults)"),
     ParamSpec("overrides", "", "YAML mapping merged over config_file, e.g. '{trainer: {mode: lockstep}}'"),
     ParamSpec("checkpoint_dir", "", "directory of the run's checkpoints ('' = no checkpoints)"),
+    ParamSpec("signing_key_file", "", "sign every checkpoint generation with the key in this file, for a "
+              "policy_node with the same signing_key_file ('' = unsigned)"),
     ParamSpec("resume", True, "resume from the newest checkpoint in checkpoint_dir if there is one"),
     ParamSpec("workers", ["w0"], "worker ids; worker w publishes on /<w>/klsac/transitions"),
     ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML of the workers' env ('' = defaults)"),
@@ -242,6 +244,10 @@ class TrainerNode(Node):
             checkpoint_dir=ckpt_dir,
             episode_metrics=final_distances,
         )
+        if p["signing_key_file"]:
+            from klsac_core.checkpoint import load_signing_key
+
+            self.loop.signing_key = load_signing_key(resolve_path(str(p["signing_key_file"])))
 
         group = MutuallyExclusiveCallbackGroup()
         qos = transition_qos(int(p["transition_depth"]))

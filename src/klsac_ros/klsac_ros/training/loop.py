@@ -150,6 +150,7 @@ class TrainerLoop:
         self.run_id = str(state["run_id"])
         self._state = state
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir else None
+        self.signing_key: bytes | None = None  # trainer_node signing_key_file: sign every generation
         self._clock = clock
         self.worker_next_seq: dict[str, int] = {k: int(v) for k, v in state.get("worker_next_seq", {}).items()}
         self.worker_session: dict[str, int] = {k: int(v) for k, v in state.get("worker_session", {}).items()}
@@ -394,7 +395,8 @@ class TrainerLoop:
             return None
         t0 = time.perf_counter()
         try:
-            path = save_generation(self.checkpoint_dir, self.agent, self.trainer_state(), self.cfg.checkpoint_keep)
+            path = save_generation(self.checkpoint_dir, self.agent, self.trainer_state(), self.cfg.checkpoint_keep,
+                                   signing_key=self.signing_key)
         except Exception as err:  # noqa: BLE001 - a full disk must not end training
             self._log("error", f"checkpoint failed: {err!r}")
             self._last_ckpt_t = self._clock()

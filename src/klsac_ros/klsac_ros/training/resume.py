@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from klsac_core.agent import KLSAC
-from klsac_core.checkpoint import fsync_dir, read_checkpoint, write_checkpoint
+from klsac_core.checkpoint import fsync_dir, read_checkpoint, sign_checkpoint, write_checkpoint
 from klsac_core.errors import CheckpointError
 
 __all__ = [
@@ -85,9 +85,12 @@ def latest_agent_dir(checkpoint_dir: str | Path) -> Path | None:
 
 
 def save_generation(
-    checkpoint_dir: str | Path, agent: KLSAC, trainer_state: Mapping[str, Any], keep: int = 2
+    checkpoint_dir: str | Path, agent: KLSAC, trainer_state: Mapping[str, Any], keep: int = 2,
+    signing_key: bytes | None = None,
 ) -> Path:
     """Write generation ``n + 1`` (agent + trainer state), point ``LATEST`` at it, prune.
+    With ``signing_key`` the agent checkpoint is signed (``klsac_core.checkpoint``) before
+    ``LATEST`` names it, so a policy_node with the key can deploy it.
 
     Returns:
         The new generation's directory.
@@ -107,6 +110,8 @@ def save_generation(
     gen = root / f"gen-{n:06d}"
     gen.mkdir()
     agent.save(gen / "agent")
+    if signing_key is not None:
+        sign_checkpoint(gen / "agent", signing_key)
     state = dict(trainer_state)
     state["saved_wall_time"] = time.time()
     write_checkpoint(gen / "trainer", {TRAINER_FILE: json.dumps(state, indent=1, allow_nan=True).encode()})
