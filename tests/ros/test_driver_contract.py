@@ -89,7 +89,8 @@ def test_ur_driver_client_moves_simulated_arm(ros, launch) -> None:  # type: ign
 
 @pytest.mark.ros
 def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ignore[no-untyped-def]
-    sup = launch("sim_ground_truth", [("sim_node", "publish_camera", False)], only=["sim_node"])
+    sup = launch("sim_ground_truth", [("sim_node", "publish_camera", False), ("sim_node", "reset_rate_limit", 2.0)],
+                 only=["sim_node"])
     client = URDriverClient()
     try:
         assert client.spin_until(lambda: client.joint_state_count > 0, 60.0), logs_of(sup)
@@ -111,6 +112,21 @@ def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ig
             client.send_forward([value] * 6)
             assert client.spin_until(lambda c=count: client.joint_state_count > c, 10.0), logs_of(sup)
             assert np.max(np.abs(np.array(client.joints()) - before)) <= 0.12 + 5e-3
+        # issue 16 #9: a flood of reset calls is rate limited (here 2/s, burst 4), not obeyed
+        from klsac_interfaces.srv import ResetEpisode
+
+        reset = client.create_client(ResetEpisode, "/klsac/sim/reset")
+        assert reset.wait_for_service(10.0)
+        answers = []
+        t0 = time.monotonic()
+        for group in range(6):  # groups within the service queue's depth
+            futures = [reset.call_async(ResetEpisode.Request(seed=10 * group + i)) for i in range(8)]
+            assert client.spin_until(lambda fs=futures: all(f.done() for f in fs), 30.0)
+            answers += [f.result() for f in futures]
+        elapsed = time.monotonic() - t0
+        accepted = sum(a.success for a in answers)
+        assert accepted <= 4 + 2 * elapsed + 1, (accepted, elapsed)
+        assert any("rate limited" in a.message for a in answers)
         assert sup.exited() == []
     finally:
         client.destroy_node()

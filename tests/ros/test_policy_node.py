@@ -283,22 +283,41 @@ def test_dry_run_computes_but_sends_nothing(policy: Any) -> None:
     client = feeder.node.create_client(SetParameters, "/policy_node/set_parameters")
     assert client.wait_for_service(10.0)
 
-    def set_dry_run(value: bool) -> None:
+    def set_param(name: str, value: bool) -> bool:
         req = SetParameters.Request(parameters=[
-            Parameter(name="dry_run", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
+            Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
         ])
         fut = client.call_async(req)
-        assert spin_until(feeder.node, fut.done, 10.0) and fut.result().results[0].successful
+        assert spin_until(feeder.node, fut.done, 10.0)
+        return bool(fut.result().results[0].successful)
 
-    set_dry_run(True)
+    def arm(value: bool) -> Any:
+        from std_srvs.srv import SetBool
+
+        arm_client = feeder.node.create_client(SetBool, "/policy_node/arm")
+        assert arm_client.wait_for_service(10.0)
+        fut = arm_client.call_async(SetBool.Request(data=value))
+        assert spin_until(feeder.node, fut.done, 10.0)
+        return fut.result()
+
+    assert set_param("dry_run", True)  # disarming by parameter: always taken
     n = len(feeder.decisions)
     feeder.step()
     feeder.expect_silence()
     assert len(feeder.decisions) > n
     assert not feeder.decisions[-1].sent and feeder.decisions[-1].blocked_reason == "dry_run"
-    set_dry_run(False)
+    # issue 16 #9: arming by a parameter write from anywhere on the domain is refused ...
+    assert not set_param("dry_run", False)
+    assert not set_param("deterministic", False)  # read at start only
+    feeder.step()
+    feeder.expect_silence()
+    # ... it is the explicit, logged ~/arm call
+    assert arm(True).success
     feeder.step()
     feeder.expect_command()
+    assert "ARMED: commands are sent" in _log(sup)
+    results = [arm(True).success for _ in range(6)]  # rate limited: 1/s, burst 2
+    assert results.count(False) >= 3
 
 
 @pytest.mark.ros

@@ -188,10 +188,14 @@ class EpisodeRunner(Node):
             RuntimeError: the reset service failed.
         """
         t0 = time.monotonic()
-        future = self._reset.call_async(ResetEpisode.Request(seed=int(seed)))
-        if not self.spin_until(future.done, 30.0, executor) or future.result() is None:
-            raise RuntimeError(f"reset(seed={seed}) did not answer")
-        resp = future.result()
+        for _attempt in range(50):  # the sim rate-limits resets: wait for a token
+            future = self._reset.call_async(ResetEpisode.Request(seed=int(seed)))
+            if not self.spin_until(future.done, 30.0, executor) or future.result() is None:
+                raise RuntimeError(f"reset(seed={seed}) did not answer")
+            resp = future.result()
+            if resp.success or not resp.message.startswith("rate limited"):
+                break
+            self.spin_until(lambda: False, 0.25, executor)
         if not resp.success:
             raise RuntimeError(f"reset(seed={seed}) failed: {resp.message}")
         episode, start_ns = int(resp.episode), stamp_to_ns(resp.stamp)

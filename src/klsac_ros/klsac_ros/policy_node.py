@@ -59,6 +59,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from klsac_core.errors import CheckpointError
@@ -91,6 +92,7 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
+from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["PolicyNode", "load_policy", "main"]
 
@@ -208,6 +210,8 @@ class PolicyNode(Node):
             self.create_subscription(TaskStatus, str(p["status_topic"]), self._on_status, reliable)
         self.create_timer(0.02, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._arm_limit = RateLimiter(1.0, burst=2)
+        self.create_service(SetBool, "~/arm", self._on_arm)
         if holder is not None:
             from klsac_ros.training.worker import TrainingWorker
 
@@ -254,11 +258,33 @@ class PolicyNode(Node):
         return rules
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Parameters are read at start; at runtime only ``dry_run: true`` (disarm) is taken.
+        Arming is the explicit, logged, rate-limited ``~/arm`` call: a parameter write from
+        anywhere on the DDS domain must not start the robot."""
         for param in params:
-            if param.name == "dry_run":
-                self._dry_run = bool(param.value)
-                self._log.info(f"dry_run = {self._dry_run}")
+            if param.name == "dry_run" and not bool(param.value) and self._dry_run:
+                self._log.warning("refused: dry_run := false at runtime; arm with the ~/arm service")
+                return SetParametersResult(successful=False, reason="arming is the ~/arm service, not a parameter")
+            if param.name != "dry_run":
+                return SetParametersResult(successful=False,
+                                           reason=f"{param.name}: read at start only (restart the node to change it)")
+        for param in params:
+            if bool(param.value) and not self._dry_run:
+                self._dry_run = True
+                self._log.warning("DISARMED (dry_run := true): commands computed, none sent")
         return SetParametersResult(successful=True)
+
+    def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """``~/arm`` (std_srvs/SetBool): true arms (commands go to the controller), false
+        disarms; logged at WARN, rate limited."""
+        if not self._arm_limit.allow():
+            response.success, response.message = False, "rate limited"
+            return response
+        self._dry_run = not bool(request.data)
+        state = "ARMED: commands are sent to the controller" if request.data else "DISARMED: nothing is sent"
+        self._log.warning(f"{state} (~/arm {bool(request.data)})")
+        response.success, response.message = True, state
+        return response
 
     # -- input callbacks -------------------------------------------------------------------
     def _drop(self, what: str, err: object, cache: str | None = None) -> None:

@@ -91,6 +91,7 @@ from klsac_ros.training.threads import limit_threads
 from ur5_sim_bridge.conversions import ParamSpec, declare_parameters
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.task import observation_bounds, reward_bounds
+from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["TRAINER_PARAMETERS", "TrainerNode", "main", "resolve_path", "take_pending"]
 
@@ -98,6 +99,8 @@ TRAINER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("config_file", "", "YAML with sections klsac: (KLSACConfig) and trainer: ('' = built-in defaults)"),
     ParamSpec("overrides", "", "YAML mapping merged over config_file, e.g. '{trainer: {mode: lockstep}}'"),
     ParamSpec("checkpoint_dir", "", "directory of the run's checkpoints ('' = no checkpoints)"),
+    ParamSpec("checkpoint_rate_limit", 0.5, "~/checkpoint requests admitted per second (burst 2); more are "
+              "refused: anyone on the DDS domain can call it", (0.001, 1000.0)),
     ParamSpec("signing_key_file", "", "sign every checkpoint generation with the key in this file, for a "
               "policy_node with the same signing_key_file ('' = unsigned)"),
     ParamSpec("resume", True, "resume from the newest checkpoint in checkpoint_dir if there is one"),
@@ -244,6 +247,7 @@ class TrainerNode(Node):
             checkpoint_dir=ckpt_dir,
             episode_metrics=final_distances,
         )
+        self._checkpoint_limit = RateLimiter(float(p["checkpoint_rate_limit"]), burst=2)
         if p["signing_key_file"]:
             from klsac_core.checkpoint import load_signing_key
 
@@ -431,6 +435,12 @@ class TrainerNode(Node):
         )
 
     def _on_checkpoint(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if not self._checkpoint_limit.allow():
+            response.success = False
+            response.message = (f"rate limited ({self._checkpoint_limit.rate:g} checkpoint requests/s; "
+                                f"{self._checkpoint_limit.refused} refused)")
+            self._log.warning(response.message, throttle_duration_sec=self._throttle)
+            return response
         if self.loop.checkpoint_dir is None:
             response.success = False
             response.message = "checkpoint_dir is not set"

@@ -82,6 +82,7 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import fk_dh
+from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["SIM_PARAMETERS", "TOPICS", "SimNode", "main"]
 
@@ -124,6 +125,8 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
         "(false: keep executing them; the status still reports the flags)",
     ),
     ParamSpec("auto_reset", False, "start the next episode (seed + 1) by itself when one ends"),
+    ParamSpec("reset_rate_limit", 20.0, "reset service calls admitted per second (burst: twice that); more "
+              "are refused (success false): anyone on the DDS domain can call it", (0.1, 10000.0)),
     ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
 )
 
@@ -134,6 +137,8 @@ class SimNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sim_node", **kwargs)
         p = declare_parameters(self, SIM_PARAMETERS)
+        rate = float(p["reset_rate_limit"])
+        self._reset_limit = RateLimiter(rate, burst=max(1, int(2 * rate)))
         self._p = p
         cfg = load_env_config(p["env_config"]) if p["env_config"] else EnvConfig()
         self.env = UR5GraspEnv(cfg, obstacles=bool(p["obstacles"]))
@@ -216,6 +221,11 @@ class SimNode(Node):
         return self._sim_ns
 
     def _on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response) -> ResetEpisode.Response:
+        if not self._reset_limit.allow():
+            response.success = False
+            response.message = f"rate limited ({self._reset_limit.rate:g} resets/s; {self._reset_limit.refused} refused)"
+            self.get_logger().warning(response.message, throttle_duration_sec=self._throttle)
+            return response
         try:
             stamp_ns = self.reset_episode(int(request.seed))
         except Exception as err:  # noqa: BLE001 - report, keep serving
