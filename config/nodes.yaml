@@ -19,6 +19,10 @@ nodes:
     package: klsac_ros
     executable: policy_node
     params_files: [policy_node.yaml]
+  target_node:                        # the place targets on a cell (the simulator publishes its own)
+    package: klsac_ros
+    executable: target_node
+    parameters: {targets: [0.45, -0.15, 0.02]}
 
   # --- training over topics (klsac_ros.training): one trainer, acting workers w0, w1, each a
   # sim_node + policy_node pair in its own namespace. Every absolute name of the pair is
@@ -41,6 +45,7 @@ nodes:
         /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
         /clock: /w0/clock,
         /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
         /joint_states: /w0/joint_states,
         /klsac/object_pose: /w0/klsac/object_pose,
         /klsac/policy/command: /w0/klsac/policy/command,
@@ -74,6 +79,7 @@ nodes:
         /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
         /clock: /w0/clock,
         /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
         /joint_states: /w0/joint_states,
         /klsac/object_pose: /w0/klsac/object_pose,
         /klsac/policy/command: /w0/klsac/policy/command,
@@ -98,6 +104,7 @@ nodes:
         /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
         /clock: /w1/clock,
         /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
         /joint_states: /w1/joint_states,
         /klsac/object_pose: /w1/klsac/object_pose,
         /klsac/policy/command: /w1/klsac/policy/command,
@@ -131,6 +138,7 @@ nodes:
         /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
         /clock: /w1/clock,
         /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
         /joint_states: /w1/joint_states,
         /klsac/object_pose: /w1/klsac/object_pose,
         /klsac/policy/command: /w1/klsac/policy/command,
@@ -195,7 +203,7 @@ profiles:
     description: >-
       Real cell: the UR driver (ur_robot_driver) and realsense2_camera are started by
       launch/real.launch.py, not here; this profile adds perception and the policy.
-    nodes: [object_localizer, policy_node]
+    nodes: [object_localizer, policy_node, target_node]
     parameters:
       object_localizer: {input_reliability: best_effort}
       policy_node:

@@ -36,6 +36,7 @@ setup(
     entry_points={
         "console_scripts": [
             "policy_node = klsac_ros.policy_node:main",
+            "target_node = klsac_ros.target_node:main",
             "trainer_node = klsac_ros.trainer_node:main",
             "bringup = klsac_ros.bringup:main",
             "demo = klsac_ros.demo:main",

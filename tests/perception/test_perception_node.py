@@ -240,11 +240,19 @@ def test_size_mismatch(make_node: Any, frames: Frames) -> None:
         _feed(node, frames, 200.0 + j, depth=frames.depth(200.0 + j, small))
     assert node.poses_published == published and node.status.active() == ["size_mismatch"]
     assert node._logger.count("sizes differ") == 1
-    # camera_info of another resolution than the images
+    # issue 16 #8: a camera_info of another resolution arrives (the camera switches):
+    # frames still of the old size keep their own intrinsics, never the new ones
     info = camera_info_msg(frames.scene.K * [[0.5], [0.5], [1]], 320, 240)
     node._on_info(info)
     _feed(node, frames, 300.0)
-    assert node.poses_published == published and "size_mismatch" in node.status.active()
+    assert node.poses_published == published + 1 and "size_mismatch" not in node.status.active()
+    # no camera_info of the frames' size at all: refused
+    fresh = make_node()
+    fresh._on_info(info)
+    before = fresh.poses_published
+    for j in range(3):
+        _feed(fresh, frames, 400.0 + j)
+    assert fresh.poses_published == before and "size_mismatch" in fresh.status.active()
 
 
 def test_all_depth_invalid_at_marker(make_node: Any, frames: Frames) -> None:

@@ -80,6 +80,38 @@ def test_ur_driver_client_moves_simulated_arm(ros, launch) -> None:  # type: ign
             assert client.spin_until(lambda c=count: client.joint_state_count > c + 10, 10.0), logs_of(sup)
             q = np.array(client.joints())
             assert np.all(np.abs(q) <= 2 * np.pi + 0.05) and abs(q[2]) <= np.pi + 0.05, q
+
+        # issue 15 #4: the driver's stand-in publishes robot_program_running (latched) and,
+        # like the driver, does not move while the program is stopped
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import Bool
+
+        running: list[bool] = []
+        client.create_subscription(Bool, "/io_and_status_controller/robot_program_running",
+                                   lambda m: running.append(bool(m.data)),
+                                   QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert client.spin_until(lambda: running == [True], 10.0), running
+        params = client.create_client(SetParameters, "/sim_node/set_parameters")
+        assert params.wait_for_service(10.0)
+
+        def set_running(value: bool) -> None:
+            fut = params.call_async(SetParameters.Request(parameters=[Parameter(
+                name="program_running", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))]))
+            assert client.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+            assert client.spin_until(lambda: running[-1] is value, 10.0)
+
+        set_running(False)
+        before = np.array(client.joints())
+        client.send_forward(list(np.add(home, [0.1, 0, 0, 0, 0, 0])))
+        count = client.joint_state_count
+        assert client.spin_until(lambda: client.joint_state_count > count + 10, 10.0)
+        np.testing.assert_allclose(client.joints(), before, atol=TOL)  # no motion while stopped
+        set_running(True)
+        target = list(np.add(home, [0.1, 0, 0, 0, 0, 0]))
+        client.send_forward(target)
+        assert _reach(client, target, 10.0), (client.joints(), target)
         assert sup.exited() == []
     finally:
         client.destroy_node()

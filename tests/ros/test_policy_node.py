@@ -26,12 +26,18 @@ class Feeder:
     def __init__(self, rclpy: Any) -> None:
         from geometry_msgs.msg import PoseStamped
         from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Bool, Float64, Float64MultiArray
 
         from klsac_interfaces.msg import JointIncrement
 
         self.node = Node("feeder")
+        # the UR driver's state (io_and_status_controller publishes it latched)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.running = self.node.create_publisher(Bool, "/io_and_status_controller/robot_program_running", latched)
+        self.scaling = self.node.create_publisher(Float64, "/speed_scaling_state_broadcaster/speed_scaling", 10)
+        self.running.publish(Bool(data=True))
         self.js = self.node.create_publisher(JointState, "/joint_states", 10)
         self.obj = self.node.create_publisher(PoseStamped, "/klsac/object_pose", 10)
         self.target = self.node.create_publisher(PoseStamped, "/klsac/task/target_pose", 10)
@@ -369,5 +375,36 @@ def test_unknown_extra_joint_is_dropped(policy: Any) -> None:
     feeder.step(q=[*HOME_Q, 0.0], names=[*JOINT_NAMES, "mystery_joint"])
     feeder.expect_silence()
     assert "unknown joint names ['mystery_joint']" in _log(sup)
+    feeder.step()
+    feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_commands_only_while_the_robot_program_runs_and_moves(policy: Any) -> None:
+    """Issue 15 #4: robot_program_running false -> no command (the driver would drop it
+    and the node would count it as sent); true -> commands again; a speed scaling below
+    min_speed_scaling (a paused robot) -> no command."""
+    from std_msgs.msg import Bool, Float64
+
+    feeder, sup = policy
+    feeder.step()
+    feeder.expect_command()
+    feeder.running.publish(Bool(data=False))
+    spin_for(feeder.node, 0.1)
+    feeder.step()
+    feeder.expect_silence()
+    assert feeder.decisions[-1].blocked_reason == "program_not_running"
+    assert "robot program stopped" in _log(sup)
+    feeder.running.publish(Bool(data=True))
+    spin_for(feeder.node, 0.1)
+    feeder.step()
+    feeder.expect_command()
+    feeder.scaling.publish(Float64(data=0.0))
+    spin_for(feeder.node, 0.1)
+    feeder.step()
+    feeder.expect_silence()
+    assert feeder.decisions[-1].blocked_reason.startswith("speed_scaling:0.0 %")
+    feeder.scaling.publish(Float64(data=100.0))
+    spin_for(feeder.node, 0.1)
     feeder.step()
     feeder.expect_command()

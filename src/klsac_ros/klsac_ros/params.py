@@ -90,6 +90,14 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("target_topic", "/klsac/task/target_pose", "geometry_msgs/PoseStamped target input"),
     ParamSpec("obstacles_topic", "/klsac/task/obstacles", "geometry_msgs/PoseArray obstacles input"),
     ParamSpec("status_topic", "/klsac/task/status", "klsac_interfaces/TaskStatus input"),
+    ParamSpec("program_running_topic", "/io_and_status_controller/robot_program_running",
+              "std_msgs/Bool of the UR driver (latched): the External Control program runs"),
+    ParamSpec("speed_scaling_topic", "/speed_scaling_state_broadcaster/speed_scaling",
+              "std_msgs/Float64 of the UR driver: execution speed [%] (slider x target fraction)"),
+    ParamSpec("require_program_running", True, "command only while program_running_topic says true (no "
+              "message yet = not running); false for bag replays without the driver's topics"),
+    ParamSpec("min_speed_scaling", 1.0, "no command while the reported speed scaling [%] is below this (a "
+              "paused or slowed robot would queue targets it cannot follow)", (0.0, 100.0)),
     # outputs
     ParamSpec(
         "command_interface",

@@ -56,9 +56,9 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -208,6 +208,15 @@ class PolicyNode(Node):
             self.create_subscription(PoseArray, str(p["obstacles_topic"]), self._on_obstacles, reliable)
         if p["use_status"]:
             self.create_subscription(TaskStatus, str(p["status_topic"]), self._on_status, reliable)
+        # the driver's state: commands only while the program runs and the robot moves
+        self._require_running = bool(p["require_program_running"])
+        self._min_scaling = float(p["min_speed_scaling"])
+        self._program_running: bool | None = None
+        self._speed_scaling: float | None = None
+        latched_in = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Bool, str(p["program_running_topic"]), self._on_program_running, latched_in)
+        self.create_subscription(Float64, str(p["speed_scaling_topic"]), self._on_speed_scaling, reliable)
         self.create_timer(0.02, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._arm_limit = RateLimiter(1.0, burst=2)
@@ -336,6 +345,28 @@ class PolicyNode(Node):
             elif self._pending is not None:
                 self._pending = (stamp_ns, self._pending[1])
         self._try_decide(now_ns)
+
+    def _on_program_running(self, msg: Bool) -> None:
+        running = bool(msg.data)
+        if running != self._program_running:
+            self._log.warning(f"robot program {'running: commands allowed' if running else 'stopped: no commands'}")
+        self._program_running = running
+
+    def _on_speed_scaling(self, msg: Float64) -> None:
+        value = float(msg.data)
+        if not math.isfinite(value):
+            self._drop("speed_scaling", f"non-finite {value}")
+            self._speed_scaling = None
+            return
+        self._speed_scaling = value
+
+    def _gate(self) -> str:
+        """Why the driver's state forbids a command now ('' = it does not)."""
+        if self._require_running and not self._program_running:
+            return "program_not_running" if self._program_running is False else "program_not_running:no message yet"
+        if self._speed_scaling is not None and self._speed_scaling < self._min_scaling:
+            return f"speed_scaling:{self._speed_scaling:.1f} % < {self._min_scaling:.1f} %"
+        return ""
 
     def _fresh_joint_stamp(self, stamp_ns: int) -> bool:
         """Real time: a ``/joint_states`` stamp further than ``input_timeout`` from this
@@ -503,8 +534,8 @@ class PolicyNode(Node):
             return
         self.decisions += 1
         stamp = ns_to_time(stamp_ns)
-        reason = "dry_run" if self._dry_run else ""
-        if not self._dry_run:
+        reason = "dry_run" if self._dry_run else self._gate()
+        if not reason:
             if self._traj_pub is not None:
                 duration = trajectory_duration(
                     result.delta,

@@ -124,6 +124,7 @@ class ObjectLocalizerNode(Node):
             self._T_base_camera = pose_to_transform(p["camera_extrinsic"])
         self._recalibration_period_s = float(p["recalibration_period_s"])
         self._intr: CameraIntrinsics | None = None
+        self._intr_by_size: dict[tuple[int, int], CameraIntrinsics] = {}
         self._sync: StampSynchronizer[Image, Image] = StampSynchronizer(
             float(p["sync_tolerance_s"]), int(p["sync_queue_size"])
         )
@@ -197,13 +198,19 @@ class ObjectLocalizerNode(Node):
             intr = camera_info_to_intrinsics(msg)
         except CameraInfoError as err:
             self._intr = None  # never localise with intrinsics we no longer trust
+            self._intr_by_size.clear()
             self._fault("invalid_camera_info", str(err))
             return
         except Exception as err:  # noqa: BLE001 - malformed message must not kill the node
             self._intr = None
+            self._intr_by_size.clear()
             self._fault("invalid_camera_info", repr(err))
             return
         self._intr = intr
+        if intr.width > 0 and intr.height > 0:
+            # per image size: frames already in flight when the resolution changes keep
+            # their own intrinsics instead of being paired with the new camera_info
+            self._intr_by_size[(intr.height, intr.width)] = intr
         self._ok("no_camera_info", "invalid_camera_info")
 
     def _on_color(self, msg: Image) -> None:
@@ -250,6 +257,7 @@ class ObjectLocalizerNode(Node):
         if decoded is None:
             return
         grey, depth_m = decoded
+        intr = self._intr_by_size.get((int(grey.shape[0]), int(grey.shape[1])), intr)
         sizes = {"colour": grey.shape[:2], "depth": depth_m.shape[:2]}
         if intr.width > 0 and intr.height > 0:
             sizes["camera_info"] = (intr.height, intr.width)

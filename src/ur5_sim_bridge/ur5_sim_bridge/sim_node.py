@@ -9,7 +9,8 @@ published                                           type / notes
 ==================================================  ==========================================
 ``/joint_states``                                   sensor_msgs/JointState, UR joint names
 ``/tcp_pose_broadcaster/pose``                      geometry_msgs/PoseStamped, tool0 in ``base``
-``/speed_scaling_state_broadcaster/speed_scaling``  std_msgs/Float64, 100.0 (percent)
+``/speed_scaling_state_broadcaster/speed_scaling``  std_msgs/Float64 [%], param ``speed_scaling`` (100)
+``/io_and_status_controller/robot_program_running``  std_msgs/Bool (latched), param ``program_running``
 ``/camera/camera/color/image_raw``                  sensor_msgs/Image rgb8
 ``/camera/camera/color/camera_info``                sensor_msgs/CameraInfo
 ``/camera/camera/aligned_depth_to_color/image_raw`` sensor_msgs/Image 16UC1 [mm]
@@ -50,12 +51,14 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray, PoseStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from klsac_interfaces.msg import TaskStatus
@@ -91,6 +94,7 @@ TOPICS = {
     "joint_states": "/joint_states",
     "tcp_pose": "/tcp_pose_broadcaster/pose",
     "speed_scaling": "/speed_scaling_state_broadcaster/speed_scaling",
+    "program_running": "/io_and_status_controller/robot_program_running",
     "forward": "/forward_position_controller/commands",
     "trajectory": "/scaled_joint_trajectory_controller/joint_trajectory",
     "color": "/camera/camera/color/image_raw",
@@ -125,6 +129,10 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
         "(false: keep executing them; the status still reports the flags)",
     ),
     ParamSpec("auto_reset", False, "start the next episode (seed + 1) by itself when one ends"),
+    ParamSpec("program_running", True, "what the driver's robot_program_running reports (latched); settable "
+              "at runtime, as the pendant's play / stop", read_only=False),
+    ParamSpec("speed_scaling", 100.0, "what the driver's speed_scaling reports [%]; settable at runtime, as "
+              "the pendant's speed slider (the simulation itself is not slowed)", (0.0, 100.0), read_only=False),
     ParamSpec("reset_rate_limit", 20.0, "reset service calls admitted per second (burst: twice that); more "
               "are refused (success false): anyone on the DDS domain can call it", (0.1, 10000.0)),
     ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
@@ -183,7 +191,9 @@ class SimNode(Node):
         self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable)
         self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable)
         self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
-        self._speed_pub.publish(Float64(data=100.0))
+        self._running_pub = self.create_publisher(Bool, TOPICS["program_running"], latched)
+        self._publish_driver_state(bool(p["program_running"]), float(p["speed_scaling"]))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         if self._lockstep:
             self.create_timer(min(0.1, float(p["republish_period"]) / 2), self._on_idle_timer)
@@ -239,12 +249,32 @@ class SimNode(Node):
         response.stamp = ns_to_time(stamp_ns)
         return response
 
+    def _publish_driver_state(self, running: bool, scaling: float) -> None:
+        self._program_running, self._speed_scaling = running, scaling
+        self._running_pub.publish(Bool(data=running))
+        self._speed_pub.publish(Float64(data=scaling))
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        running, scaling = self._program_running, self._speed_scaling
+        for param in params:
+            if param.name == "program_running":
+                running = bool(param.value)
+            elif param.name == "speed_scaling":
+                scaling = float(param.value)
+        if (running, scaling) != (self._program_running, self._speed_scaling):
+            self.get_logger().info(f"driver state: program_running {running}, speed_scaling {scaling:g} %")
+            self._publish_driver_state(running, scaling)
+        return SetParametersResult(successful=True)
+
     # -- commands --------------------------------------------------------------------------
     def _reject(self, text: str) -> None:
         self.commands_rejected += 1
         self.get_logger().warning(f"command dropped: {text}", throttle_duration_sec=self._throttle)
 
     def _on_forward(self, msg: Float64MultiArray) -> None:
+        if not self._program_running:  # as the driver: no External Control program, no motion
+            self._reject(f"{TOPICS['forward']}: robot program not running")
+            return
         try:
             q = forward_command_positions(msg.data)
         except CommandError as err:
@@ -259,6 +289,9 @@ class SimNode(Node):
             self._hold, self._trajectory = q, None
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        if not self._program_running:
+            self._reject(f"{TOPICS['trajectory']}: robot program not running")
+            return
         try:
             points = trajectory_points(msg)
         except CommandError as err:
@@ -311,6 +344,10 @@ class SimNode(Node):
             self._publish_state(camera=self._camera)
 
     def _on_control_timer(self) -> None:
+        if not self._program_running:  # the program stopped: the arm stands, the commands are gone
+            self._hold = self._trajectory = None
+            self._publish_state(camera=False)
+            return
         if self._trajectory is not None:
             start_ns, q0, points = self._trajectory
             t = max(0.0, (self._sim_ns + self._period_ns - start_ns) * 1e-9)
