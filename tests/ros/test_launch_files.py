@@ -32,3 +32,18 @@ def test_real_launch_uses_the_drivers_topics() -> None:
     real = {n.key: n for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
     assert set(real) == {"object_localizer", "policy_node", "target_node"}  # the place targets on a cell
     assert real["policy_node"].parameters["mode"] == "realtime"
+
+
+def test_real_launch_starts_the_controller_the_policy_commands() -> None:
+    """Issue 15 #4: the driver's initial_joint_controller follows command_interface, and each
+    one's topic is the controller's own (ur_robot_driver controller names)."""
+    from klsac_ros.params import POLICY_PARAMETERS, initial_joint_controller
+
+    text = (LAUNCH / "real.launch.py").read_text()
+    assert '"initial_joint_controller": initial_joint_controller(interface)' in text
+    defaults = {p.name: p.default for p in POLICY_PARAMETERS}
+    for interface, topic_param in (("trajectory", "trajectory_topic"), ("forward_position", "forward_topic")):
+        controller = initial_joint_controller(interface)
+        assert str(defaults[topic_param]).startswith(f"/{controller}/")
+    with pytest.raises(ValueError, match="command_interface"):
+        initial_joint_controller("none")

@@ -10,7 +10,7 @@ import math
 
 from ur5_sim_bridge.conversions import ParamSpec
 
-__all__ = ["POLICY_PARAMETERS"]
+__all__ = ["POLICY_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
 
 
 POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -118,3 +118,25 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("workspace_max", [1.0, 1.0, 1.2], "gripper-centre box upper corner in base_link [m]"),
     ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
 )
+
+
+#: ``command_interface`` -> the UR driver controller that executes it (its
+#: ``initial_joint_controller`` launch argument): commands to a controller that is not
+#: active are dropped by the driver without a word.
+UR_CONTROLLERS = {
+    "trajectory": "scaled_joint_trajectory_controller",
+    "forward_position": "forward_position_controller",
+}
+
+
+def initial_joint_controller(command_interface: str) -> str:
+    """The UR driver's ``initial_joint_controller`` for ``command_interface``.
+
+    Raises:
+        ValueError: not a command interface that drives a controller.
+    """
+    try:
+        return UR_CONTROLLERS[command_interface]
+    except KeyError:
+        raise ValueError(f"command_interface: {command_interface!r} drives no UR controller "
+                         f"(one of {', '.join(UR_CONTROLLERS)})") from None

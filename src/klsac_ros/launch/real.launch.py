@@ -30,6 +30,7 @@ from launch.substitutions import LaunchConfiguration  # type: ignore[attr-define
 from launch_ros.actions import Node  # type: ignore[attr-defined]
 
 from klsac_ros.nodes_config import load_profile
+from klsac_ros.params import initial_joint_controller
 
 
 def _nodes(context, *args, **kwargs):
@@ -54,21 +55,27 @@ def _nodes(context, *args, **kwargs):
     ]
 
 
-def generate_launch_description():
-    default_config = str(Path(get_package_share_directory("klsac_ros")) / "config" / "nodes.yaml")
-    drivers = LaunchConfiguration("launch_drivers")
-    ur = IncludeLaunchDescription(
+def _ur_driver(context, *args, **kwargs):
+    # the driver starts the controller the policy commands (one home: klsac_ros.params)
+    interface = LaunchConfiguration("command_interface").perform(context)
+    return [IncludeLaunchDescription(
         PythonLaunchDescriptionSource(
             str(Path(get_package_share_directory("ur_robot_driver")) / "launch" / "ur_control.launch.py")
         ),
         launch_arguments={
             "ur_type": "ur5",
             "robot_ip": LaunchConfiguration("robot_ip"),
-            "initial_joint_controller": "scaled_joint_trajectory_controller",
+            "initial_joint_controller": initial_joint_controller(interface),
             "launch_rviz": "false",
         }.items(),
-        condition=IfCondition(drivers),
-    )
+        condition=IfCondition(LaunchConfiguration("launch_drivers")),
+    )]
+
+
+def generate_launch_description():
+    default_config = str(Path(get_package_share_directory("klsac_ros")) / "config" / "nodes.yaml")
+    drivers = LaunchConfiguration("launch_drivers")
+    ur = OpaqueFunction(function=_ur_driver)
     camera = IncludeLaunchDescription(
         PythonLaunchDescriptionSource(
             str(Path(get_package_share_directory("realsense2_camera")) / "launch" / "rs_launch.py")
