@@ -28,7 +28,7 @@ from klsac_core.config import KLSACConfig, config_from_dict, config_to_dict, loa
 from klsac_core.eventlog import ScalarEventWriter
 from klsac_core.training import EpisodeStats, scale_action, train, update_scalars
 
-__all__ = ["KLSACAdapter", "klsac_config_from_kwargs"]
+__all__ = ["KLSACAdapter", "find_demonstrator", "klsac_config_from_kwargs"]
 
 
 def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
@@ -48,6 +48,25 @@ def klsac_config_from_kwargs(kwargs: Mapping[str, Any]) -> KLSACConfig:
     path = kw.pop("config_file", None)
     base = load_config(path) if path else KLSACConfig()
     return config_from_dict(_deep_merge(config_to_dict(base), kw))
+
+
+def find_demonstrator(env: gym.Env) -> Any:
+    """``make_demonstrator(env)`` of the env's own module or the nearest package above it
+    (``ur5_sim_bridge.envs.make_demonstrator`` for the UR5 envs), as ``klsac train`` finds it.
+
+    Raises:
+        ValueError: the config asks for demonstrations and no module offers a demonstrator.
+    """
+    import importlib
+
+    module = type(env.unwrapped).__module__
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        factory = getattr(importlib.import_module(".".join(parts[:n])), "make_demonstrator", None)
+        if callable(factory):
+            return factory(env)
+    raise ValueError(f"agent.demo_episodes: the config asks for demonstrations, but {module} and its packages "
+                     "define no make_demonstrator(env)")
 
 
 class _EpisodeInfo(gym.Wrapper):
@@ -93,10 +112,13 @@ class KLSACAdapter(Adapter):
                 ctx.commit(self.save)
             return not ctx.finished
 
+        demonstrator = None
+        if self.config.agent.demo_episodes > 0 and self.agent.demo_episodes == 0:
+            demonstrator = find_demonstrator(self.env)
         # per-update scalars (TensorBoard, step = env steps), as ``klsac train`` writes them
         with ScalarEventWriter(ctx.run_dir / "tensorboard") as events:
             train(self.env, self.agent, ctx.remaining, callback=on_episode,
-                  seed=ctx.first_reset_seed(),
+                  seed=ctx.first_reset_seed(), demonstrator=demonstrator,
                   update_callback=lambda st: events.add(st.env_steps, update_scalars(st)))
 
     def save(self, directory: Path) -> None:
