@@ -408,3 +408,33 @@ def test_commands_only_while_the_robot_program_runs_and_moves(policy: Any) -> No
     spin_for(feeder.node, 0.1)
     feeder.step()
     feeder.expect_command()
+
+
+@pytest.mark.ros
+def test_diagnostics_report_counts_inputs_and_the_driver_state(policy: Any) -> None:
+    """Issue 15 #5: /diagnostics at ~1 Hz with sent/blocked/dropped counts, latency, input
+    ages and the driver's state; WARN while not commanding."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Bool
+
+    feeder, _ = policy
+    got: list[Any] = []
+    feeder.node.create_subscription(DiagnosticArray, "/diagnostics", got.append, 10)
+
+    def latest() -> tuple[int, dict[str, str]]:
+        st = [s for m in got for s in m.status if s.name == "policy_node: policy"][-1]
+        return st.level[0] if isinstance(st.level, bytes) else int(st.level), {kv.key: kv.value for kv in st.values}
+
+    feeder.step()
+    feeder.expect_command()
+    assert spin_until(feeder.node, lambda: any(s.name == "policy_node: policy" for m in got for s in m.status), 5.0)
+    level, values = latest()
+    assert level == 0 and values["program_running"] == "true" and int(values["sent"]) > 0
+    assert float(values["age_joints"]) < 5.0 and float(values["latency_ms_p99"]) > 0
+    feeder.running.publish(Bool(data=False))
+    n = len(got)
+    assert spin_until(feeder.node, lambda: len(got) > n + 1, 5.0)
+    level, values = latest()
+    assert level == 1 and values["program_running"] == "false"
+    feeder.running.publish(Bool(data=True))
+    spin_for(feeder.node, 0.1)

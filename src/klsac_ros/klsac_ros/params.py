@@ -96,6 +96,7 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
               "std_msgs/Float64 of the UR driver: execution speed [%] (slider x target fraction)"),
     ParamSpec("require_program_running", True, "command only while program_running_topic says true (no "
               "message yet = not running); false for bag replays without the driver's topics"),
+    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", (0.05, 60.0)),
     ParamSpec("min_speed_scaling", 1.0, "no command while the reported speed scaling [%] is below this (a "
               "paused or slowed robot would queue targets it cannot follow)", (0.0, 100.0)),
     # outputs

@@ -51,6 +51,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -82,6 +83,7 @@ from klsac_ros.safety import (
     trajectory_duration,
 )
 from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inputs
+from klsac_ros.training.conversions import diagnostics_msg
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     declare_parameters,
@@ -217,6 +219,9 @@ class PolicyNode(Node):
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(Bool, str(p["program_running_topic"]), self._on_program_running, latched_in)
         self.create_subscription(Float64, str(p["speed_scaling_topic"]), self._on_speed_scaling, reliable)
+        # /diagnostics at ~1 Hz: what an operator checks first on a cell
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(float(p["diagnostics_period"]), self._publish_diagnostics)
         self.create_timer(0.02, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._arm_limit = RateLimiter(1.0, burst=2)
@@ -345,6 +350,30 @@ class PolicyNode(Node):
             elif self._pending is not None:
                 self._pending = (stamp_ns, self._pending[1])
         self._try_decide(now_ns)
+
+    def diagnostics(self) -> tuple[int, str, dict[str, Any]]:
+        """``(level, message, values)`` of ``/diagnostics``: counts, latency, the driver's
+        state and the age of every input [s] since its last receipt."""
+        now = time.perf_counter_ns()
+        lat = np.fromiter(self.latencies_ms, dtype=np.float64)[-1000:] if self.latencies_ms else np.zeros(0)
+        values: dict[str, Any] = {
+            "dry_run": self._dry_run, "program_running": self._program_running,
+            "speed_scaling": self._speed_scaling, "decisions": self.decisions, "sent": self.sent,
+            "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
+            "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else math.nan,
+        }
+        for name in self._cache.names:
+            sample = self._cache.get(name)
+            values[f"age_{name}"] = (now - sample.received_ns) * 1e-9 if sample is not None else math.nan
+        values.update({f"blocked_{k}": v for k, v in sorted(self.blocked.items())})
+        values.update({f"dropped_{k}": v for k, v in sorted(self.dropped.items())})
+        gate = "dry_run" if self._dry_run else self._gate()
+        return (1, f"not commanding: {gate}", values) if gate else (0, "commanding", values)
+
+    def _publish_diagnostics(self) -> None:
+        level, message, values = self.diagnostics()
+        self._diag_pub.publish(diagnostics_msg(DiagnosticArray, DiagnosticStatus, KeyValue, "policy_node: policy",
+                                               "klsac_policy", values, level, message, self.get_clock().now().to_msg()))
 
     def _on_program_running(self, msg: Bool) -> None:
         running = bool(msg.data)
