@@ -159,6 +159,14 @@ def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ig
         accepted = sum(a.success for a in answers)
         assert accepted <= 4 + 2 * elapsed + 1, (accepted, elapsed)
         assert any("rate limited" in a.message for a in answers)
+        # issue 15 #5: sim_node's /diagnostics counts them
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        diags: list[dict[str, str]] = []
+        client.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(
+            {kv.key: kv.value for kv in st.values} for st in m.status if st.name == "sim_node: simulated UR5"), 10)
+        assert client.spin_until(lambda: bool(diags), 5.0)
+        assert int(diags[-1]["resets_refused"]) == len(answers) - accepted and diags[-1]["program_running"] == "true"
         assert sup.exited() == []
     finally:
         client.destroy_node()

@@ -41,6 +41,7 @@ __all__ = [
     "camera_info_msg",
     "check_choices",
     "declare_parameters",
+    "diagnostics_msg",
     "depth_image_msg",
     "depth_mm_image_msg",
     "duration_to_sec",
@@ -446,3 +447,39 @@ def declare_parameters(node: Any, specs: Iterable[ParamSpec]) -> dict[str, Any]:
         values[spec.name] = node.declare_parameter(spec.name, spec.default, d).value
     check_choices(specs, values)
     return values
+
+
+def _diag_fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def diagnostics_msg(
+    array_type: Any,
+    status_type: Any,
+    key_value_type: Any,
+    name: str,
+    hardware_id: str,
+    values: Mapping[str, Any],
+    level: int = 0,
+    message: str = "",
+    stamp: Any | None = None,
+) -> Any:
+    """One ``diagnostic_msgs/DiagnosticArray`` holding one status with ``values`` as key/values.
+
+    ``level`` is ``DiagnosticStatus.OK`` (0), ``WARN`` (1) or ``ERROR`` (2).
+    """
+    status = status_type()
+    status.level = bytes([int(level)])
+    status.name = name
+    status.hardware_id = hardware_id
+    status.message = message
+    status.values = [key_value_type(key=str(k), value=_diag_fmt(v)) for k, v in values.items()]
+    out = array_type()
+    if stamp is not None:
+        out.header.stamp = stamp
+    out.status = [status]
+    return out

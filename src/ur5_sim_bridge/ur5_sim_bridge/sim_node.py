@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -71,6 +72,7 @@ from ur5_sim_bridge.conversions import (
     camera_info_msg,
     declare_parameters,
     depth_mm_image_msg,
+    diagnostics_msg,
     forward_command_positions,
     interpolate_trajectory,
     joint_state_msg,
@@ -129,6 +131,7 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
         "(false: keep executing them; the status still reports the flags)",
     ),
     ParamSpec("auto_reset", False, "start the next episode (seed + 1) by itself when one ends"),
+    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages (wall clock)", (0.05, 60.0)),
     ParamSpec("program_running", True, "what the driver's robot_program_running reports (latched); settable "
               "at runtime, as the pendant's play / stop", read_only=False),
     ParamSpec("speed_scaling", 100.0, "what the driver's speed_scaling reports [%]; settable at runtime, as "
@@ -192,6 +195,8 @@ class SimNode(Node):
         self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable)
         self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
         self._running_pub = self.create_publisher(Bool, TOPICS["program_running"], latched)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(float(p["diagnostics_period"]), self._publish_diagnostics)
         self._publish_driver_state(bool(p["program_running"]), float(p["speed_scaling"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -248,6 +253,23 @@ class SimNode(Node):
         response.episode = self._episode
         response.stamp = ns_to_time(stamp_ns)
         return response
+
+    def diagnostics(self) -> tuple[int, str, dict[str, Any]]:
+        """``(level, message, values)`` of ``/diagnostics``."""
+        values: dict[str, Any] = {
+            "episode": self._episode, "steps_total": self.steps_total, "commands_rejected": self.commands_rejected,
+            "resets_refused": self._reset_limit.refused, "program_running": self._program_running,
+            "speed_scaling": self._speed_scaling, "lockstep": self._lockstep, "episode_over": self._episode_over,
+            "sim_time_s": self._sim_ns * 1e-9,
+        }
+        if not self._program_running:
+            return 1, "robot program stopped: commands are dropped", values
+        return 0, "running", values
+
+    def _publish_diagnostics(self) -> None:
+        level, message, values = self.diagnostics()
+        self._diag_pub.publish(diagnostics_msg(DiagnosticArray, DiagnosticStatus, KeyValue, "sim_node: simulated UR5",
+                                               "ur5_sim", values, level, message, ns_to_time(self._sim_ns)))
 
     def _publish_driver_state(self, running: bool, scaling: float) -> None:
         self._program_running, self._speed_scaling = running, scaling

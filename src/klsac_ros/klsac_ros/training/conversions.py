@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ur5_sim_bridge.conversions import diagnostics_msg
+
 __all__ = [
     "WEIGHTS_FORMAT",
     "CdrError",
@@ -313,37 +315,4 @@ def progress_from_msg(msg: Any) -> ProgressInfo:
     )
 
 
-def _fmt(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    return str(value)
-
-
-def diagnostics_msg(
-    array_type: Any,
-    status_type: Any,
-    key_value_type: Any,
-    name: str,
-    hardware_id: str,
-    values: Mapping[str, Any],
-    level: int = 0,
-    message: str = "",
-    stamp: Any | None = None,
-) -> Any:
-    """One ``diagnostic_msgs/DiagnosticArray`` holding one status with ``values`` as key/values.
-
-    ``level`` is ``DiagnosticStatus.OK`` (0), ``WARN`` (1) or ``ERROR`` (2).
-    """
-    status = status_type()
-    status.level = bytes([int(level)])
-    status.name = name
-    status.hardware_id = hardware_id
-    status.message = message
-    status.values = [key_value_type(key=str(k), value=_fmt(v)) for k, v in values.items()]
-    out = array_type()
-    if stamp is not None:
-        out.header.stamp = stamp
-    out.status = [status]
-    return out
+# diagnostics_msg: one home, ur5_sim_bridge.conversions (sim_node publishes /diagnostics too)
