@@ -205,7 +205,7 @@ profiles:
       launch/real.launch.py, not here; this profile adds perception and the policy.
     nodes: [object_localizer, policy_node, target_node]
     parameters:
-      object_localizer: {input_reliability: best_effort}
+      object_localizer: {input_reliability: reliable}   # realsense-ros publishes images reliable (SYSTEM_DEFAULT image_qos); see perception/config/object_localizer.yaml
       policy_node:
         mode: realtime
         object_source: perception
