@@ -98,6 +98,7 @@ def bench_latency(checkpoint: Path, messages: int, logs: Path, priority: int = 0
             ("policy_node", "decision_period", 0.0),
             ("policy_node", "input_timeout", 2.0),
             ("policy_node", "sched_priority", priority),
+            ("policy_node", "require_program_running", False),  # no driver here: only the policy is timed
         ],
         only=["policy_node"],
     )
