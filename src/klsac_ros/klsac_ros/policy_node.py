@@ -580,6 +580,10 @@ class PolicyNode(Node):
             else:
                 reason = "command_interface:none"
         sent = reason == ""
+        if not sent:
+            # nothing went out for this state: a re-send of it (or, in real time, the same
+            # stamp again, e.g. a resting simulator after the program resumes) is decided anew
+            self._last_decided_stamp = -1
         if self._training is not None and sent:
             self._training.on_decision(obs, raw_action)
         done_ns = time.perf_counter_ns()
