@@ -119,7 +119,7 @@ def _transition_bag(path: Path, rows: list[dict[str, Any]]) -> None:
                 episode=row["episode"], step=row["step"], episode_seed=-1,
                 observation=np.asarray(row["obs"], float), action=np.asarray(row["action"], float),
                 reward=row["reward"], next_observation=np.asarray(row["next_obs"], float),
-                terminated=False, truncated=row["step"] == 1, success=False)
+                terminated=False, truncated=row["step"] == 1, success=False, session=7)
             writer.write(tid, 1000 + i, bytes(store.serialize_cdr(msg, msgtype)))
 
 
