@@ -77,8 +77,26 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED)
             "final_d_cube_target": float(np.mean(d_by))}
 
 
+def _env_config(env_sets: list[str]) -> Any:
+    """``EnvConfig`` with ``KEY=VALUE`` overrides (values parsed as YAML), e.g. reward_mode=progress."""
+    import dataclasses
+
+    import yaml
+
+    from ur5_sim_bridge.envs import EnvConfig
+
+    over = {}
+    for item in env_sets:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--env-set: expected KEY=VALUE, got {item!r}")
+        over[key] = yaml.safe_load(value)
+    return dataclasses.replace(EnvConfig(), **over)
+
+
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
-             obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
+             obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
+             env_sets: list[str] | None = None) -> list[dict[str, Any]]:
     import torch
 
     from klsac_core.agent import KLSAC
@@ -87,8 +105,9 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
 
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
-    env = UR5GraspEnv(obstacles=obstacles)
-    eval_env = UR5GraspEnv(obstacles=obstacles)
+    env_cfg = _env_config(env_sets or [])
+    env = UR5GraspEnv(env_cfg, obstacles=obstacles)
+    eval_env = UR5GraspEnv(env_cfg, obstacles=obstacles)  # success does not depend on the reward mode
     agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
@@ -139,8 +158,11 @@ class _SB3Predictor:
 
 
 def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
-                 obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
+                 obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
+                 env_sets: list[str] | None = None) -> list[dict[str, Any]]:
     """SB3 SAC with the config's training aids (``benchmarks/sb3_aids.py``), same protocol."""
+    if env_sets:
+        raise ValueError("--env-set: KLSAC only (the SAC runs use the default env)")
     import torch
     from sb3_aids import DemoSink, make_aided_sac
     from stable_baselines3.common.callbacks import BaseCallback
@@ -316,6 +338,9 @@ def main() -> int:
     p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
+    p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one EnvConfig value of the training and evaluation envs (KLSAC), e.g. "
+                        "reward_mode=progress (repeatable)")
     p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
     p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "
                    "SAVE_DIR/seedS/episodeN (e.g. under runs/)")
@@ -357,11 +382,13 @@ def main() -> int:
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
         new = list(pool.map(run_seed if args.algo == "klsac" else run_seed_sac, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
-                            [str(partial)] * n, [args.save_dir] * n, [args.threads] * n))
+                            [str(partial)] * n, [args.save_dir] * n, [args.threads] * n,
+                            [args.env_set] * n))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
     res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit,
-           "threads": args.threads, "workers": args.workers, "eval_episodes": args.eval_episodes,
+           "threads": args.threads, "workers": args.workers, "env_set": args.env_set,
+           "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))

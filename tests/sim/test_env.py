@@ -328,3 +328,33 @@ def test_obstacle_contacts_are_told_apart_from_table_contacts() -> None:
         assert terminated and info["collision"], obstacles
         assert info["obstacle_collision"] is obstacles
         env.close()
+
+
+def test_progress_reward_mode_pays_what_the_task_function_says() -> None:
+    """The env's reward in reward_mode progress equals task.progress_reward of the
+    distances it reports before and after each step (an independent recomputation)."""
+    from dataclasses import replace
+
+    from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv
+    from ur5_sim_bridge.envs.task import progress_reward
+
+    cfg = replace(EnvConfig(), reward_mode="progress")
+    env = UR5GraspEnv(cfg)
+    try:
+        obs, info = env.reset(seed=3)
+        expert = ScriptedExpert(env.cfg)
+        expert.reset()
+        placed = False
+        for _ in range(20):
+            prev = info
+            obs, r, te, tr, info = env.step(expert.act(obs, info))
+            want = progress_reward(prev["dist_object_gripper"], prev["dist_object_target"],
+                                   info["dist_object_gripper"], info["dist_object_target"],
+                                   info["grasped"] and not prev.get("grasped", False), info["success"], False, cfg)
+            assert r == pytest.approx(want, abs=1e-9)
+            placed = placed or info["success"]
+            if te or tr:
+                break
+        assert placed
+    finally:
+        env.close()

@@ -103,3 +103,28 @@ def test_reach_bound_holds() -> None:
     rng = np.random.default_rng(0)
     r = max(np.linalg.norm(gripper_centre(q) - [0, 0, 0.089159]) for q in rng.uniform(-np.pi, np.pi, (5000, 6)))
     assert r <= task.REACH
+
+
+def test_progress_reward_is_potential_based_and_bounded() -> None:
+    """reward_mode progress: progress_scale * (Phi(s') - Phi(s)), Phi = -(d_bg + d_by), plus
+    the grasp event and the place state, minus e3 on a penalised contact; the sum over an
+    episode telescopes to the potential difference plus the bonuses (no per-step income)."""
+    from dataclasses import replace
+
+    from ur5_sim_bridge.envs import EnvConfig
+    from ur5_sim_bridge.envs.task import progress_reward, reward_bounds
+
+    cfg = replace(EnvConfig(), reward_mode="progress", progress_scale=50.0, grasp_bonus=3.0, place_bonus=7.0)
+    assert progress_reward(0.3, 0.2, 0.25, 0.2, False, False, False, cfg) == pytest.approx(50.0 * 0.05)
+    assert progress_reward(0.3, 0.2, 0.3, 0.2, True, False, False, cfg) == pytest.approx(3.0)
+    assert progress_reward(0.0, 0.0, 0.0, 0.0, False, True, True, cfg) == pytest.approx(7.0 - cfg.e3)
+    rng = np.random.default_rng(0)
+    d = rng.uniform(0, 0.8, size=(21, 2))
+    total = sum(progress_reward(*d[t], *d[t + 1], False, False, False, cfg) for t in range(20))
+    assert total == pytest.approx(50.0 * (d[0].sum() - d[-1].sum()))  # telescopes: nothing for surviving
+    lo, hi = reward_bounds(cfg)
+    for row in rng.uniform(0, 1.6, size=(500, 4)):
+        for g, s, c in ((True, True, False), (False, False, True)):
+            assert lo <= progress_reward(*row, g, s, c, cfg) <= hi
+    with pytest.raises(ValueError, match="reward_mode"):
+        replace(EnvConfig(), reward_mode="dense")

@@ -70,6 +70,16 @@ class EnvConfig:
     e3_without_obstacles: bool = False
     #: Distances below this are truncated in Eq. (26) (finite reward at zero distance).
     min_distance: float = 0.02
+    #: "paper": Eq. (26)/(27). "progress" (an option for the learning research, not the
+    #: paper): potential-based progress ``progress_scale * (Phi(s') - Phi(s))`` with
+    #: ``Phi = -(d(b,g) + d(b,y))``, plus ``grasp_bonus`` on the step the cube is grasped and
+    #: ``place_bonus`` on every step it rests at the target, minus e3 on a penalised contact.
+    #: No reward for merely staying alive, which Eq. (26)'s positive 1/d terms pay
+    #: (docs/learning.md: the critic learns to avoid contacts rather than to place).
+    reward_mode: str = "paper"
+    progress_scale: float = 100.0
+    grasp_bonus: float = 10.0
+    place_bonus: float = 10.0
 
     # --- gripper and grasp ----------------------------------------------------------------
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
@@ -207,7 +217,9 @@ class EnvConfig:
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v) or v <= 0:
                 fail(name, f"must be a finite positive number, got {v!r}")
-        non_negative = ("e1", "e2", "e3", "min_object_target_distance",
+        if self.reward_mode not in ("paper", "progress"):
+            fail("reward_mode", f"must be 'paper' or 'progress', got {self.reward_mode!r}")
+        non_negative = ("e1", "e2", "e3", "progress_scale", "grasp_bonus", "place_bonus", "min_object_target_distance",
                         "obstacle_min_object_target_distance", "obstacle_jitter")
         for name in non_negative:
             v = getattr(self, name)

@@ -124,6 +124,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._closed = False
         self._armed = True
         self._grasped = False
+        self._last_distances = (0.0, 0.0)
         self._released = False
         self._collision = False
         self._obstacle_collision = False
@@ -157,6 +158,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         b, _ = sc.cube_pose()
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, self.cfg)
+        self._last_distances = (d_bg, d_by)
         return self._observation(q, g, b), self._info(d_bg, d_by)
 
     def step(
@@ -301,6 +303,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError("call reset() before step()")
         cfg = self.cfg
         sc = self._scene
+        was_grasped = self._grasped
         step = cfg.max_joint_step
         q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
         q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
@@ -330,7 +333,14 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._obstacle_collision = bool(obstacle_hit)
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, cfg)
-        r = task.reward_from_distances(d_bg, d_by, task.penalised_collision(collision, self.obstacles, cfg), cfg)
+        penalised = task.penalised_collision(collision, self.obstacles, cfg)
+        if cfg.reward_mode == "progress":
+            d_bg0, d_by0 = self._last_distances
+            r = task.progress_reward(d_bg0, d_by0, d_bg, d_by, self._grasped and not was_grasped, self._success,
+                                     penalised, cfg)
+        else:
+            r = task.reward_from_distances(d_bg, d_by, penalised, cfg)
+        self._last_distances = (d_bg, d_by)
         terminated = (collision and cfg.terminate_on_collision) or (
             self._success and cfg.terminate_on_success
         )

@@ -24,6 +24,7 @@ from .kinematics import DH_A, DH_D, JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, grippe
 
 __all__ = [
     "predicted_gripper_offsets",
+    "progress_reward",
     "OBS_DIM",
     "OBS_DIM_OBSTACLES",
     "REACH",
@@ -114,9 +115,29 @@ def reward_from_distances(d_bg: float, d_by: float, collision: bool, cfg: Reward
     return float(r)
 
 
+def progress_reward(d_bg0: float, d_by0: float, d_bg: float, d_by: float, grasped_now: bool, success: bool,
+                    collision: bool, cfg: Any) -> float:
+    """``reward_mode: progress`` (``EnvConfig``; not the paper): potential-based progress
+    ``progress_scale * (Phi(s') - Phi(s))``, ``Phi = -(d(b,g) + d(b,y))``, plus
+    ``grasp_bonus`` on the step of the grasp and ``place_bonus`` while the cube is at the
+    target, minus ``e3`` on a penalised collision. ``(d_bg0, d_by0)``: before the step."""
+    r = cfg.progress_scale * ((d_bg0 + d_by0) - (d_bg + d_by))
+    r += cfg.grasp_bonus * float(grasped_now) + cfg.place_bonus * float(success)
+    if collision:
+        r -= cfg.e3
+    return float(r)
+
+
 def reward_bounds(cfg: RewardParams) -> tuple[float, float]:
-    """Every reward Eq. (26)/(27) can pay: ``[-e3, (e1 + e2) / min_distance]`` (both 1/d terms
-    are truncated at ``min_distance``; the collision penalty is the only negative part)."""
+    """Every reward the configured mode can pay. Eq. (26)/(27): ``[-e3, (e1 + e2) /
+    min_distance]`` (both 1/d terms are truncated at ``min_distance``; the collision penalty
+    is the only negative part). Progress mode: a step changes each distance by at most the
+    reach diameter, so ``+-2 * 2 REACH * progress_scale`` plus the bonuses / the penalty."""
+    extra: Any = cfg  # the progress fields are EnvConfig's (not part of RewardParams)
+    if getattr(extra, "reward_mode", "paper") == "progress":
+        span = 4.0 * REACH * float(extra.progress_scale)
+        high = span + float(extra.grasp_bonus) + float(extra.place_bonus)
+        return float(-span - max(cfg.e3, 0.0)), float(high)
     high = (cfg.e1 + cfg.e2) / cfg.min_distance
     return float(-max(cfg.e3, 0.0)), float(high)
 
