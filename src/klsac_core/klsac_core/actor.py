@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["SquashedGaussianActor", "init_linear_", "squashed_gaussian_log_prob"]
+__all__ = ["SquashedGaussianActor", "actor_shapes", "init_linear_", "squashed_gaussian_log_prob"]
 
 _LOG_2 = math.log(2.0)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -112,3 +112,14 @@ class SquashedGaussianActor(nn.Module):
             "log_std_min": self.log_std_min,
             "log_std_max": self.log_std_max,
         }
+
+
+def actor_shapes(obs_dim: int, act_dim: int, hidden_sizes: Sequence[int], log_std_min: float,
+                 log_std_max: float) -> dict[str, tuple[int, ...]]:
+    """Parameter name -> shape of the :class:`SquashedGaussianActor` these arguments build,
+    without allocating it (meta device): checkpoint loaders compare it with the stored
+    tensors before any memory is taken."""
+    with torch.device("meta"):
+        actor = SquashedGaussianActor(obs_dim, act_dim, hidden_sizes, log_std_min, log_std_max,
+                                      generator=torch.Generator())
+    return {k: tuple(v.shape) for k, v in actor.state_dict().items()}

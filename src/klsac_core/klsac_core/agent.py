@@ -17,7 +17,7 @@ from safetensors.numpy import load as np_load
 from safetensors.numpy import save as np_save
 
 from . import __version__
-from .actor import SquashedGaussianActor
+from .actor import SquashedGaussianActor, actor_shapes
 from .buffer import ReplayBuffer
 from .checkpoint import read_checkpoint, write_checkpoint
 from .config import KLSACConfig, config_from_dict, config_to_dict
@@ -786,11 +786,8 @@ class KLSAC:
             config = config_from_dict(state["config"])
             # the actor the config describes, on the meta device (no memory), must be the
             # stored one: a doctored hidden size is refused before it is allocated
-            with torch.device("meta"):
-                planned = SquashedGaussianActor(arrays["obs_space_low"].size, arrays["act_space_low"].size,
-                                                config.actor.hidden_sizes, config.actor.log_std_min,
-                                                config.actor.log_std_max, generator=torch.Generator())
-            want = {k: tuple(v.shape) for k, v in planned.state_dict().items()}
+            want = actor_shapes(arrays["obs_space_low"].size, arrays["act_space_low"].size,
+                                config.actor.hidden_sizes, config.actor.log_std_min, config.actor.log_std_max)
             have = {k: tuple(v.shape) for k, v in policy.actor.state_dict().items()}
             if want != have:
                 raise ValueError(f"actor.hidden_sizes {list(config.actor.hidden_sizes)} does not match the stored "

@@ -14,7 +14,7 @@ import torch
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from .actor import SquashedGaussianActor
+from .actor import SquashedGaussianActor, actor_shapes
 from .checkpoint import read_checkpoint, write_checkpoint
 from .errors import CheckpointError
 from .normalization import BoxNormalizer
@@ -115,9 +115,7 @@ class ActorPolicy:
         # metadata that disagrees with the stored tensors (e.g. a huge hidden size) is
         # refused before any memory is taken.
         try:
-            with torch.device("meta"):
-                planned = SquashedGaussianActor(obs_dim, act_dim, hidden, std_lo, std_hi, generator=torch.Generator())
-            shapes = {k: tuple(v.shape) for k, v in planned.state_dict().items()}
+            shapes = actor_shapes(obs_dim, act_dim, hidden, std_lo, std_hi)
         except (RuntimeError, ValueError, TypeError) as err:
             raise ValueError(f"policy bytes: actor metadata invalid ({err})") from err
         stored = {k: tuple(v.shape) for k, v in state.items()}

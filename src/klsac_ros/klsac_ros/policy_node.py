@@ -41,6 +41,7 @@ small MLP on one thread); nothing waits on I/O or services.
 from __future__ import annotations
 
 import gc
+import itertools
 import math
 import os
 import sys
@@ -355,7 +356,8 @@ class PolicyNode(Node):
         """``(level, message, values)`` of ``/diagnostics``: counts, latency, the driver's
         state and the age of every input [s] since its last receipt."""
         now = time.perf_counter_ns()
-        lat = np.fromiter(self.latencies_ms, dtype=np.float64)[-1000:] if self.latencies_ms else np.zeros(0)
+        # the newest 1,000 only: the deque holds up to 100,000 and this runs every period
+        lat = np.fromiter(itertools.islice(reversed(self.latencies_ms), 1000), dtype=np.float64)
         values: dict[str, Any] = {
             "dry_run": self._dry_run, "program_running": self._program_running,
             "speed_scaling": self._speed_scaling, "decisions": self.decisions, "sent": self.sent,
@@ -403,9 +405,7 @@ class PolicyNode(Node):
         stamp of a state already answered (a frozen driver repeating itself), is no new
         state: nothing is decided on it. (Lock-step re-sends are handled by the pairing.)"""
         if stamp_ns == self._last_decided_stamp:
-            self.blocked["stale"] = self.blocked.get("stale", 0) + 1
-            self._log.warning("no command: stale:joint_states (the stamp of a state already answered)",
-                              throttle_duration_sec=self._throttle)
+            self._block("stale:joint_states (the stamp of a state already answered)")
             return False
         now = self.get_clock().now().nanoseconds
         if now > 0 and abs(now - stamp_ns) > self._joint_age_ns:

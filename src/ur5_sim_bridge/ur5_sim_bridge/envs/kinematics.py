@@ -139,6 +139,27 @@ def fk_tcp(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.float64]:
     return t
 
 
+def _gripper_centre_terms(q1: Any, q2: Any, q3: Any, q4: Any, q5: Any, cos: Any, sin: Any,
+                          tcp_offset: float) -> tuple[Any, Any, Any]:
+    """The expanded DH product of the gripper centre in ``base_link`` as ``(x, y, z)``, for
+    scalars (``math``) or tensors (``torch``): the one closed form both front ends use."""
+    c1, s1 = cos(q1), sin(q1)
+    c5, s5 = cos(q5), sin(q5)
+    q23 = q2 + q3
+    q234 = q23 + q4
+    c234, s234 = cos(q234), sin(q234)
+    d1, d4, d5, d6 = float(DH_D[0]), float(DH_D[3]), float(DH_D[4]), float(DH_D[5])
+    a2, a3 = float(DH_A[1]), float(DH_A[2])
+    length = d6 + tcp_offset
+    r = a2 * cos(q2) + a3 * cos(q23) + d5 * s234 - length * s5 * c234
+    lateral = d4 + length * c5
+    px = c1 * r + s1 * lateral
+    py = s1 * r - c1 * lateral
+    pz = d1 + a2 * sin(q2) + a3 * sin(q23) - d5 * c234 - length * s5 * s234
+    # base (DH) -> base_link: rotation by pi about z.
+    return -px, -py, pz
+
+
 def gripper_centre(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.float64]:
     """Gripper centre ``g`` of the observation (Section 4.2) in ``base_link``, shape (3,).
 
@@ -147,21 +168,7 @@ def gripper_centre(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.f
     """
     qa = _as_q(q)
     q1, q2, q3, q4, q5 = (float(v) for v in qa[:5])
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c5, s5 = math.cos(q5), math.sin(q5)
-    q23 = q2 + q3
-    q234 = q23 + q4
-    c234, s234 = math.cos(q234), math.sin(q234)
-    d1, d4, d5, d6 = float(DH_D[0]), float(DH_D[3]), float(DH_D[4]), float(DH_D[5])
-    a2, a3 = float(DH_A[1]), float(DH_A[2])
-    length = d6 + tcp_offset
-    r = a2 * math.cos(q2) + a3 * math.cos(q23) + d5 * s234 - length * s5 * c234
-    lateral = d4 + length * c5
-    px = c1 * r + s1 * lateral
-    py = s1 * r - c1 * lateral
-    pz = d1 + a2 * math.sin(q2) + a3 * math.sin(q23) - d5 * c234 - length * s5 * s234
-    # base (DH) -> base_link: rotation by pi about z.
-    return np.array([-px, -py, pz])
+    return np.array(_gripper_centre_terms(q1, q2, q3, q4, q5, math.cos, math.sin, tcp_offset))
 
 
 def gripper_centre_torch(q: Any, tcp_offset: float = TCP_OFFSET) -> Any:
@@ -169,21 +176,9 @@ def gripper_centre_torch(q: Any, tcp_offset: float = TCP_OFFSET) -> Any:
     (same closed form; differentiable; dtype of ``q``). torch is imported only here."""
     import torch
 
-    q1, q2, q3, q4, q5 = (q[..., i] for i in range(5))
-    c1, s1 = torch.cos(q1), torch.sin(q1)
-    c5, s5 = torch.cos(q5), torch.sin(q5)
-    q23 = q2 + q3
-    q234 = q23 + q4
-    c234, s234 = torch.cos(q234), torch.sin(q234)
-    d1, d4, d5, d6 = float(DH_D[0]), float(DH_D[3]), float(DH_D[4]), float(DH_D[5])
-    a2, a3 = float(DH_A[1]), float(DH_A[2])
-    length = d6 + tcp_offset
-    r = a2 * torch.cos(q2) + a3 * torch.cos(q23) + d5 * s234 - length * s5 * c234
-    lateral = d4 + length * c5
-    px = c1 * r + s1 * lateral
-    py = s1 * r - c1 * lateral
-    pz = d1 + a2 * torch.sin(q2) + a3 * torch.sin(q23) - d5 * c234 - length * s5 * s234
-    return torch.stack([-px, -py, pz], dim=-1)
+    x, y, z = _gripper_centre_terms(q[..., 0], q[..., 1], q[..., 2], q[..., 3], q[..., 4], torch.cos, torch.sin,
+                                    tcp_offset)
+    return torch.stack([x, y, z], dim=-1)
 
 
 def jacobian_tcp(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.float64]:
