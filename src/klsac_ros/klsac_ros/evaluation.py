@@ -33,6 +33,7 @@ from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     joint_positions_by_name,
     pose_position,
+    record_qos,
     stamp_to_ns,
 )
 from ur5_sim_bridge.envs.kinematics import gripper_centre
@@ -63,6 +64,7 @@ class EpisodeResult:
         blocked: JointIncrement messages that were not sent, by reason.
         unanswered: non-terminal states whose JointIncrement record never arrived here
             (within the grace period after the episode end).
+        unanswered_steps: their task-status step numbers (a diagnostic).
         gripper_path / object_path / perceived_path: (n, 3) positions per step.
         target: target position.
     """
@@ -84,6 +86,7 @@ class EpisodeResult:
     compute_ms: list[float] = field(default_factory=list)
     blocked: dict[str, int] = field(default_factory=dict)
     unanswered: int = 0
+    unanswered_steps: list[int] = field(default_factory=list)
     gripper_path: list[list[float]] = field(default_factory=list)
     object_path: list[list[float]] = field(default_factory=list)
     perceived_path: list[list[float]] = field(default_factory=list)
@@ -117,9 +120,10 @@ class EpisodeRunner(Node):
         self._perceived: dict[int, np.ndarray] = {}
         self._targets: dict[int, np.ndarray] = {}
         self.camera_calibrated = False
-        self._status_sub = self.create_subscription(TaskStatus, "/klsac/task/status", self._status.append, reliable)
+        records = record_qos()  # every per-step record must arrive (see its docstring)
+        self._status_sub = self.create_subscription(TaskStatus, "/klsac/task/status", self._status.append, records)
         self._command_sub = self.create_subscription(
-            JointIncrement, "/klsac/policy/command", self._commands.append, reliable
+            JointIncrement, "/klsac/policy/command", self._commands.append, records
         )
         self._joints_sub = self.create_subscription(JointState, "/joint_states", self._on_joints, reliable)
         self.create_subscription(PoseStamped, "/klsac/sim/object_pose", self._on_gt, reliable)
@@ -235,7 +239,9 @@ class EpisodeRunner(Node):
         if not result.stalled:
             self.spin_until(answered, _COMMAND_GRACE_S, executor)
         have = {stamp_to_ns(c.header.stamp) for c in self._commands}
-        result.unanswered = sum(k not in have for k in sorted({stamp_to_ns(s.header.stamp) for s in episode_status()})[:-1])
+        by_stamp = {stamp_to_ns(s.header.stamp): int(s.step) for s in episode_status()}
+        result.unanswered_steps = [by_stamp[k] for k in sorted(by_stamp)[:-1] if k not in have]
+        result.unanswered = len(result.unanswered_steps)
         result.wall_time = time.monotonic() - t0
         statuses = {stamp_to_ns(s.header.stamp): s for s in episode_status()}
         ordered = [statuses[k] for k in sorted(statuses)]

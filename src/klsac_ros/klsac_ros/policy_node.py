@@ -90,6 +90,7 @@ from ur5_sim_bridge.conversions import (
     declare_parameters,
     joint_positions_by_name,
     ns_to_time,
+    record_qos,
     stamp_to_ns,
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
@@ -195,7 +196,7 @@ class PolicyNode(Node):
         self.dropped: dict[str, int] = {}
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._cmd_pub = self.create_publisher(JointIncrement, str(p["command_topic"]), reliable)
+        self._cmd_pub = self.create_publisher(JointIncrement, str(p["command_topic"]), record_qos())
         self._traj_pub = self._fwd_pub = None
         if p["command_interface"] == "trajectory":
             self._traj_pub = self.create_publisher(JointTrajectory, str(p["trajectory_topic"]), reliable)

@@ -88,6 +88,22 @@ def sec_to_time(sec: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+# Per-step records (task status, the policy's JointIncrement) are read by evaluators and
+# bags that must see every one. Fast DDS repairs a lost sample only on the writer's next
+# heartbeat (every 3 s by default) and only while the sample is still in the writer's
+# KEEP_LAST history: at depth 10 a lock-step run writes more than 10 records in 3 s, so a
+# sample lost under load is gone for good. 1,000 covers the heartbeat window at any rate
+# the nodes reach (a few hundred steps/s) for a few hundred kB.
+RECORD_DEPTH = 1000
+
+
+def record_qos() -> Any:
+    """Reliable KEEP_LAST(:data:`RECORD_DEPTH`) QoS of the per-step record topics (writers and readers)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
 def ns_to_time(ns: int) -> Time:
     """``builtin_interfaces/Time`` from integer nanoseconds (exact)."""
     return Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000)
