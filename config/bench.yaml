@@ -1,6 +1,6 @@
 # Comparison benchmark of Section 4.2 (Tables 3-4, Figs. 2-5): KLSAC vs SAC, TD3, DDPG.
-#   python -m klsac_core.bench run --config config/bench.yaml --out benchmarks/results/comparison
-# Every key is documented in src/klsac_core/klsac_core/bench/config.py and docs/benchmark.md.
+#   python -m klsac_bench run --config config/bench.yaml --out benchmarks/results/comparison
+# Every key is documented in src/klsac_bench/klsac_bench/config.py and docs/benchmark.md.
 bench:
   name: ur5_comparison
   runs_dir: runs/bench/ur5_comparison        # logs + checkpoints (large, git-ignored)

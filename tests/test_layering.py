@@ -1,4 +1,7 @@
-"""The learning core stays free of ROS: no rclpy or message-package imports (static and at run time)."""
+"""Layering: the learning core sits at the bottom. ``klsac_core`` imports no ROS package and
+no other project package (simulator, perception, the comparison harness, the nodes) nor
+SB3, statically (any import statement, also inside functions) and at run time (importing
+every module of it loads none of them)."""
 
 from __future__ import annotations
 
@@ -14,6 +17,8 @@ BANNED = {
     "diagnostic_msgs", "visualization_msgs", "std_srvs", "rosgraph_msgs", "klsac_interfaces",
     "rosidl_runtime_py", "rosidl_parser", "klsac_ros", "rosbags", "rosbag2_py", "launch",
     "launch_ros", "ament_index_python", "control_msgs", "tf2_ros",
+    # the packages above the core, and the baselines' library
+    "ur5_sim_bridge", "perception", "klsac_bench", "stable_baselines3", "pybullet", "cv2",
 }
 
 
@@ -33,7 +38,7 @@ def test_core_sources_import_no_ros_package() -> None:
     assert files, "klsac_core has no sources"
     offenders = {str(f.relative_to(ROOT)): sorted(_imported_roots(f) & BANNED) for f in files}
     offenders = {k: v for k, v in offenders.items() if v}
-    assert offenders == {}, f"klsac_core imports ROS packages: {offenders}"
+    assert offenders == {}, f"klsac_core imports packages above it: {offenders}"
 
 
 def test_importing_core_loads_no_ros_module() -> None:
@@ -46,6 +51,7 @@ def test_importing_core_loads_no_ros_module() -> None:
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True,
+        # the core alone on the path, plus the site-packages (numpy, torch, yaml, gymnasium)
         env={"PYTHONPATH": str(ROOT / "src" / "klsac_core"), "PATH": "/usr/bin:/bin"},
     )
     assert out.stdout.strip() == "", f"importing klsac_core loaded: {out.stdout.strip()}"

@@ -49,9 +49,9 @@ def _bounds(obstacles: bool = False) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _small_config() -> KLSACConfig:
-    from klsac_ros.bag.offline import apply_overrides
+    from klsac_core.config import with_overrides
 
-    return apply_overrides(KLSACConfig(), {"kernel": {"max_size": 200}, "critic": {"batch_size": 64},
+    return with_overrides(KLSACConfig(), {"kernel": {"max_size": 200}, "critic": {"batch_size": 64},
                                            "actor": {"batch_size": 64, "hidden_sizes": [32, 32]}})
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from klsac_core.bench.config import BenchConfig, bench_config_from_dict
+from klsac_bench.config import BenchConfig, bench_config_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -15,7 +15,7 @@ def dev_config(tmp_path: Path, **overrides: Any) -> BenchConfig:
     data: dict[str, Any] = {
         "name": "dev",
         "runs_dir": str(tmp_path / "runs"),
-        "env_imports": ["klsac_core.bench.devenv"],
+        "env_imports": ["klsac_bench.devenv"],
         "tasks": [
             {"name": "grasp", "env_id": "klsac_bench/PendulumGraspDev-v0"},
             {"name": "grasp_obstacles", "env_id": "klsac_bench/PendulumGraspObstaclesDev-v0"},

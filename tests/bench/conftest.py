@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from bench_helpers import dev_config
 
-from klsac_core.bench.config import BenchConfig
+from klsac_bench.config import BenchConfig
 
 
 @pytest.fixture

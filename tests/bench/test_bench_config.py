@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from bench_helpers import ROOT
 
-from klsac_core.bench.config import bench_config_from_dict, load_bench_config
-from klsac_core.bench.errors import BenchConfigError
+from klsac_bench.config import bench_config_from_dict, load_bench_config
+from klsac_bench.errors import BenchConfigError
 
 
 @pytest.mark.parametrize("name", ["bench.yaml", "bench_tiny.yaml"])

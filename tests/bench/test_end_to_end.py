@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 from bench_helpers import ROOT, dev_config
 
-from klsac_core.bench.cli import main
-from klsac_core.bench.config import load_bench_config
-from klsac_core.bench.report import build_report
-from klsac_core.bench.runner import run_all
+from klsac_bench.cli import main
+from klsac_bench.config import load_bench_config
+from klsac_bench.report import build_report
+from klsac_bench.runner import run_all
 
 TABLE_ROWS = ("Distance (m)", "Reward", "Success rate", "Env steps", "Wall-clock (s)")
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from klsac_core.bench.episode_log import EpisodeRecord, RunLog, episode_record_from_info
-from klsac_core.bench.errors import RunLogError
+from klsac_bench.episode_log import EpisodeRecord, RunLog, episode_record_from_info
+from klsac_bench.errors import RunLogError
 
 
 def test_round_trip_with_nan(tmp_path: Path) -> None:

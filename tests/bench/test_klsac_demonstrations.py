@@ -8,10 +8,10 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from klsac_core.bench.config import AlgoSpec, TaskSpec, TransferSpec
-from klsac_core.bench.episode_log import RunLog
-from klsac_core.bench.klsac_adapter import find_demonstrator
-from klsac_core.bench.runner import Job, run_job
+from klsac_bench.config import AlgoSpec, TaskSpec, TransferSpec
+from klsac_bench.episode_log import RunLog
+from klsac_bench.klsac_adapter import find_demonstrator
+from klsac_bench.runner import Job, run_job
 
 
 def test_klsac_with_demonstrations_in_the_harness(tmp_path: Path) -> None:

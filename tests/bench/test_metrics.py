@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from bench_helpers import dev_config
 
-from klsac_core.bench.config import WindowSpec
-from klsac_core.bench.episode_log import EpisodeRecord, RunLog
-from klsac_core.bench.metrics import (
+from klsac_bench.config import WindowSpec
+from klsac_bench.episode_log import EpisodeRecord, RunLog
+from klsac_bench.metrics import (
     across_seeds,
     bin_means,
     curve_over_seeds,
     moving_average,
     window_mean,
 )
-from klsac_core.bench.report import aggregate, render_markdown
-from klsac_core.bench.runner import run_dir_for
+from klsac_bench.report import aggregate, render_markdown
+from klsac_bench.runner import run_dir_for
 
 
 def test_window_bounds_and_size() -> None:
@@ -128,7 +128,7 @@ def test_provenance_compute_and_hyperparameter_mismatch(tmp_path: Path) -> None:
     for seed, meta in ((0, same), (1, other), (2, newer)):
         _write_log(root, "grasp", "sac", seed, dist=[0.5] * 4, ret=[1.0] * 4, success=[0] * 4,
                    meta=meta)
-    res = aggregate(cfg, command="python -m klsac_core.bench report --config x.yaml")
+    res = aggregate(cfg, command="python -m klsac_bench report --config x.yaml")
     sac = res["tasks"]["grasp"]["algorithms"]["sac"]
     assert sac["seeds_with_other_hyperparameters"] == [1]  # seed 2 only recorded an extra key
     assert sac["hyperparameter_keys_not_in_every_seed"] == {"2": ["hyperparameters.new_field"]}
@@ -136,7 +136,7 @@ def test_provenance_compute_and_hyperparameter_mismatch(tmp_path: Path) -> None:
     assert res["compute_seconds"] == pytest.approx(6.0)
     md = render_markdown(res)
     assert "## Provenance" in md
-    assert "python -m klsac_core.bench report --config x.yaml" in md
+    assert "python -m klsac_bench report --config x.yaml" in md
     assert "seeds 1 ran other hyper-parameters" in md
     assert "seeds 2 and the first seed did not record the same keys (hyperparameters.new_field" in md
     assert '"gradient_steps": 1' in md  # the first seed's hyper-parameters are listed

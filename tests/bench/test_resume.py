@@ -15,10 +15,10 @@ import pytest
 import yaml
 from bench_helpers import ROOT, dev_config
 
-from klsac_core.bench.config import BenchConfig
-from klsac_core.bench.context import InjectedCrash
-from klsac_core.bench.episode_log import RunLog
-from klsac_core.bench.runner import Job, plan_jobs, run_job
+from klsac_bench.config import BenchConfig
+from klsac_bench.context import InjectedCrash
+from klsac_bench.episode_log import RunLog
+from klsac_bench.runner import Job, plan_jobs, run_job
 
 
 def _job(cfg: BenchConfig, algo: str, task: str = "grasp") -> Job:
@@ -29,9 +29,9 @@ def _cli(tmp_path: Path, data: dict) -> tuple[list[str], dict[str, str]]:
     """``bench run`` command line and environment for the bench config ``data``."""
     conf = tmp_path / f"{data['bench']['name']}.yaml"
     conf.write_text(yaml.safe_dump(data, sort_keys=False))
-    cmd = [sys.executable, "-m", "klsac_core.bench", "run", "--config", str(conf),
+    cmd = [sys.executable, "-m", "klsac_bench", "run", "--config", str(conf),
            "--out", str(tmp_path / "out"), "--no-progress", "--no-report"]
-    return cmd, {**os.environ, "PYTHONPATH": str(ROOT / "src" / "klsac_core")}
+    return cmd, {**os.environ, "PYTHONPATH": os.pathsep.join(str(ROOT / "src" / p) for p in ("klsac_core", "klsac_bench"))}
 
 
 def _wait_for_episodes(proc: subprocess.Popen, log_path: Path, n: int, timeout: float = 60) -> None:

@@ -8,9 +8,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from klsac_core.bench.config import AlgoSpec, TaskSpec, TransferSpec
-from klsac_core.bench.episode_log import RunLog
-from klsac_core.bench.runner import Job, run_job
+from klsac_bench.config import AlgoSpec, TaskSpec, TransferSpec
+from klsac_bench.episode_log import RunLog
+from klsac_bench.runner import Job, run_job
 
 COUNTING_ID = "klsac_test/Counting-v0"
 

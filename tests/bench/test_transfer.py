@@ -9,10 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import klsac_core.bench.devenv  # noqa: F401 - registers the dev ids
-from klsac_core.bench.adapters import resolve_expert
-from klsac_core.bench.devenv import DEV_GRASP_ID, OBJECT_OBS_SLICE
-from klsac_core.bench.transfer import (
+import klsac_bench.devenv  # noqa: F401 - registers the dev ids
+from klsac_bench.adapters import resolve_expert
+from klsac_bench.devenv import DEV_GRASP_ID, OBJECT_OBS_SLICE
+from klsac_bench.transfer import (
     DEFAULT_OBJECT_SLICE,
     GroundTruthEstimator,
     PerceivedObjectObservation,
@@ -82,7 +82,7 @@ def test_frame_to_arrays_accepts_tuple_and_mapping() -> None:
 def test_perception_estimator_on_ur5_render() -> None:
     pytest.importorskip("ur5_sim_bridge.envs")
     pytest.importorskip("perception.localization")
-    from klsac_core.bench.transfer import PerceptionEstimator
+    from klsac_bench.transfer import PerceptionEstimator
 
     env = gym.make("klsac/UR5Grasp-v0")
     try:

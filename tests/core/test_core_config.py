@@ -94,3 +94,27 @@ def test_invalid_yaml_and_missing_file(tmp_path: Path) -> None:
         load_config(bad)
     with pytest.raises(FileNotFoundError):
         load_config(tmp_path / "nope.yaml")
+
+
+def test_merge_mappings_merges_nested_and_replaces_leaves() -> None:
+    from klsac_core.config import merge_mappings
+
+    base = {"a": {"x": 1, "y": [1, 2], "z": {"k": 1}}, "b": 2}
+    got = merge_mappings(base, {"a": {"y": [3], "z": {"j": 2}}, "c": 3})
+    assert got == {"a": {"x": 1, "y": [3], "z": {"k": 1, "j": 2}}, "b": 2, "c": 3}
+    assert base == {"a": {"x": 1, "y": [1, 2], "z": {"k": 1}}, "b": 2}  # inputs untouched
+
+
+def test_with_overrides_replaces_named_fields_only_and_validates() -> None:
+    from klsac_core.config import KLSACConfig, with_overrides
+
+    cfg = with_overrides(KLSACConfig(), {"critic": {"gamma": 0.5}, "actor": {"hidden_sizes": [8, 8]}})
+    assert cfg.critic.gamma == 0.5 and tuple(cfg.actor.hidden_sizes) == (8, 8)
+    assert cfg.critic.ridge == KLSACConfig().critic.ridge and cfg.kernel == KLSACConfig().kernel
+    assert with_overrides(cfg, None) is cfg
+    with pytest.raises(ValueError, match="critic.gama"):
+        with_overrides(cfg, {"critic": {"gama": 0.5}})
+    with pytest.raises(ValueError, match="klsac.critics"):
+        with_overrides(cfg, {"critics": {}})
+    with pytest.raises(ValueError, match="critic.gamma"):
+        with_overrides(cfg, {"critic": {"gamma": 2.0}})

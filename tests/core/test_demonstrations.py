@@ -313,3 +313,41 @@ def test_bad_kernel_input_map_names_the_field(value: str, match: str) -> None:
         _agent(kernel={"input_map": value})
     with pytest.raises(ValueError, match="kernel.map_scale"):
         config_from_dict({**BASE, "kernel": {"map_scale": 0.0}})
+
+
+def test_self_imitation_stores_exactly_the_successful_training_episodes(tmp_path: Path) -> None:
+    """agent.self_imitation: the behaviour-cloning store grows by the (state, executed
+    action) pairs of the episodes the env reported successful, read back from the replay
+    buffer (an independent record of what was executed), and by nothing else."""
+    agent = _agent(seed=2, agent={"self_imitation": True})
+    stats = train(PointReachEnv(), agent, episodes=12, seed=5)
+    successes = [st.success for st in stats]
+    assert any(successes) and not all(successes)  # the reference needs both kinds
+    idx = agent.buffer.ordered_indices()
+    bounds = np.cumsum([0] + [st.length for st in stats])
+    want = [i for k, st in enumerate(stats) if st.success for i in idx[bounds[k]:bounds[k + 1]]]
+    assert agent.demo_size == 0 and agent.imitation_size == len(want)
+    obs, labels = agent._demos()
+    np.testing.assert_array_equal(obs, agent.buffer.obs[want])
+    np.testing.assert_array_equal(labels, agent.buffer.action[want])
+    # a checkpoint keeps both stores apart (the solve window counts demonstrations only)
+    agent.save(tmp_path / "ck")
+    back = KLSAC.load(tmp_path / "ck")
+    assert back.demo_size == 0 and back.imitation_size == len(want)
+    np.testing.assert_array_equal(back._demos()[0], obs)
+    # off (the default): the same run stores nothing
+    off = _agent(seed=2)
+    train(PointReachEnv(), off, episodes=12, seed=5)
+    assert off.imitation_size == 0
+
+
+def test_self_imitation_setting_and_input_are_checked() -> None:
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    cfg["agent"]["self_imitation"] = "yes"
+    with pytest.raises(ValueError, match="agent.self_imitation"):
+        config_from_dict(cfg)
+    agent = _agent()
+    with pytest.raises(ValueError, match="actions"):
+        agent.add_imitation(np.zeros((3, agent.obs_dim)), np.full((3, agent.act_dim), 2.0))
+    with pytest.raises(ValueError, match="obs"):
+        agent.add_imitation(np.zeros((2, agent.obs_dim)), np.zeros((3, agent.act_dim)))

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+import yaml
 from conftest import ROOT
 from gymnasium import spaces
 from training_configs import TINY
@@ -308,13 +309,33 @@ def test_trainer_yaml_loads_into_the_core_dataclasses() -> None:
     from klsac_core.config import KLSACConfig, load_config
 
     klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml")
-    assert isinstance(klsac_cfg, KLSACConfig) and klsac_cfg == load_config(ROOT / "config" / "trainer.yaml")
+    assert isinstance(klsac_cfg, KLSACConfig)
     assert trainer_cfg == TrainerConfig()  # the file documents the defaults
     k2, t2 = load_training_config(ROOT / "config" / "trainer.yaml", {"trainer": {"mode": "lockstep"},
                                                                      "klsac": {"agent": {"warmup_steps": 5}}})
     assert t2.mode == "lockstep" and k2.agent.warmup_steps == 5 and k2.critic == klsac_cfg.critic
     # training over topics runs the same recipe as in-process training (config/klsac.yaml)
     assert klsac_cfg == load_config(ROOT / "config" / "klsac.yaml")
+
+
+def test_klsac_file_reference_and_overrides(tmp_path: Path) -> None:
+    """klsac_file is read relative to the training file; klsac: overrides it field by field;
+    a missing file or an unknown top-level key is an error naming it."""
+    from klsac_core.config import config_to_dict, load_config
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "base.yaml").write_text(yaml.safe_dump({"klsac": {"critic": {"gamma": 0.5, "ridge": 0.01}}}))
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump({"klsac_file": "sub/base.yaml", "klsac": {"critic": {"ridge": 0.1}}}))
+    k, _ = load_training_config(tmp_path / "t.yaml")
+    want = config_to_dict(load_config(tmp_path / "sub" / "base.yaml"))
+    want["critic"]["ridge"] = 0.1
+    assert config_to_dict(k) == want and k.critic.gamma == 0.5
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"klsac_file": "nope.yaml"}))
+    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+        load_training_config(tmp_path / "bad.yaml")
+    (tmp_path / "typo.yaml").write_text(yaml.safe_dump({"klsac_fil": "sub/base.yaml"}))
+    with pytest.raises(ValueError, match="klsac_fil"):
+        load_training_config(tmp_path / "typo.yaml")
 
 
 @pytest.mark.parametrize(

@@ -175,6 +175,9 @@ class KLSAC:
         self._demo_obs: list[np.ndarray] = []
         self._demo_action: list[np.ndarray] = []
         self._demo_arrays: tuple[np.ndarray, np.ndarray] | None = None
+        # Successful training episodes (agent.self_imitation): more labels for the same term
+        self._sil_obs: list[np.ndarray] = []
+        self._sil_action: list[np.ndarray] = []
         self.demo_episodes = 0
         self.w = [np.zeros(0), np.zeros(0)]
         self.w_bar = [np.zeros(0), np.zeros(0)]
@@ -381,12 +384,38 @@ class KLSAC:
             self.episodes += 1
             self.demo_episodes += 1
 
+    @property
+    def imitation_size(self) -> int:
+        """Number of stored self-imitation states (``agent.self_imitation``)."""
+        return len(self._sil_obs)
+
+    def add_imitation(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        """Add the states and executed actions of a successful training episode to the
+        behaviour-cloning store (``agent.self_imitation``). The transitions themselves are
+        already in the replay buffer (:meth:`observe`); nothing else changes.
+
+        Raises:
+            ValueError: wrong shapes, NaN/inf, or an action outside ``[-1, 1]``.
+        """
+        o = self._check_obs(obs)
+        a = as_float_array(actions, "actions", trailing=(self.act_dim,), ndim=(2,))
+        if o.ndim != 2 or o.shape[0] != a.shape[0]:
+            raise ValueError(f"obs: expected shape ({a.shape[0]}, {self.obs_dim}), got {o.shape}")
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError("actions: must lie in [-1, 1] (the agent's normalised action space)")
+        self._sil_obs.extend(np.array(x, dtype=np.float64) for x in o)
+        self._sil_action.extend(np.clip(x, -1.0, 1.0) for x in a)
+        self._demo_arrays = None
+
+    def _stack(self, obs: list[np.ndarray], action: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        if obs:
+            return np.stack(obs), np.stack(action)
+        return np.zeros((0, self.obs_dim)), np.zeros((0, self.act_dim))
+
     def _demos(self) -> tuple[np.ndarray, np.ndarray]:
+        """The behaviour-cloning store: demonstrations, then self-imitation states."""
         if self._demo_arrays is None:
-            if self._demo_obs:
-                self._demo_arrays = (np.stack(self._demo_obs), np.stack(self._demo_action))
-            else:
-                self._demo_arrays = (np.zeros((0, self.obs_dim)), np.zeros((0, self.act_dim)))
+            self._demo_arrays = self._stack(self._demo_obs + self._sil_obs, self._demo_action + self._sil_action)
         return self._demo_arrays
 
     def pretrain(self) -> dict[str, float]:
@@ -689,7 +718,7 @@ class KLSAC:
         scale = 1.0 / max(q_abs, 1e-6) if cfg.q_normalize else 1.0
         loss = cfg.q_weight * scale * (alpha * logp - q).mean()
         bc_value = float("nan")
-        if cfg.bc_weight > 0 and self.demo_size:
+        if cfg.bc_weight > 0 and (self.demo_size or self.imitation_size):
             bc = self._bc_loss()
             loss = loss + cfg.bc_weight * bc
             bc_value = float(bc.detach())
@@ -720,8 +749,10 @@ class KLSAC:
             "act_space_high": np.asarray(self.action_space.high, dtype=np.float64),
             "obs_norm_low": self.obs_normalizer.low.copy(),
             "obs_norm_high": self.obs_normalizer.high.copy(),
-            "demo_obs": self._demos()[0].copy(),
-            "demo_action": self._demos()[1].copy(),
+            "demo_obs": self._stack(self._demo_obs, self._demo_action)[0],
+            "demo_action": self._stack(self._demo_obs, self._demo_action)[1],
+            "sil_obs": self._stack(self._sil_obs, self._sil_action)[0],
+            "sil_action": self._stack(self._sil_obs, self._sil_action)[1],
         }
         for i in range(2):
             arrays[f"w{i}"] = self.w[i].copy()
@@ -823,6 +854,13 @@ class KLSAC:
                     raise ValueError(f"demo arrays have shapes {demo_obs.shape} and {demo_action.shape}")
                 agent._demo_obs = [np.array(o, dtype=np.float64) for o in demo_obs]
                 agent._demo_action = [np.array(a, dtype=np.float64) for a in demo_action]
+            if "sil_obs" in arrays:  # absent in checkpoints written before self-imitation
+                sil_obs, sil_action = arrays["sil_obs"], arrays["sil_action"]
+                if sil_obs.shape[1:] != (agent.obs_dim,) or sil_action.shape != (sil_obs.shape[0], agent.act_dim):
+                    raise ValueError(f"sil arrays have shapes {sil_obs.shape} and {sil_action.shape}")
+                agent._sil_obs = [np.array(o, dtype=np.float64) for o in sil_obs]
+                agent._sil_action = [np.array(a, dtype=np.float64) for a in sil_action]
+            agent._demo_arrays = None
             agent._force_solve = bool(state["force_solve"])
             r, m, q = state["last_solve"]
             agent._last_solve = (float(r), str(m), float(q))

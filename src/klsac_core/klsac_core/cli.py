@@ -79,10 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
     vf = sub.add_parser("verify", help="verify a checkpoint's files (and, with --key-file, its signature)")
     vf.add_argument("--checkpoint", required=True)
     vf.add_argument("--key-file", default=None)
-    from .bench.cli import add_bench_commands  # the comparison harness (Tables 3-4)
-
-    bench = sub.add_parser("bench", help="KLSAC vs SB3 baselines comparison (docs/benchmark.md)")
-    add_bench_commands(bench.add_subparsers(dest="bench_command", required=True))
+    # The comparison harness sits above this package (it needs the simulator and SB3): it
+    # is the ``klsac-bench`` console script of the ``klsac_bench`` package. ``klsac bench``
+    # only says so (an import of it from here would be an upward arrow).
+    sub.add_parser("bench", help="moved: the comparison harness is `klsac-bench` (package klsac_bench)")
     return parser
 
 
@@ -242,12 +242,16 @@ def _verify(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``klsac`` console script."""
+    raw = sys.argv[1:] if argv is None else list(argv)
+    if raw[:1] == ["bench"]:
+        print("klsac: the comparison harness moved to its own package: run `klsac-bench ...` "
+              "(bin/klsac-run klsac_bench klsac-bench ..., or python -m klsac_bench ...); docs/benchmark.md",
+              file=sys.stderr)
+        return 2
     args = build_parser().parse_args(argv)
     try:
         if args.command == "train":
             return _train(args)
-        if args.command == "bench":
-            return int(args.func(args))
         if args.command == "export":
             return _export(args)
         if args.command == "sign":

@@ -311,6 +311,11 @@ class AgentConfig:
             action before it is executed, in normalised action units (DART, Laskey et al.
             2017): the recorded label stays the clean action, so the demonstrations show
             how to recover from the small errors a learned policy makes.
+        self_imitation: a training episode that reports success (``info['success']`` at
+            some step) joins the behaviour-cloning store with its executed actions as the
+            labels (self-imitation of successes; Oh et al. 2018 weight by the return
+            advantage, this is its success-filtered form). A training aid only: it needs
+            ``actor.bc_weight > 0`` and leaves the deployed actor's shape unchanged.
     """
 
     warmup_steps: int = 1000
@@ -320,9 +325,12 @@ class AgentConfig:
     obs_bounds: Literal["declared", "data"] = "declared"
     demo_episodes: int = 0
     demo_noise: float = 0.1
+    self_imitation: bool = False
 
     def __post_init__(self) -> None:
         _check_int("agent.warmup_steps", self.warmup_steps, 1)
+        if not isinstance(self.self_imitation, bool):
+            _fail("agent.self_imitation", f"must be a bool, got {self.self_imitation!r}")
         _check_int("agent.demo_episodes", self.demo_episodes, 0)
         _check_finite("agent.demo_noise", self.demo_noise)
         if self.demo_noise < 0:
@@ -434,6 +442,33 @@ def config_to_dict(config: KLSACConfig) -> dict[str, Any]:
         section = dataclasses.asdict(getattr(config, name))
         out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
     return out
+
+
+def merge_mappings(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursive merge of plain mappings: ``overrides`` wins, nested mappings merge key by
+    key, anything else (lists too) is replaced. The one merge every config layer uses
+    (trainer ``overrides``, bag ``klsac_overrides``, bench ``kwargs``)."""
+    out = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_mappings(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def with_overrides(config: KLSACConfig, overrides: Mapping[str, Any] | None) -> KLSACConfig:
+    """A validated copy of ``config`` with ``{section: {field: value}}`` replaced.
+
+    Raises:
+        ValueError: ``overrides`` not a mapping, unknown section/field or bad value (the
+            message names the dotted field).
+    """
+    if not overrides:
+        return config
+    if not isinstance(overrides, Mapping):
+        _fail("klsac overrides", f"must be a mapping {{section: {{field: value}}}}, got {type(overrides).__name__}")
+    return config_from_dict(merge_mappings(config_to_dict(config), overrides))
 
 
 def load_config(path: str | Path) -> KLSACConfig:

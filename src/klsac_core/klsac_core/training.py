@@ -224,12 +224,17 @@ def train(
         demonstrate(env, agent, demonstrator, n_demo, agent.config.agent.demo_noise, seed=first_seed)
         agent.pretrain()
         first_seed = None  # continue the env's RNG: no layout is shown twice
+    imitate = agent.config.agent.self_imitation
     for ep in range(episodes):
         t0 = time.perf_counter()
         residuals: list[float] = []
+        visited: list[tuple[np.ndarray, np.ndarray]] = []
 
         def on_step(o: np.ndarray, a: np.ndarray, r: float, o2: np.ndarray, te: bool, tr: bool,
-                    residuals: list[float] = residuals) -> None:
+                    residuals: list[float] = residuals,
+                    visited: list[tuple[np.ndarray, np.ndarray]] = visited) -> None:
+            if imitate:
+                visited.append((o, np.asarray(a, dtype=np.float64)))
             up: UpdateStats | None = agent.observe(o, a, r, o2, te, tr)
             if up is not None:
                 residuals.append(up.critic_residual)
@@ -239,6 +244,8 @@ def train(
         ret, length, te, tr, success, info = _run_episode(
             env, lambda o: agent.predict(o, deterministic=False), space,
             first_seed if ep == 0 else None, on_step)
+        if imitate and success and visited:
+            agent.add_imitation(np.stack([o for o, _ in visited]), np.stack([a for _, a in visited]))
         st = EpisodeStats(
             episode=ep, episode_return=ret, length=length, terminated=te, truncated=tr,
             success=success, final_distances=_distances(info), env_steps=agent.env_steps,

@@ -41,7 +41,6 @@ __all__ = [
     "run_export",
     "load_env_config_or_default",
     "load_klsac_config_or_default",
-    "apply_overrides",
     "limit_blas_threads",
     "add_dataset_demonstrations",
 ]
@@ -116,22 +115,6 @@ def load_klsac_config_or_default(path: str | Path | None) -> Any:
     return load_config(path)
 
 
-def apply_overrides(klsac_config: Any, overrides: dict[str, Any]) -> Any:
-    """A copy of ``klsac_config`` with ``{section: {field: value}}`` replaced (validated).
-
-    Raises:
-        ValueError: unknown section/field or bad value (named by ``klsac_core.config``).
-    """
-    from klsac_core.config import config_from_dict, config_to_dict
-
-    data = config_to_dict(klsac_config)
-    for section, values in overrides.items():
-        if section not in data or not isinstance(values, dict):
-            raise ValueError(f"klsac_overrides: unknown section {section!r}")
-        data[section] = {**data[section], **values}
-    return config_from_dict(data)
-
-
 def train_offline(
     dataset: TransitionDataset,
     klsac_config: Any,
@@ -189,7 +172,9 @@ def train_offline(
         )
     regularised = bc_weight > 0
     if regularised:
-        klsac_config = apply_overrides(klsac_config, {"actor": {"update_delay": 2**31 - 1}})
+        from klsac_core.config import with_overrides
+
+        klsac_config = with_overrides(klsac_config, {"actor": {"update_delay": 2**31 - 1}})
     obs_space = gym.spaces.Box(np.asarray(obs_low, np.float32), np.asarray(obs_high, np.float32))
     act_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
     agent = KLSAC(obs_space, act_space, config=klsac_config, seed=seed)
@@ -390,7 +375,9 @@ def run_train(
     torch.set_num_threads(1)
     limit_blas_threads(1)
     env_config = load_env_config_or_default(env_config_path)
-    klsac_config = apply_overrides(load_klsac_config_or_default(config_path), overrides or {})
+    from klsac_core.config import with_overrides
+
+    klsac_config = with_overrides(load_klsac_config_or_default(config_path), overrides or {})
     dataset, report, obstacles = _dataset(bags, env_config, source, task_name)
     print(f"dataset: {len(dataset)} transitions, {dataset.num_episodes} episodes, "
           f"{dataset.obs_dim}-D observations, source {report.source}", flush=True)

@@ -23,9 +23,9 @@ from typing import Any, Literal
 
 import yaml
 
-from klsac_core.config import KLSACConfig, config_from_dict
+from klsac_core.config import KLSACConfig, config_from_dict, merge_mappings
 
-__all__ = ["TrainerConfig", "load_training_config", "merge_overrides", "trainer_config_from_dict"]
+__all__ = ["TrainerConfig", "load_training_config", "trainer_config_from_dict"]
 
 
 def _fail(name: str, message: str) -> None:
@@ -108,34 +108,43 @@ def trainer_config_from_dict(data: Mapping[str, Any] | None) -> TrainerConfig:
     return TrainerConfig(**data)
 
 
-def merge_overrides(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Recursive dict merge (``overrides`` wins), for the node's ``overrides`` parameter."""
-    out = dict(base)
-    for key, value in overrides.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merge_overrides(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
 def load_training_config(
     path: str | Path, overrides: Mapping[str, Any] | None = None
 ) -> tuple[KLSACConfig, TrainerConfig]:
-    """Read ``klsac:`` and ``trainer:`` of a YAML file (plus ``overrides`` of the same shape).
+    """Read a training YAML file: ``klsac_file`` (the learning configuration, a file with a
+    ``klsac:`` key, relative to this file: one source shared with in-process training),
+    ``klsac:`` (overrides on top of it, or the whole configuration without ``klsac_file``)
+    and ``trainer:``; then ``overrides`` of the same shape on top.
 
     Raises:
-        FileNotFoundError: no such file.
+        FileNotFoundError: no such file (or no such ``klsac_file``).
         ValueError: bad YAML, unknown key or bad value (message names the dotted field).
     """
     path = Path(path)
+    doc = _read_mapping(path, "training config")
+    unknown = sorted(set(doc) - {"klsac_file", "klsac", "trainer"})
+    if unknown:
+        raise ValueError(f"{path}: unknown top-level key(s) {unknown} (known: klsac_file, klsac, trainer)")
+    klsac: Mapping[str, Any] = doc.get("klsac") or {}
+    if doc.get("klsac_file") is not None:
+        if not isinstance(doc["klsac_file"], str):
+            raise ValueError(f"{path}: klsac_file: must be a path, got {doc['klsac_file']!r}")
+        base_path = path.parent / doc["klsac_file"]
+        base = _read_mapping(base_path, "klsac_file")
+        if not isinstance(base.get("klsac"), Mapping):
+            raise ValueError(f"{base_path}: klsac_file: has no 'klsac' mapping")
+        klsac = merge_mappings(base["klsac"], klsac)
+    doc = merge_mappings({"klsac": klsac, "trainer": doc.get("trainer") or {}}, overrides or {})
+    return config_from_dict(doc["klsac"] or {}), trainer_config_from_dict(doc.get("trainer"))
+
+
+def _read_mapping(path: Path, what: str) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except FileNotFoundError as err:
-        raise FileNotFoundError(f"training config not found: {path}") from err
+        raise FileNotFoundError(f"{what} not found: {path}") from err
     except yaml.YAMLError as err:
         raise ValueError(f"{path}: invalid YAML: {err}") from err
     if not isinstance(doc, Mapping):
-        raise ValueError(f"{path}: must be a mapping with sections 'klsac' and 'trainer'")
-    doc = merge_overrides(doc, overrides or {})
-    return config_from_dict(doc.get("klsac") or {}), trainer_config_from_dict(doc.get("trainer"))
+        raise ValueError(f"{path}: must be a mapping")
+    return dict(doc)

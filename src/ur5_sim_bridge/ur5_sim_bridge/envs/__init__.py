@@ -14,18 +14,40 @@ imports it and makes the env (gymnasium's ``module:id`` form).
 ``make_demonstrator(env)`` returns the scripted expert for an env (the demonstrator that
 ``klsac_core.training.train`` needs when the config asks for demonstrations).
 Nothing here imports ROS.
+
+The task contract (``kinematics``, ``task``: observation, reward, success; ``config``:
+``EnvConfig``; ``expert``) is numpy/yaml only. The simulator modules (``grasp_env``,
+``scene``, ``camera``: pybullet) load on first use of one of their names
+(``UR5GraspEnv``, ``TaskState``, ``RGBDFrame``, ``gymnasium.make``), so the nodes that run
+on a robot PC (``policy_node``, ``trainer_node``, ``target_node``, the bag tools) import
+this package without loading a physics engine (``tests/test_layering.py`` checks it).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from gymnasium.envs.registration import register, registry
 
-from .camera import RGBDFrame
 from .config import EnvConfig, load_env_config
 from .expert import ScriptedExpert
-from .grasp_env import TaskState, UR5GraspEnv
 from .kinematics import fk_flange, gripper_centre
 from .task import build_observation, is_success, observation_bounds, reward
+
+if TYPE_CHECKING:
+    from .camera import RGBDFrame
+    from .grasp_env import TaskState, UR5GraspEnv
+
+#: Names served by the pybullet modules, imported on first access (PEP 562).
+_LAZY = {"RGBDFrame": "camera", "TaskState": "grasp_env", "UR5GraspEnv": "grasp_env"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "GRASP_ID",
@@ -68,6 +90,8 @@ def make_demonstrator(env: object) -> ScriptedExpert:
     Raises:
         ValueError: ``env`` is not (a wrapper of) a ``UR5GraspEnv``.
     """
+    from .grasp_env import UR5GraspEnv
+
     base = getattr(env, "unwrapped", env)
     if not isinstance(base, UR5GraspEnv):
         raise ValueError(f"env: make_demonstrator needs a UR5GraspEnv, got {type(base).__name__}")

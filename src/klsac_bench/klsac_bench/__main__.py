@@ -1,4 +1,4 @@
-"""``python -m klsac_core.bench`` (see :mod:`klsac_core.bench.cli`)."""
+"""``python -m klsac_bench`` (see :mod:`klsac_bench.cli`)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,6 @@ if __name__ == "__main__":
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from klsac_core.bench.cli import main
+    from klsac_bench.cli import main
 
     sys.exit(main())

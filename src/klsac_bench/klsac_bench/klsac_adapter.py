@@ -20,22 +20,15 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from klsac_bench.adapters import Adapter, EnvFactory, EpisodicPolicy, StatelessPolicy
+from klsac_bench.config import AlgoSpec
+from klsac_bench.context import RunContext
 from klsac_core.agent import KLSAC
-from klsac_core.bench.adapters import Adapter, EnvFactory, EpisodicPolicy, StatelessPolicy
-from klsac_core.bench.config import AlgoSpec
-from klsac_core.bench.context import RunContext
-from klsac_core.config import KLSACConfig, config_from_dict, config_to_dict, load_config
+from klsac_core.config import KLSACConfig, config_to_dict, load_config, with_overrides
 from klsac_core.eventlog import ScalarEventWriter
 from klsac_core.training import EpisodeStats, scale_action, train, update_scalars
 
 __all__ = ["KLSACAdapter", "find_demonstrator", "klsac_config_from_kwargs"]
-
-
-def _deep_merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def klsac_config_from_kwargs(kwargs: Mapping[str, Any]) -> KLSACConfig:
@@ -47,7 +40,7 @@ def klsac_config_from_kwargs(kwargs: Mapping[str, Any]) -> KLSACConfig:
     kw = dict(kwargs)
     path = kw.pop("config_file", None)
     base = load_config(path) if path else KLSACConfig()
-    return config_from_dict(_deep_merge(config_to_dict(base), kw))
+    return with_overrides(base, kw)
 
 
 def find_demonstrator(env: gym.Env) -> Any:

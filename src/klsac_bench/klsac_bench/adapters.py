@@ -2,8 +2,8 @@
 
 Every adapter implements :class:`Adapter`; the runner never looks inside. Adapters:
 
-* :class:`~klsac_core.bench.sb3_adapter.SB3Adapter` (SAC, TD3, DDPG, high-UTD SAC),
-* :class:`~klsac_core.bench.klsac_adapter.KLSACAdapter` (ours),
+* :class:`~klsac_bench.sb3_adapter.SB3Adapter` (SAC, TD3, DDPG, high-UTD SAC),
+* :class:`~klsac_bench.klsac_adapter.KLSACAdapter` (ours),
 * :class:`ReferenceAdapter` (uniform-random and scripted-expert reference rows).
 """
 
@@ -18,8 +18,8 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from klsac_core.bench.config import AlgoSpec
-from klsac_core.bench.context import RunContext
+from klsac_bench.config import AlgoSpec
+from klsac_bench.context import RunContext
 
 __all__ = [
     "Adapter",
@@ -27,7 +27,6 @@ __all__ = [
     "EpisodicPolicy",
     "ReferenceAdapter",
     "StatelessPolicy",
-    "make_adapter",
     "resolve_expert",
     "run_episodes",
 ]
@@ -203,22 +202,3 @@ class ReferenceAdapter(Adapter):
 
     def close(self) -> None:
         self.env.close()
-
-
-def make_adapter(spec: AlgoSpec, make_env: EnvFactory, seed: int, max_steps: int) -> Adapter:
-    """Instantiate the adapter for ``spec``.
-
-    Raises:
-        ValueError: for ``placeholder`` specs (they are never run).
-    """
-    if spec.kind == "sb3":
-        from klsac_core.bench.sb3_adapter import SB3Adapter
-
-        return SB3Adapter(spec, make_env, seed, max_steps)
-    if spec.kind == "klsac":
-        from klsac_core.bench.klsac_adapter import KLSACAdapter
-
-        return KLSACAdapter(spec, make_env, seed, max_steps)
-    if spec.kind in ("random", "expert"):
-        return ReferenceAdapter(spec, make_env, seed, max_steps)
-    raise ValueError(f"algorithm {spec.name!r} is a placeholder ({spec.note or 'not implemented'})")

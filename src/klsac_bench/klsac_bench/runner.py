@@ -23,10 +23,10 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from klsac_core.bench.config import AlgoSpec, BenchConfig, TaskSpec, TransferSpec
-from klsac_core.bench.context import LOG_NAME, RunContext
-from klsac_core.bench.episode_log import RunLog
-from klsac_core.bench.errors import RunLogError
+from klsac_bench.config import AlgoSpec, BenchConfig, TaskSpec, TransferSpec
+from klsac_bench.context import LOG_NAME, RunContext
+from klsac_bench.episode_log import RunLog
+from klsac_bench.errors import RunLogError
 
 __all__ = ["Job", "JobResult", "plan_jobs", "run_all", "run_dir_for", "run_job"]
 
@@ -146,12 +146,12 @@ def run_job(
     Args:
         job: the job.
         progress: called with counts of newly finished episodes.
-        crash_after: testing hook, see :class:`~klsac_core.bench.context.RunContext`.
+        crash_after: testing hook, see :class:`~klsac_bench.context.RunContext`.
     """
     import torch
 
-    from klsac_core.bench.adapters import make_adapter
-    from klsac_core.bench.envs import import_env_modules, make_task_env
+    from klsac_bench.envs import import_env_modules, make_task_env
+    from klsac_bench.registry import make_adapter
 
     torch.set_num_threads(job.torch_threads)
     import_env_modules(job.env_imports)
@@ -174,7 +174,7 @@ def run_job(
             if ctx.checkpoint_due():  # adapters commit at the budget; be safe
                 ctx.commit(adapter.save)
         if job.transfer.enabled and not _evaluation_done(log, job):
-            from klsac_core.bench.transfer import evaluate_transfer
+            from klsac_bench.transfer import evaluate_transfer
 
             log.evaluation = evaluate_transfer(adapter, make_env, job.transfer, job.seed)
             log.evaluation["n_episodes_trained"] = log.n_episodes

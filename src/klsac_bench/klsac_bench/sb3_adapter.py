@@ -39,9 +39,9 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from klsac_core.bench.adapters import Adapter, EnvFactory, EpisodicPolicy, StatelessPolicy
-from klsac_core.bench.config import AlgoSpec
-from klsac_core.bench.context import RunContext
+from klsac_bench.adapters import Adapter, EnvFactory, EpisodicPolicy, StatelessPolicy
+from klsac_bench.config import AlgoSpec
+from klsac_bench.context import RunContext
 
 __all__ = ["EpisodeLogCallback", "SB3Adapter", "load_replay_buffer", "save_replay_buffer"]
 

@@ -6,7 +6,7 @@ into ``results.md`` and the Fig. 2-5 style plots, so plots can be rebuilt withou
 (large, uncommitted) run directories.
 
 Table cells, per task, algorithm and checkpoint episode ``E`` (window ``[E-before,
-E+after-1]``, see :class:`~klsac_core.bench.config.WindowSpec`):
+E+after-1]``, see :class:`~klsac_bench.config.WindowSpec`):
 
 * ``distance``: final ``dist_object_gripper`` of each episode, window mean per seed;
 * ``reward``: episode return, window mean per seed;
@@ -30,18 +30,18 @@ from typing import Any
 
 import numpy as np
 
-from klsac_core.bench.config import AlgoSpec, BenchConfig
-from klsac_core.bench.context import LOG_NAME
-from klsac_core.bench.episode_log import RunLog, atomic_write_text
-from klsac_core.bench.errors import RunLogError
-from klsac_core.bench.metrics import (
+from klsac_bench.config import AlgoSpec, BenchConfig
+from klsac_bench.context import LOG_NAME
+from klsac_bench.episode_log import RunLog, atomic_write_text
+from klsac_bench.errors import RunLogError
+from klsac_bench.metrics import (
     across_seeds,
     bin_means,
     curve_over_seeds,
     moving_average,
     window_mean,
 )
-from klsac_core.bench.runner import run_dir_for
+from klsac_bench.runner import run_dir_for
 
 __all__ = [
     "CURVE_METRICS",

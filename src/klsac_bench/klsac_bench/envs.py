@@ -7,8 +7,8 @@ from collections.abc import Sequence
 
 import gymnasium as gym
 
-from klsac_core.bench.config import TaskSpec
-from klsac_core.bench.errors import BenchConfigError
+from klsac_bench.config import TaskSpec
+from klsac_bench.errors import BenchConfigError
 
 __all__ = ["import_env_modules", "make_task_env"]
 

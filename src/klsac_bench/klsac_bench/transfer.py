@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from klsac_core.bench.config import TransferSpec
+from klsac_bench.config import TransferSpec
 
 __all__ = [
     "DEFAULT_OBJECT_SLICE",

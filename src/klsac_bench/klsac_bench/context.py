@@ -4,7 +4,7 @@ The adapter calls :meth:`RunContext.episode_done` for every finished training ep
 whenever :meth:`RunContext.checkpoint_due` says so, :meth:`RunContext.commit` with a
 function that writes its model state into a directory. The context owns the log, the
 counters (env steps, wall time) and the on-disk commit protocol described in
-:mod:`klsac_core.bench.episode_log`.
+:mod:`klsac_bench.episode_log`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from klsac_core.bench.episode_log import RunLog, episode_record_from_info
+from klsac_bench.episode_log import RunLog, episode_record_from_info
 
 __all__ = ["LOG_NAME", "InjectedCrash", "RunContext", "resume_seed"]
 

@@ -1,7 +1,8 @@
-"""Command line of the benchmark: ``python -m klsac_core.bench {run,report,throughput}``.
+"""Command line of the benchmark: ``klsac-bench {run,report,throughput}`` (console script;
+``bin/klsac-run klsac_bench klsac-bench ...``) or ``python -m klsac_bench ...``.
 
-``add_bench_commands(subparsers)`` registers the same commands under another parser (the
-``klsac bench ...`` entry point), ``main(argv)`` is the stand-alone entry.
+``add_bench_commands(subparsers)`` registers the commands under any parser, ``main(argv)``
+is the stand-alone entry.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ def _csv(text: str) -> list[str]:
 
 
 def _load(args: argparse.Namespace):  # noqa: ANN202 - BenchConfig, imported lazily
-    from klsac_core.bench.config import load_bench_config
+    from klsac_bench.config import load_bench_config
 
     cfg = load_bench_config(args.config)
     changes: dict[str, Any] = {}
@@ -40,16 +41,16 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - BenchConfig, imported laz
 
 
 def _command() -> str:
-    """The invocation, for the report's provenance (``python -m klsac_core.bench ...``)."""
-    prog = Path(sys.argv[0]).name if sys.argv else "klsac"
+    """The invocation, for the report's provenance (``python -m klsac_bench ...``)."""
+    prog = Path(sys.argv[0]).name if sys.argv else "klsac-bench"
     if prog in ("__main__.py", "-m", "-c", ""):
-        prog = "python -m klsac_core.bench"
+        prog = "python -m klsac_bench"
     return " ".join([prog, shlex.join(sys.argv[1:])])
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from klsac_core.bench.report import build_report
-    from klsac_core.bench.runner import run_all
+    from klsac_bench.report import build_report
+    from klsac_bench.runner import run_all
 
     cfg = _load(args)
     results = run_all(
@@ -71,7 +72,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from klsac_core.bench.report import build_report
+    from klsac_bench.report import build_report
 
     cfg = _load(args) if args.config else None
     for p in build_report(cfg, args.out, command=_command()):
@@ -81,8 +82,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_throughput(args: argparse.Namespace) -> int:
     """Train each algorithm briefly in this process (one torch thread) and time it."""
-    from klsac_core.bench.episode_log import RunLog
-    from klsac_core.bench.runner import plan_jobs, run_job
+    from klsac_bench.episode_log import RunLog
+    from klsac_bench.runner import plan_jobs, run_job
 
     cfg = _load(args)
     cfg = dataclasses.replace(cfg, seeds=(cfg.seeds[0],), episodes=args.episodes,
@@ -145,7 +146,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m klsac_core.bench",
+        prog="python -m klsac_bench",
         description="KLSAC vs SAC/TD3/DDPG comparison (Tables 3-4, Figs. 2-5 of Lan et al. 2023)",
     )
     add_bench_commands(parser.add_subparsers(dest="command", required=True))

@@ -1,7 +1,7 @@
 """Typed configuration of the comparison benchmark, loaded from YAML (``config/bench.yaml``).
 
 Every section is a frozen dataclass validated in ``__post_init__``; a bad value raises
-:class:`~klsac_core.bench.errors.BenchConfigError` whose message starts with the dotted
+:class:`~klsac_bench.errors.BenchConfigError` whose message starts with the dotted
 key (``window.before``). Unknown keys are rejected, so a typo cannot be silently ignored.
 """
 
@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import yaml
 
-from klsac_core.bench.errors import BenchConfigError
+from klsac_bench.errors import BenchConfigError
 
 __all__ = [
     "AlgoSpec",

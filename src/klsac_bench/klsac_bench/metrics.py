@@ -4,7 +4,7 @@ Conventions:
 
 * Episodes are numbered from 1; ``values[i]`` belongs to episode ``i + 1``.
 * A per-seed window statistic is the plain mean over the window
-  ``[E - before, E + after - 1]`` (:class:`~klsac_core.bench.config.WindowSpec`); a seed
+  ``[E - before, E + after - 1]`` (:class:`~klsac_bench.config.WindowSpec`); a seed
   whose log does not cover the whole window contributes nothing (``nan``), so ragged
   logs (unfinished seeds) never bias a cell, they only lower its seed count ``n``.
 * Across seeds: ``mean +- std`` over the seeds that have a value, ``std`` with ``ddof``
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from klsac_core.bench.config import WindowSpec
+from klsac_bench.config import WindowSpec
 
 __all__ = [
     "SeedStat",

@@ -2,8 +2,8 @@
 
 In-process harness, no ROS. Entry point::
 
-    python -m klsac_core.bench run --config config/bench.yaml --out benchmarks/results/comparison
-    python -m klsac_core.bench report --config config/bench.yaml --out benchmarks/results/comparison
+    python -m klsac_bench run --config config/bench.yaml --out benchmarks/results/comparison
+    python -m klsac_bench report --config config/bench.yaml --out benchmarks/results/comparison
 
 Modules: :mod:`~.config` (typed YAML config), :mod:`~.runner` (resumable parallel jobs),
 :mod:`~.adapters` / :mod:`~.sb3_adapter` / :mod:`~.klsac_adapter` (algorithms),
@@ -13,6 +13,6 @@ Modules: :mod:`~.config` (typed YAML config), :mod:`~.runner` (resumable paralle
 Heavy dependencies (torch, SB3, matplotlib, the envs) are imported only where used.
 """
 
-from klsac_core.bench.config import AlgoSpec, BenchConfig, TaskSpec, load_bench_config
+from klsac_bench.config import AlgoSpec, BenchConfig, TaskSpec, load_bench_config
 
 __all__ = ["AlgoSpec", "BenchConfig", "TaskSpec", "load_bench_config"]

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from klsac_core.bench.errors import RunLogError
+from klsac_bench.errors import RunLogError
 
 __all__ = [
     "EPISODE_FIELDS",
