@@ -36,6 +36,7 @@ def _agent(seed: int = 0, **over: dict) -> KLSAC:
 @pytest.mark.parametrize("section,key,value,match", [
     ("actor", "bc_weight", -1.0, "actor.bc_weight"),
     ("actor", "q_weight", -0.5, "actor.q_weight"),
+    ("actor", "novelty_weight", -1.0, "actor.novelty_weight"),
     ("actor", "q_normalize", 1, "actor.q_normalize"),
     ("actor", "bc_pretrain_steps", -1, "actor.bc_pretrain_steps"),
     ("actor", "bc_pretrain_lr", 0.0, "actor.bc_pretrain_lr"),

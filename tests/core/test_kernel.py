@@ -123,3 +123,22 @@ def test_bad_inputs(rng: np.random.Generator) -> None:
         d.features(np.zeros((2, 4)))
     with pytest.raises(ValueError, match="shape"):
         d.features_torch(torch.zeros(2, 4))
+
+
+def test_novelty_residual_bounds_the_ald_residual_and_vanishes_on_atoms() -> None:
+    """actor.novelty_weight's term: 1 - max phi^2 >= psi (Eq. (4), computed by the
+    dictionary's own K^-1 path), 0 on atoms, close to 1 far from every atom."""
+    from klsac_core.agent import novelty_residual
+
+    rng = np.random.default_rng(0)
+    d = ALDDictionary(4, 0.7, 0.05, jitter=1e-10)
+    d.update(rng.uniform(-1, 1, size=(300, 4)))
+    probe = np.vstack([rng.uniform(-1, 1, size=(100, 4)), rng.uniform(1.5, 2.5, size=(100, 4)),
+                       d.atoms[:20], np.full((1, 4), 9.0)])
+    nu = novelty_residual(torch.as_tensor(d.features(probe))).numpy()
+    psi = d.psi(probe)
+    assert np.all(nu >= psi - 1e-6)
+    np.testing.assert_allclose(nu[200:220], 0.0, atol=1e-12)
+    assert nu[-1] > 0.999
+    # it tells the data region from outside it
+    assert nu[:100].mean() + 0.3 < nu[100:200].mean()

@@ -36,7 +36,7 @@ from .normalization import BoxNormalizer
 from .policy import POLICY_FILE, ActorPolicy, policy_state_bytes
 from .validation import as_float_array
 
-__all__ = ["KLSAC", "UpdateStats"]
+__all__ = ["KLSAC", "UpdateStats", "novelty_residual"]
 
 _STATE_FILE = "agent.json"
 _ARRAYS_FILE = "arrays.safetensors"
@@ -116,6 +116,13 @@ def _box(space: Any, name: str) -> gym.spaces.Box:
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
         raise ValueError(f"{name}: must be a 1-D gymnasium.spaces.Box, got {space!r}")
     return space
+
+
+def novelty_residual(phi: torch.Tensor) -> torch.Tensor:
+    """``1 - max_l phi_l^2`` per row of Gaussian features ``phi`` (``(n, d)``): the residual
+    of projecting ``phi(c)`` on its nearest atom alone, an upper bound of the ALD residual
+    ``psi(c)`` of Eq. (4) (``actor.novelty_weight``). 0 on an atom, -> 1 far from all."""
+    return 1.0 - phi.max(dim=-1).values ** 2
 
 
 class KLSAC:
@@ -710,13 +717,17 @@ class KLSAC:
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         action, logp = self.actor.sample(obs, self.torch_generator)
-        q1, q2 = self.q_values_torch(obs, action, self.config.critic.actor_weights)
+        phi = self.dictionary.features_torch(self.kernel_input_torch(obs, action))
+        w1, w2 = self._critic_weights_torch(self.config.critic.actor_weights)
+        q1, q2 = phi @ w1, phi @ w2  # Eq. (11), as q_values_torch
         alpha = self.log_alpha.detach().exp()
         q = torch.minimum(q1, q2)
         q_abs = float(q.detach().abs().mean())
         ratio = q_abs / max(float((alpha * logp.detach()).abs().mean()), 1e-12)
         scale = 1.0 / max(q_abs, 1e-6) if cfg.q_normalize else 1.0
         loss = cfg.q_weight * scale * (alpha * logp - q).mean()
+        if cfg.novelty_weight > 0:
+            loss = loss + cfg.novelty_weight * novelty_residual(phi).mean()
         bc_value = float("nan")
         if cfg.bc_weight > 0 and (self.demo_size or self.imitation_size):
             bc = self._bc_loss()

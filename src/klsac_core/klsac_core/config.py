@@ -214,6 +214,12 @@ class ActorConfig:
         bc_pretrain_steps: gradient steps of behaviour cloning alone before the first
             critic solve (``KLSAC.pretrain``), on the demonstrations.
         bc_pretrain_lr: Adam learning rate of those steps (a separate optimiser).
+        novelty_weight: weight of a pessimism term ``mean(1 - max_l phi_l(c)^2)`` at the
+            actor's action, ``c = (s, pi(s))``: the residual of projecting ``phi`` on its
+            nearest atom, an upper bound of the ALD residual ``psi`` of Eq. (4) (the span of
+            all atoms projects at least as well). Gaussian features vanish away from the
+            atoms, so ``Q -> 0`` there whatever the data say; this keeps the actor where the
+            critic has data. 0 = off (the paper).
     """
 
     hidden_sizes: tuple[int, ...] = (128, 256, 256)
@@ -234,6 +240,7 @@ class ActorConfig:
     bc_weight: float = 0.0
     bc_pretrain_steps: int = 0
     bc_pretrain_lr: float = 1e-3
+    novelty_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -259,7 +266,7 @@ class ActorConfig:
         _check_finite("actor.log_std_max", self.log_std_max)
         if self.log_std_min >= self.log_std_max:
             _fail("actor.log_std_min", f"must be < actor.log_std_max, got {self.log_std_min!r}")
-        for name in ("q_weight", "bc_weight"):
+        for name in ("q_weight", "bc_weight", "novelty_weight"):
             value = getattr(self, name)
             _check_finite(f"actor.{name}", value)
             if value < 0:
