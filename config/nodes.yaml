@@ -23,6 +23,10 @@ nodes:
     package: klsac_ros
     executable: target_node
     parameters: {targets: [0.45, -0.15, 0.02]}
+  gripper_node:                       # the gripper through the driver's set_io, by the simulator's grasp rule
+    package: klsac_ros
+    executable: gripper_node
+    params_files: [gripper_node.yaml]
 
   # --- training over topics (klsac_ros.training): one trainer, acting workers w0, w1, each a
   # sim_node + policy_node pair in its own namespace. Every absolute name of the pair is
@@ -45,7 +49,9 @@ nodes:
         /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
         /clock: /w0/clock,
         /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /io_and_status_controller/io_states: /w0/io_and_status_controller/io_states,
         /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
+        /io_and_status_controller/set_io: /w0/io_and_status_controller/set_io,
         /joint_states: /w0/joint_states,
         /klsac/object_pose: /w0/klsac/object_pose,
         /klsac/policy/command: /w0/klsac/policy/command,
@@ -79,7 +85,9 @@ nodes:
         /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
         /clock: /w0/clock,
         /forward_position_controller/commands: /w0/forward_position_controller/commands,
+        /io_and_status_controller/io_states: /w0/io_and_status_controller/io_states,
         /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
+        /io_and_status_controller/set_io: /w0/io_and_status_controller/set_io,
         /joint_states: /w0/joint_states,
         /klsac/object_pose: /w0/klsac/object_pose,
         /klsac/policy/command: /w0/klsac/policy/command,
@@ -104,7 +112,9 @@ nodes:
         /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
         /clock: /w1/clock,
         /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /io_and_status_controller/io_states: /w1/io_and_status_controller/io_states,
         /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
+        /io_and_status_controller/set_io: /w1/io_and_status_controller/set_io,
         /joint_states: /w1/joint_states,
         /klsac/object_pose: /w1/klsac/object_pose,
         /klsac/policy/command: /w1/klsac/policy/command,
@@ -138,7 +148,9 @@ nodes:
         /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
         /clock: /w1/clock,
         /forward_position_controller/commands: /w1/forward_position_controller/commands,
+        /io_and_status_controller/io_states: /w1/io_and_status_controller/io_states,
         /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
+        /io_and_status_controller/set_io: /w1/io_and_status_controller/set_io,
         /joint_states: /w1/joint_states,
         /klsac/object_pose: /w1/klsac/object_pose,
         /klsac/policy/command: /w1/klsac/policy/command,
@@ -203,7 +215,7 @@ profiles:
     description: >-
       Real cell: the UR driver (ur_robot_driver) and realsense2_camera are started by
       launch/real.launch.py, not here; this profile adds perception and the policy.
-    nodes: [object_localizer, policy_node, target_node]
+    nodes: [object_localizer, policy_node, target_node, gripper_node]
     parameters:
       object_localizer: {input_reliability: reliable}   # realsense-ros publishes images reliable (SYSTEM_DEFAULT image_qos); see perception/config/object_localizer.yaml
       policy_node:
@@ -214,6 +226,24 @@ profiles:
         min_trajectory_duration: 0.1
         sched_priority: 20            # SCHED_FIFO if permitted (p99 latency), else a warning
         workspace_min: [-0.9, -0.9, 0.005]
+  sim_io:
+    description: >-
+      The simulator in real time with the gripper on I/O, as on a cell: sim_node closes and
+      opens it only when /io_and_status_controller/set_io sets the tool output
+      (gripper_mode io), and gripper_node calls set_io by the grasp rule; perception in the
+      loop. The sim_realtime graph plus gripper_node.
+    nodes: [sim_node, object_localizer, policy_node, gripper_node]
+    parameters:
+      sim_node: {lockstep: false, publish_camera: true, camera_period: 0.1, gripper_mode: io}
+      object_localizer: {use_sim_time: true}
+      policy_node:
+        use_sim_time: true
+        mode: realtime
+        decision_period: 0.0
+        object_source: perception
+        use_status: true
+        object_max_lag: 1.0
+      gripper_node: {use_sim_time: true}
   train:
     description: >-
       Training over topics: trainer_node plus one acting worker (/w0: sim_node + policy_node

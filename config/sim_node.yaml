@@ -17,3 +17,7 @@
     end_episodes: true        # ignore commands after terminated/truncated until a reset
     auto_reset: false
     log_throttle: 5.0
+    gripper_mode: auto        # auto: the env closes/opens the gripper itself; io: only set_io does
+    gripper_io_fun: 1         # SetIO FUN_SET_DIGITAL_OUT (3: FUN_SET_ANALOG_OUT)
+    gripper_io_pin: 16        # SetIO PIN_TOOL_DOUT0 (tool connector digital output 0)
+    gripper_close_state: 1.0  # the output state that closes the gripper (others open it)

@@ -15,6 +15,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>klsac_core</exec_depend>
   <exec_depend>klsac_interfaces</exec_depend>
+  <exec_depend>ur_msgs</exec_depend>
   <exec_depend>ur5_sim_bridge</exec_depend>
   <exec_depend>perception</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -12,7 +12,7 @@ PACKAGE = "klsac_ros"
 # (shared with bin/klsac-run and the tests); install them with the package so the launch
 # files find them in share/klsac_ros/config on a real ROS install.
 _REPO_CONFIG = Path(__file__).resolve().parent.parent.parent / "config"
-_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "perception.yaml")
+_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "gripper_node.yaml", "perception.yaml")
 _SHARED = [os.path.relpath(_REPO_CONFIG / n) for n in _NODE_CONFIGS if (_REPO_CONFIG / n).is_file()]
 
 setup(
@@ -37,6 +37,7 @@ setup(
         "console_scripts": [
             "policy_node = klsac_ros.policy_node:main",
             "target_node = klsac_ros.target_node:main",
+            "gripper_node = klsac_ros.gripper_node:main",
             "trainer_node = klsac_ros.trainer_node:main",
             "bringup = klsac_ros.bringup:main",
             "demo = klsac_ros.demo:main",

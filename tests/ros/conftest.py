@@ -25,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 VENV = ROOT / ".venv"
-PACKAGES = ("klsac_interfaces", "klsac_core", "ur5_sim_bridge", "perception", "klsac_ros")
+PACKAGES = ("klsac_interfaces", "ur_msgs", "klsac_core", "klsac_bench", "ur5_sim_bridge", "perception", "klsac_ros")
 CONFIG = ROOT / "config" / "nodes.yaml"
 
 
@@ -34,7 +34,8 @@ def _stale(pkg: str) -> bool:
         return True
     src = ROOT / "src" / pkg / pkg
     if not src.is_dir():  # interface package: the installed share/ has copies of the .msg/.srv
-        for path in [*(ROOT / "src" / pkg).glob("msg/*.msg"), *(ROOT / "src" / pkg).glob("srv/*.srv")]:
+        for path in [*(ROOT / "src" / pkg).glob("msg/*.msg"), *(ROOT / "src" / pkg).glob("srv/*.srv"),
+                     *(ROOT / "src" / pkg).glob("action/*.action")]:
             installed = INSTALL / pkg / "share" / pkg / path.parent.name / path.name
             if not installed.is_file() or not filecmp.cmp(path, installed, shallow=False):
                 return True

@@ -30,7 +30,8 @@ def test_real_launch_uses_the_drivers_topics() -> None:
     assert "ur_robot_driver" in text and "ur_control.launch.py" in text and '"ur_type": "ur5"' in text
     assert "realsense2_camera" in text and '"align_depth.enable": "true"' in text
     real = {n.key: n for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
-    assert set(real) == {"object_localizer", "policy_node", "target_node"}  # the place targets on a cell
+    # the place targets and the gripper (set_io) on a cell
+    assert set(real) == {"object_localizer", "policy_node", "target_node", "gripper_node"}
     assert real["policy_node"].parameters["mode"] == "realtime"
 
 

@@ -15,6 +15,7 @@ ROBOT_PC_MODULES = [
     "klsac_ros.policy_node",
     "klsac_ros.trainer_node",
     "klsac_ros.target_node",
+    "klsac_ros.gripper_node",
     "perception.object_localizer_node",
     "klsac_ros.bag",
     "klsac_ros.bag.offline",

@@ -22,6 +22,7 @@ e3_without_obstacles: false     # true: also on table contacts without obstacles
 min_distance: 0.02              # distances truncated below at this value
 
 # --- gripper (RG2-like, fingers gear-coupled) and grasp ----------------------------------
+gripper_control: auto           # auto: the env closes/opens by itself; external: only command_gripper (sim_node gripper_mode io)
 grasp_radius: 0.02              # closes when the gripper centre is this close to the cube centre
 success_tolerance: 0.03         # cube centre within this of the target = success (and release)
 gripper_open_width: 0.085

@@ -49,6 +49,7 @@ __all__ = [
     "forward_command_positions",
     "image_msg",
     "interpolate_trajectory",
+    "io_states_msg",
     "ns_to_time",
     "joint_positions_by_name",
     "joint_state_msg",
@@ -499,3 +500,18 @@ def diagnostics_msg(
         out.header.stamp = stamp
     out.status = [status]
     return out
+
+
+def io_states_msg(states_type: Any, digital_type: Any, analog_type: Any, digital_out: Sequence[bool],
+                  analog_out: Sequence[float]) -> Any:
+    """``ur_msgs/msg/IOStates`` as the UR driver's io_and_status_controller fills it: one
+    ``Digital`` per output and input (pins 0-17; the simulated inputs are all low), two
+    ``Analog`` outputs and inputs (domain ``VOLTAGE``), no flags. The message types are
+    passed in (``ur_msgs`` is imported only by the nodes that use it)."""
+    msg = states_type()
+    msg.digital_out_states = [digital_type(pin=i, state=bool(v)) for i, v in enumerate(digital_out)]
+    msg.digital_in_states = [digital_type(pin=i, state=False) for i in range(len(digital_out))]
+    voltage = analog_type.VOLTAGE
+    msg.analog_out_states = [analog_type(pin=i, domain=voltage, state=float(v)) for i, v in enumerate(analog_out)]
+    msg.analog_in_states = [analog_type(pin=i, domain=voltage, state=0.0) for i in range(len(analog_out))]
+    return msg

@@ -11,6 +11,7 @@ published                                           type / notes
 ``/tcp_pose_broadcaster/pose``                      geometry_msgs/PoseStamped, tool0 in ``base``
 ``/speed_scaling_state_broadcaster/speed_scaling``  std_msgs/Float64 [%], param ``speed_scaling`` (100)
 ``/io_and_status_controller/robot_program_running``  std_msgs/Bool (latched), param ``program_running``
+``/io_and_status_controller/io_states``             ur_msgs/IOStates, every ``io_states_period`` and on set_io
 ``/camera/camera/color/image_raw``                  sensor_msgs/Image rgb8
 ``/camera/camera/color/camera_info``                sensor_msgs/CameraInfo
 ``/camera/camera/aligned_depth_to_color/image_raw`` sensor_msgs/Image 16UC1 [mm]
@@ -25,7 +26,23 @@ published                                           type / notes
 Subscribed: ``/forward_position_controller/commands`` (std_msgs/Float64MultiArray,
 absolute positions in UR order; other lengths are dropped with a warning) and
 ``/scaled_joint_trajectory_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory,
-joints by name). Service: ``/klsac/sim/reset`` (klsac_interfaces/srv/ResetEpisode, seeded).
+joints by name). Services: ``/klsac/sim/reset`` (klsac_interfaces/srv/ResetEpisode, seeded)
+and ``/io_and_status_controller/set_io`` (ur_msgs/srv/SetIO, as the UR driver's
+io_and_status_controller: ``fun`` FUN_SET_DIGITAL_OUT with ``pin`` 0-17 (16-17 are the tool
+outputs), FUN_SET_ANALOG_OUT, FUN_SET_TOOL_VOLTAGE; anything else is answered
+``success: false`` and the node keeps serving; rules in :mod:`ur5_sim_bridge.ur_io`).
+
+Gripper
+-------
+* ``gripper_mode:=auto`` (default): the env closes the gripper by itself within
+  ``grasp_radius`` of the cube and opens it at the target (the paper's tasks); set_io only
+  sets outputs.
+* ``gripper_mode:=io``: the gripper closes and opens only when set_io sets the output
+  ``gripper_io_fun`` / ``gripper_io_pin`` (default FUN_SET_DIGITAL_OUT, 16 =
+  PIN_TOOL_DOUT0): to ``gripper_close_state`` (default 1.0, high) closes, any other state
+  opens (``UR5GraspEnv.command_gripper``, ``EnvConfig.gripper_control: external``; this
+  parameter decides it whatever ``env_config`` says). The state after the call is published
+  at once (same stamp). A reset opens the gripper and sets the output to its open state.
 
 Every message of one control step carries the same header stamp: the simulated time,
 ``steps * control_period`` (``/clock`` publishes it). ``/joint_states`` goes out last.
@@ -45,6 +62,7 @@ Modes
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -75,6 +93,7 @@ from ur5_sim_bridge.conversions import (
     diagnostics_msg,
     forward_command_positions,
     interpolate_trajectory,
+    io_states_msg,
     joint_state_msg,
     matrix_to_pose,
     ns_to_time,
@@ -89,6 +108,16 @@ from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import fk_dh
 from ur5_sim_bridge.ratelimit import RateLimiter
+from ur5_sim_bridge.ur_io import (
+    FUN_SET_DIGITAL_OUT,
+    PIN_TOOL_DOUT0,
+    GripperIO,
+    IOBank,
+    IORequestError,
+    output_name,
+)
+from ur_msgs.msg import Analog, Digital, IOStates
+from ur_msgs.srv import SetIO
 
 __all__ = ["SIM_PARAMETERS", "TOPICS", "SimNode", "main"]
 
@@ -110,6 +139,8 @@ TOPICS = {
     "object_gt": "/klsac/sim/object_pose",
     "reset": "/klsac/sim/reset",
     "clock": "/clock",
+    "set_io": "/io_and_status_controller/set_io",
+    "io_states": "/io_and_status_controller/io_states",
 }
 
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -140,6 +171,18 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("reset_rate_limit", 20.0, "reset service calls admitted per second (burst: twice that); more "
               "are refused (success false): anyone on the DDS domain can call it", (0.1, 10000.0)),
     ParamSpec("log_throttle", 5.0, "repeat a warning at most this often [s]", (0.0, 3600.0)),
+    ParamSpec("gripper_mode", "auto", "auto: the env closes/opens the gripper by itself (grasp_radius, "
+              "success_tolerance); io: only set_io on the gripper output does", choices=("auto", "io")),
+    ParamSpec("gripper_io_fun", FUN_SET_DIGITAL_OUT, "SetIO fun of the gripper output (1 FUN_SET_DIGITAL_OUT, "
+              "3 FUN_SET_ANALOG_OUT)", (1, 3)),
+    ParamSpec("gripper_io_pin", PIN_TOOL_DOUT0, "SetIO pin of the gripper output (16 = PIN_TOOL_DOUT0, the tool "
+              "connector's digital output 0)", (0, 17)),
+    ParamSpec("gripper_close_state", 1.0, "SetIO state of the gripper output that closes the gripper (other "
+              "states open it)"),
+    ParamSpec("io_states_period", 0.1, "seconds between io_states messages (wall clock; also sent on every "
+              "accepted set_io)", (0.01, 60.0)),
+    ParamSpec("set_io_rate_limit", 20.0, "set_io calls admitted per second (burst: twice that); more are "
+              "refused (success false)", (0.1, 10000.0)),
 )
 
 
@@ -153,6 +196,14 @@ class SimNode(Node):
         self._reset_limit = RateLimiter(rate, burst=max(1, int(2 * rate)))
         self._p = p
         cfg = load_env_config(p["env_config"]) if p["env_config"] else EnvConfig()
+        self._gripper_io = GripperIO(int(p["gripper_io_fun"]), int(p["gripper_io_pin"]), float(p["gripper_close_state"]))
+        self._io_mode = p["gripper_mode"] == "io"
+        cfg = cfg.replace(gripper_control="external" if self._io_mode else "auto")
+        self._io = IOBank()
+        rate = float(p["set_io_rate_limit"])
+        self._io_limit = RateLimiter(rate, burst=max(1, int(2 * rate)))
+        self.set_io_calls = 0
+        self.set_io_refused = 0
         self.env = UR5GraspEnv(cfg, obstacles=bool(p["obstacles"]))
         self.cfg = cfg
         self._lockstep = bool(p["lockstep"])
@@ -195,6 +246,9 @@ class SimNode(Node):
         self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable)
         self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable)
         self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
+        self._io_pub = self.create_publisher(IOStates, TOPICS["io_states"], reliable)
+        self.create_service(SetIO, TOPICS["set_io"], self._on_set_io)
+        self.create_timer(float(p["io_states_period"]), self._publish_io_states)
         self._running_pub = self.create_publisher(Bool, TOPICS["program_running"], latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(p["diagnostics_period"]), self._publish_diagnostics)
@@ -213,7 +267,9 @@ class SimNode(Node):
             f"sim_node: {'obstacles' if self.env.obstacles else 'grasp'} task, "
             f"{'lock-step' if self._lockstep else f'real time at {1.0 / self._control_period():.1f} Hz'}, "
             f"control period {cfg.control_period * 1e3:.1f} ms, camera "
-            f"{f'{self._width}x{self._height}' if self._camera else 'off'}"
+            f"{f'{self._width}x{self._height}' if self._camera else 'off'}, gripper "
+            + (f"on set_io {output_name(self._gripper_io.fun, self._gripper_io.pin)} (close at state "
+               f"{self._gripper_io.close_state:g})" if self._io_mode else "automatic")
         )
 
     def _control_period(self) -> float:
@@ -232,6 +288,9 @@ class SimNode(Node):
         self._info = {}
         self._hold = None
         self._trajectory = None
+        if self._io_mode:  # the reset opened the gripper: its output says so
+            gio = self._gripper_io
+            self._io.apply(gio.fun, gio.pin, gio.open_state)
         self._sim_ns += self._period_ns
         self._publish_state(camera=self._camera)
         return self._sim_ns
@@ -255,13 +314,51 @@ class SimNode(Node):
         response.stamp = ns_to_time(stamp_ns)
         return response
 
+    def _on_set_io(self, request: SetIO.Request, response: SetIO.Response) -> SetIO.Response:
+        """The io_and_status_controller's set_io: set an output; in ``gripper_mode io`` the
+        gripper output closes or opens the simulated gripper."""
+        response.success = False
+        if not self._io_limit.allow():
+            self.set_io_refused += 1
+            self.get_logger().warning(f"set_io refused: rate limited ({self._io_limit.rate:g} calls/s)",
+                                      throttle_duration_sec=self._throttle)
+            return response
+        fun, pin, state = int(request.fun), int(request.pin), float(request.state)
+        try:
+            self._io.apply(fun, pin, state)
+        except IORequestError as err:
+            self.set_io_refused += 1
+            self.get_logger().warning(f"set_io refused: {err}", throttle_duration_sec=self._throttle)
+            return response
+        close = self._gripper_io.decode(fun, pin, state)
+        text = f"set_io: {output_name(fun, pin)} = {state:g}"
+        if close is not None and self._io_mode:
+            try:
+                grasped = self.env.command_gripper(close)
+            except Exception as err:  # noqa: BLE001 - report, keep serving
+                self.set_io_refused += 1
+                self.get_logger().error(f"{text}: gripper command failed ({err!r})")
+                return response
+            text += f" -> gripper {'closed' if close else 'open'}, cube {'grasped' if grasped else 'not grasped'}"
+            self._publish_state(camera=False)
+        self.set_io_calls += 1
+        self.get_logger().info(text)
+        self._publish_io_states()
+        response.success = True
+        return response
+
+    def _publish_io_states(self) -> None:
+        self._io_pub.publish(io_states_msg(IOStates, Digital, Analog, self._io.digital_out, self._io.analog_out))
+
     def diagnostics(self) -> tuple[int, str, dict[str, Any]]:
         """``(level, message, values)`` of ``/diagnostics``."""
         values: dict[str, Any] = {
             "episode": self._episode, "steps_total": self.steps_total, "commands_rejected": self.commands_rejected,
             "resets_refused": self._reset_limit.refused, "program_running": self._program_running,
             "speed_scaling": self._speed_scaling, "lockstep": self._lockstep, "episode_over": self._episode_over,
-            "sim_time_s": self._sim_ns * 1e-9,
+            "sim_time_s": self._sim_ns * 1e-9, "gripper_mode": self._p["gripper_mode"],
+            "gripper_closed": self.env.gripper_closed, "set_io_calls": self.set_io_calls,
+            "set_io_refused": self.set_io_refused,
         }
         if not self._program_running:
             return 1, "robot program stopped: commands are dropped", values
@@ -447,15 +544,23 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point ``sim_node``."""
     rclpy.init(args=args)
     node: SimNode | None = None
+    code = 0
     try:
         node = SimNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as err:  # a bad parameter at start (named in the message)
+        if node is not None:
+            raise
+        print(f"sim_node: cannot start: {err}", file=sys.stderr, flush=True)
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

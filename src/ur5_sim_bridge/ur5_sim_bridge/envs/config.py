@@ -82,6 +82,12 @@ class EnvConfig:
     place_bonus: float = 10.0
 
     # --- gripper and grasp ----------------------------------------------------------------
+    #: Who closes and opens the gripper. "auto" (the paper's tasks, the default): the env
+    #: itself, by the rule of ``grasp_radius`` and ``success_tolerance`` below (grasp_env's
+    #: module docstring). "external": only ``UR5GraspEnv.command_gripper(close)`` does, as on
+    #: a real cell where the gripper is an I/O call (sim_node ``gripper_mode: io``: the UR
+    #: driver's ``set_io`` service; klsac_ros ``gripper_node`` applies the same rule).
+    gripper_control: str = "auto"
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -219,6 +225,8 @@ class EnvConfig:
                 fail(name, f"must be a finite positive number, got {v!r}")
         if self.reward_mode not in ("paper", "progress"):
             fail("reward_mode", f"must be 'paper' or 'progress', got {self.reward_mode!r}")
+        if self.gripper_control not in ("auto", "external"):
+            fail("gripper_control", f"must be 'auto' or 'external', got {self.gripper_control!r}")
         non_negative = ("e1", "e2", "e3", "progress_scale", "grasp_bonus", "place_bonus", "min_object_target_distance",
                         "obstacle_min_object_target_distance", "obstacle_jitter")
         for name in non_negative:

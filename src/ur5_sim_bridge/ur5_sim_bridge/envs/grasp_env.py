@@ -16,7 +16,10 @@ One control step (``step`` or ``set_joint_targets``):
    fingers touch it; if it slips out the gripper reopens and re-arms once the gripper
    centre has left the grasp radius. A held cube that comes within ``success_tolerance`` of
    the target is released (``settle_substeps`` physics steps to stop the arm, then
-   ``release_substeps`` opening); no re-grasp afterwards;
+   ``release_substeps`` opening); no re-grasp afterwards. With
+   ``EnvConfig.gripper_control: "external"`` none of this happens by itself: the gripper
+   closes and opens only on :meth:`UR5GraspEnv.command_gripper` (same physics, same
+   ``grasped`` rule), as on a real cell where the gripper is an I/O call;
 4. reward Eq. (26)/(27) and success from ``task`` (the functions the ROS nodes and the
    trainer use), ``terminated`` on
    collision, ``truncated`` after ``max_episode_steps``.
@@ -130,6 +133,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._obstacle_collision = False
         self._success = False
         self._extra_physics = False
+        self._pending_collision = False  # a contact while command_gripper ran physics
+        self._grasped_at_step = False  # `grasped` at the end of the last control step
 
     # ======================================================================================
     # gymnasium API
@@ -153,6 +158,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._released = False
         self._collision = False
         self._obstacle_collision = False
+        self._pending_collision = False
+        self._grasped_at_step = False
         q = sc.joint_positions()
         g = gripper_centre(q)
         b, _ = sc.cube_pose()
@@ -245,6 +252,59 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Gripper centre ``g`` in base_link from the measured joints (same as the obs)."""
         return gripper_centre(self._scene.joint_positions())
 
+    @property
+    def gripper_closed(self) -> bool:
+        """The gripper is commanded closed (by the automatic grasp or ``command_gripper``)."""
+        return self._closed
+
+    def command_gripper(self, close: bool) -> bool:
+        """Close or open the gripper now; only with ``EnvConfig.gripper_control: "external"``.
+
+        The same physics as the automatic grasp and release (the module docstring, step 3):
+        closing drives the fingers shut for ``grasp_substeps`` physics steps with the arm held;
+        the cube then counts as ``grasped`` while both fingers touch it, so closing with the
+        gripper centre within ``grasp_radius`` of the cube grasps it (by friction) and closing
+        elsewhere closes on nothing. The gripper stays closed until commanded open, also when
+        the cube slips out. Opening holds the arm ``settle_substeps`` steps, then opens for
+        ``release_substeps``; a held cube let go within ``success_tolerance`` of the target
+        counts as ``released``. Commanding the state the gripper is in does nothing.
+
+        No control step is taken (``steps``, the observation's time and the reward are those
+        of the last step); a contact during these physics steps counts as a collision of the
+        next control step. ``grasped`` and ``success`` of :meth:`task_state` are updated.
+
+        Returns:
+            whether the cube is grasped afterwards.
+
+        Raises:
+            RuntimeError: ``gripper_control`` is "auto" (the env drives the gripper itself), or
+                ``reset()`` was never called.
+        """
+        cfg = self.cfg
+        if cfg.gripper_control != "external":
+            raise RuntimeError('command_gripper needs EnvConfig.gripper_control "external" (it is "auto": '
+                               "the env closes and opens the gripper by itself)")
+        if not self._started:
+            raise RuntimeError("call reset() before command_gripper()")
+        sc = self._scene
+        if close and not self._closed:
+            sc.set_gripper_open(False)
+            self._pending_collision = self._hold(cfg.grasp_substeps) or self._pending_collision
+            self._closed = True
+        elif not close and self._closed:
+            self._pending_collision = self._hold(cfg.settle_substeps) or self._pending_collision
+            held = all(sc.finger_contacts())
+            b, _ = sc.cube_pose()
+            at_target = float(np.linalg.norm(b - self._target)) <= cfg.success_tolerance
+            sc.set_gripper_open(True)
+            self._pending_collision = self._hold(cfg.release_substeps) or self._pending_collision
+            self._closed = False
+            self._released = self._released or (held and at_target)
+        self._grasped = self._closed and all(sc.finger_contacts())
+        b, _ = sc.cube_pose()
+        self._success = task.success_from_distance(float(np.linalg.norm(b - self._target)), cfg)
+        return self._grasped
+
     def task_state(self) -> TaskState:
         """Target, obstacles and the grasp/collision/success flags of the last step."""
         return TaskState(
@@ -303,11 +363,12 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError("call reset() before step()")
         cfg = self.cfg
         sc = self._scene
-        was_grasped = self._grasped
+        was_grasped = self._grasped_at_step  # = self._grasped unless command_gripper ran since
         step = cfg.max_joint_step
         q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
         q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
-        collision = obstacle_hit = False
+        collision, obstacle_hit = self._pending_collision, False
+        self._pending_collision = False
         n = cfg.substeps
         command, physics_step, check = sc.command_arm, sc.step, sc.robot_collision
         # Straight joint-space line from q0 to q_t, one target per physics step.
@@ -341,6 +402,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         else:
             r = task.reward_from_distances(d_bg, d_by, penalised, cfg)
         self._last_distances = (d_bg, d_by)
+        self._grasped_at_step = self._grasped
         terminated = (collision and cfg.terminate_on_collision) or (
             self._success and cfg.terminate_on_success
         )
@@ -361,11 +423,15 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _update_grasp(self, g: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
         """Grasp state machine after the arm motion (``g``, ``b``: gripper centre and cube
-        now). Sets ``_extra_physics`` if it ran physics steps; returns True on collision."""
+        now). Sets ``_extra_physics`` if it ran physics steps; returns True on collision.
+        With ``gripper_control: "external"`` it only reads whether the fingers hold the cube."""
         cfg = self.cfg
         sc = self._scene
         collision = False
         self._extra_physics = False
+        if cfg.gripper_control == "external":
+            self._grasped = self._closed and all(sc.finger_contacts())
+            return False
         d_bg = float(np.linalg.norm(b - g))
         if not self._closed:
             if not self._armed and d_bg > cfg.grasp_radius:
