@@ -60,9 +60,12 @@ nodes:
         /klsac/task/obstacles: /w0/klsac/task/obstacles,
         /klsac/task/status: /w0/klsac/task/status,
         /klsac/task/target_pose: /w0/klsac/task/target_pose,
+        /robot_description: /w0/robot_description,
         /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
         /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose}
+        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose,
+        /tf: /w0/tf,
+        /tf_static: /w0/tf_static}
   policy_w0:
     package: klsac_ros
     executable: policy_node
@@ -96,9 +99,12 @@ nodes:
         /klsac/task/obstacles: /w0/klsac/task/obstacles,
         /klsac/task/status: /w0/klsac/task/status,
         /klsac/task/target_pose: /w0/klsac/task/target_pose,
+        /robot_description: /w0/robot_description,
         /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
         /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose}
+        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose,
+        /tf: /w0/tf,
+        /tf_static: /w0/tf_static}
   sim_w1:
     package: ur5_sim_bridge
     executable: sim_node
@@ -123,9 +129,12 @@ nodes:
         /klsac/task/obstacles: /w1/klsac/task/obstacles,
         /klsac/task/status: /w1/klsac/task/status,
         /klsac/task/target_pose: /w1/klsac/task/target_pose,
+        /robot_description: /w1/robot_description,
         /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
         /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose}
+        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose,
+        /tf: /w1/tf,
+        /tf_static: /w1/tf_static}
   policy_w1:
     package: klsac_ros
     executable: policy_node
@@ -159,9 +168,12 @@ nodes:
         /klsac/task/obstacles: /w1/klsac/task/obstacles,
         /klsac/task/status: /w1/klsac/task/status,
         /klsac/task/target_pose: /w1/klsac/task/target_pose,
+        /robot_description: /w1/robot_description,
         /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
         /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose}
+        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose,
+        /tf: /w1/tf,
+        /tf_static: /w1/tf_static}
 
 profiles:
   sim:
@@ -170,7 +182,8 @@ profiles:
       (one control step per policy command).
     nodes: [sim_node, object_localizer, policy_node]
     parameters:
-      sim_node: {lockstep: true, publish_camera: true}
+      sim_node: {lockstep: true, publish_camera: true,
+                 camera_frame_prefix: sim_camera}   # object_localizer publishes camera_color_optical_frame
       object_localizer: {use_sim_time: true}
       policy_node:
         use_sim_time: true
@@ -202,7 +215,8 @@ profiles:
       on every /joint_states message.
     nodes: [sim_node, object_localizer, policy_node]
     parameters:
-      sim_node: {lockstep: false, publish_camera: true, camera_period: 0.1}
+      sim_node: {lockstep: false, publish_camera: true, camera_period: 0.1,
+                 camera_frame_prefix: sim_camera}   # object_localizer publishes camera_color_optical_frame
       object_localizer: {use_sim_time: true}
       policy_node:
         use_sim_time: true
@@ -234,7 +248,8 @@ profiles:
       loop. The sim_realtime graph plus gripper_node.
     nodes: [sim_node, object_localizer, policy_node, gripper_node]
     parameters:
-      sim_node: {lockstep: false, publish_camera: true, camera_period: 0.1, gripper_mode: io}
+      sim_node: {lockstep: false, publish_camera: true, camera_period: 0.1, gripper_mode: io,
+                 camera_frame_prefix: sim_camera}   # object_localizer publishes camera_color_optical_frame
       object_localizer: {use_sim_time: true}
       policy_node:
         use_sim_time: true

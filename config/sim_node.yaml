@@ -21,3 +21,8 @@
     gripper_io_fun: 1         # SetIO FUN_SET_DIGITAL_OUT (3: FUN_SET_ANALOG_OUT)
     gripper_io_pin: 16        # SetIO PIN_TOOL_DOUT0 (tool connector digital output 0)
     gripper_close_state: 1.0  # the output state that closes the gripper (others open it)
+    publish_tf: true          # /tf (links, cube, target) and /tf_static (fixed joints, camera)
+    mesh_uri: file            # /robot_description meshes: file:// (this machine) or package://example-robot-data
+    camera_frame_prefix: camera   # camera_link, camera_color_frame, camera_color_optical_frame ('' = none)
+    cube_frame: klsac_sim_cube    # ground-truth cube frame ('' = none)
+    target_frame: klsac_target    # task target frame ('' = none)

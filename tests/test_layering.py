@@ -16,7 +16,7 @@ BANNED = {
     "rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "builtin_interfaces",
     "diagnostic_msgs", "visualization_msgs", "std_srvs", "rosgraph_msgs", "klsac_interfaces",
     "rosidl_runtime_py", "rosidl_parser", "klsac_ros", "rosbags", "rosbag2_py", "launch",
-    "launch_ros", "ament_index_python", "control_msgs", "tf2_ros", "ur_msgs",
+    "launch_ros", "ament_index_python", "control_msgs", "tf2_ros", "tf2_msgs", "ur_msgs",
     # the packages above the core, and the baselines' library
     "ur5_sim_bridge", "perception", "klsac_bench", "stable_baselines3", "pybullet", "cv2",
 }

@@ -43,6 +43,8 @@
             <topic>klsac/object_pose</topic>
             <topic>parameter_events</topic>
             <topic>rosout</topic>
+            <topic>tf</topic>
+            <topic>tf_static</topic>
             <topic>~/camera_pose</topic>
           </topics>
           <services reply="ALLOW">

@@ -21,11 +21,12 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <!-- what launch/sim.launch.py and launch/real.launch.py start (a real ROS install; not on this machine) -->
+  <!-- what launch/sim.launch.py, real.launch.py and rviz.launch.py start (a real ROS install; not on this machine) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ur_robot_driver</exec_depend>
   <exec_depend>realsense2_camera</exec_depend>
+  <exec_depend>rviz2</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -12,7 +12,8 @@ PACKAGE = "klsac_ros"
 # (shared with bin/klsac-run and the tests); install them with the package so the launch
 # files find them in share/klsac_ros/config on a real ROS install.
 _REPO_CONFIG = Path(__file__).resolve().parent.parent.parent / "config"
-_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "gripper_node.yaml", "perception.yaml")
+_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "gripper_node.yaml", "perception.yaml",
+                 "klsac.rviz")
 _SHARED = [os.path.relpath(_REPO_CONFIG / n) for n in _NODE_CONFIGS if (_REPO_CONFIG / n).is_file()]
 
 setup(
@@ -24,7 +25,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
-        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + _SHARED),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + _SHARED),  # + klsac.rviz
         ("share/" + PACKAGE + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],

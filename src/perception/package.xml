@@ -12,6 +12,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- any OpenCV with the aruco module: Ubuntu 24.04's 4.6 (legacy API) or the 4.7+/5.x wheels -->

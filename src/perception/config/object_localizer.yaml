@@ -11,6 +11,14 @@
     pose_topic: /klsac/object_pose
     marker_topic: /klsac/object_marker
     base_frame: base_link
+    # tf: base_frame -> camera_frame on /tf_static once calibrated (latched), base_frame ->
+    # object_frame on /tf per detection. realsense-ros publishes camera_link ->
+    # camera_color_frame -> camera_color_optical_frame itself (publish_tf, default true), and
+    # a tf frame has one parent: run it with publish_tf:=false, or set camera_frame to a
+    # frame of your own.
+    publish_tf: true
+    camera_frame: camera_color_optical_frame
+    object_frame: klsac_cube
     # reliable = realsense-ros' default image QoS. best_effort matches any publisher but
     # drops many fragmented 640x480 frames; use it only for best-effort drivers.
     input_reliability: reliable

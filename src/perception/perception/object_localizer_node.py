@@ -9,7 +9,11 @@ Publishes:
     ``/klsac/object_pose`` (geometry_msgs/PoseStamped, ``base_frame``, stamp = image stamp),
     ``/klsac/object_marker`` (visualization_msgs/Marker, RViz cube),
     ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), ``~/camera_pose`` (PoseStamped,
-    latched: the calibrated ``T_base_camera``).
+    latched: the calibrated ``T_base_camera``);
+    with ``publish_tf``: ``/tf_static`` (tf2_msgs/TFMessage, latched: ``base_frame ->
+    camera_frame``, default ``camera_color_optical_frame``, from the marker calibration or
+    the fixed extrinsic, re-sent on every re-calibration) and ``/tf`` (``base_frame ->
+    object_frame``, default ``klsac_cube``, with each published pose's stamp).
 Service:
     ``~/recalibrate`` (std_srvs/Trigger), same as setting the ``recalibrate`` parameter.
 
@@ -26,7 +30,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -71,6 +75,19 @@ _FRAME_CONDITIONS = ("marker_lost", "depth_invalid", "processing_error")
 
 def _stamp_s(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def _transform(stamp: Any, parent: str, child: str, T: np.ndarray) -> TransformStamped:
+    msg = TransformStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = parent
+    msg.child_frame_id = child
+    tr = msg.transform.translation
+    tr.x, tr.y, tr.z = (float(v) for v in T[:3, 3])
+    q = rotation_to_quaternion(T[:3, :3])
+    msg.transform.rotation.x, msg.transform.rotation.y = float(q[0]), float(q[1])
+    msg.transform.rotation.z, msg.transform.rotation.w = float(q[2]), float(q[3])
+    return msg
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -150,6 +167,22 @@ class ObjectLocalizerNode(Node):
         self._marker_pub = self.create_publisher(Marker, str(p["marker_topic"]), 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._camera_pub = self.create_publisher(PoseStamped, "~/camera_pose", latched)
+        self._tf_pub: Any = None
+        self._tf_static_pub: Any = None
+        self._tf_message: Any = None
+        self._tf_state = "off"
+        if p["publish_tf"]:
+            try:  # in every ROS install; here built by the colcon workspace (src/tf2_msgs)
+                from tf2_msgs.msg import TFMessage
+            except ImportError as err:  # localise without tf rather than not at all
+                self._tf_state = f"unavailable: {err}"
+                self._logger.error(f"publish_tf: tf2_msgs is not importable ({err}): no /tf, /tf_static "
+                                   "(install ros-jazzy-tf2-msgs or build the workspace's tf2_msgs)")
+            else:
+                self._tf_message, self._tf_state = TFMessage, "on"
+                # the QoS of tf2_ros' TransformBroadcaster and StaticTransformBroadcaster
+                self._tf_pub = self.create_publisher(TFMessage, "/tf", QoSProfile(depth=100))
+                self._tf_static_pub = self.create_publisher(TFMessage, "/tf_static", latched)
         for msg_type, topic, cb in (
             (Image, str(p["color_topic"]), self._on_color),
             (Image, str(p["depth_topic"]), self._on_depth),
@@ -378,6 +411,7 @@ class ObjectLocalizerNode(Node):
         values = {
             "calibrated": str(self._T_base_camera is not None),
             "calibration_mode": str(self._p["calibration_mode"]),
+            "tf": self._tf_state,
             "aruco_api": self._localizer.detector.api,
             "frames_processed": str(self.frames_processed),
             "poses_published": str(self.poses_published),
@@ -416,6 +450,9 @@ class ObjectLocalizerNode(Node):
         m.color.r, m.color.g, m.color.b, m.color.a = 0.9, 0.2, 0.2, 0.8
         m.lifetime = Duration(seconds=float(self._p["marker_lifetime_s"])).to_msg()
         self._marker_pub.publish(m)
+        if self._tf_pub is not None and self._p["object_frame"]:
+            self._tf_pub.publish(self._tf_message(transforms=[
+                _transform(stamp, str(self._p["base_frame"]), str(self._p["object_frame"]), obj.T_base_object)]))
 
     def _publish_camera_pose(self) -> None:
         T = self._T_base_camera
@@ -429,6 +466,9 @@ class ObjectLocalizerNode(Node):
         msg.pose.orientation.x, msg.pose.orientation.y = float(q[0]), float(q[1])
         msg.pose.orientation.z, msg.pose.orientation.w = float(q[2]), float(q[3])
         self._camera_pub.publish(msg)
+        if self._tf_static_pub is not None and self._p["camera_frame"]:
+            self._tf_static_pub.publish(self._tf_message(transforms=[
+                _transform(msg.header.stamp, str(self._p["base_frame"]), str(self._p["camera_frame"]), T)]))
 
     @property
     def T_base_camera(self) -> np.ndarray | None:

@@ -39,6 +39,19 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("marker_topic", "/klsac/object_marker", "visualization_msgs/Marker output"),
     ParamSpec("base_frame", "base_link", "frame_id of the published pose (robot base)"),
     ParamSpec(
+        "publish_tf",
+        True,
+        "publish the extrinsic on /tf_static (base_frame -> camera_frame, latched) and the "
+        "cube on /tf (base_frame -> object_frame, image stamp)",
+    ),
+    ParamSpec(
+        "camera_frame",
+        "camera_color_optical_frame",
+        "tf frame of the calibrated colour optical frame (realsense-ros' name; a frame has one "
+        "parent: start realsense-ros with publish_tf:=false or pick another name)",
+    ),
+    ParamSpec("object_frame", "klsac_cube", "tf frame of the detected cube ('' = none)"),
+    ParamSpec(
         "input_reliability",
         "reliable",
         "QoS reliability of the input subscriptions: reliable (realsense-ros default; large "

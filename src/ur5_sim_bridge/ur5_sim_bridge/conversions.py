@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 from numpy.typing import ArrayLike, NDArray
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
@@ -66,6 +66,7 @@ __all__ = [
     "stamp_to_ns",
     "time_to_sec",
     "trajectory_points",
+    "transform_msg",
 ]
 
 #: realsense-ros frame of the colour image and of the depth aligned to it.
@@ -335,6 +336,21 @@ def matrix_to_pose(transform: ArrayLike, stamp: Time, frame_id: str) -> PoseStam
     """``PoseStamped`` of a 4x4 homogeneous transform."""
     t = np.asarray(transform, dtype=np.float64).reshape(4, 4)
     return pose_msg(t[:3, 3], stamp, frame_id, rotation_to_quaternion(t[:3, :3]))
+
+
+def transform_msg(parent: str, child: str, transform: ArrayLike, stamp: Time) -> TransformStamped:
+    """``geometry_msgs/TransformStamped`` (a ``/tf`` entry): ``child``'s pose in ``parent``, 4x4."""
+    t = np.asarray(transform, dtype=np.float64).reshape(4, 4)
+    msg = TransformStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = parent
+    msg.child_frame_id = child
+    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = (
+        float(v) for v in t[:3, 3])
+    q = rotation_to_quaternion(t[:3, :3])
+    r = msg.transform.rotation
+    r.x, r.y, r.z, r.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    return msg
 
 
 def pose_array_msg(positions: ArrayLike, stamp: Time, frame_id: str) -> PoseArray:

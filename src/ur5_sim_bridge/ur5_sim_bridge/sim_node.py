@@ -21,6 +21,9 @@ published                                           type / notes
 ``/klsac/task/status``                              klsac_interfaces/TaskStatus
 ``/klsac/sim/object_pose``                          geometry_msgs/PoseStamped, ground truth
 ``/clock``                                          rosgraph_msgs/Clock (``publish_clock``)
+``/robot_description``                              std_msgs/String (latched): the simulator's URDF
+``/tf``                                             tf2_msgs/TFMessage, every state (``publish_tf``)
+``/tf_static``                                      tf2_msgs/TFMessage (latched, ``publish_tf``)
 ==================================================  ==========================================
 
 Subscribed: ``/forward_position_controller/commands`` (std_msgs/Float64MultiArray,
@@ -43,6 +46,24 @@ Gripper
   opens (``UR5GraspEnv.command_gripper``, ``EnvConfig.gripper_control: external``; this
   parameter decides it whatever ``env_config`` says). The state after the call is published
   at once (same stamp). A reset opens the gripper and sets the output to its open state.
+
+tf
+--
+As ``robot_state_publisher`` would from ``/robot_description`` and ``/joint_states``
+(:mod:`ur5_sim_bridge.robot_tf`): the six arm joints and the two finger joints
+(``UR5GraspEnv.finger_positions``; not in ``/joint_states``, which lists the UR driver's six
+joints only) on ``/tf`` with each state's stamp, the URDF's fixed joints (``base_link ->
+base``, ``wrist_3_link -> flange -> tool0``, ``tool0 -> tcp``, the gripper body) on
+``/tf_static``. Also on ``/tf_static``: the simulated D435i as realsense-ros names its frames
+(``<camera_frame_prefix>_link -> _color_frame -> _color_optical_frame`` below
+``base_link``, at ``UR5GraspEnv.camera_pose()``); on ``/tf`` with each state: the
+ground-truth cube (``cube_frame``) and the target (``target_frame``). The URDF's meshes are
+``file://`` URIs of this machine's example-robot-data (``mesh_uri:=package`` keeps the
+``package://example-robot-data`` URIs, for a ROS install with that package).
+In a graph where ``object_localizer`` publishes the calibrated
+``camera_color_optical_frame`` (the ``sim*`` profiles), ``camera_frame_prefix`` is
+``sim_camera``: a frame has one parent in tf, and the images' frame is the calibrated one,
+as on a cell.
 
 Every message of one control step carries the same header stamp: the simulated time,
 ``steps * control_period`` (``/clock`` publishes it). ``/joint_states`` goes out last.
@@ -77,11 +98,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Bool, Float64, Float64MultiArray
+from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from klsac_interfaces.msg import TaskStatus
 from klsac_interfaces.srv import ResetEpisode
+from tf2_msgs.msg import TFMessage
 from ur5_sim_bridge.conversions import (
     COLOR_FRAME,
     CommandError,
@@ -99,15 +121,24 @@ from ur5_sim_bridge.conversions import (
     ns_to_time,
     pose_array_msg,
     pose_msg,
+    quaternion_to_rotation,
     record_qos,
     rgb_image_msg,
     stamp_to_ns,
     trajectory_points,
+    transform_msg,
 )
 from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
-from ur5_sim_bridge.envs.kinematics import fk_dh
+from ur5_sim_bridge.envs.kinematics import JOINT_NAMES, fk_dh
 from ur5_sim_bridge.ratelimit import RateLimiter
+from ur5_sim_bridge.robot_tf import (
+    camera_transforms,
+    fixed_transforms,
+    moving_transforms,
+    parse_joints,
+    robot_description,
+)
 from ur5_sim_bridge.ur_io import (
     FUN_SET_DIGITAL_OUT,
     PIN_TOOL_DOUT0,
@@ -141,6 +172,9 @@ TOPICS = {
     "clock": "/clock",
     "set_io": "/io_and_status_controller/set_io",
     "io_states": "/io_and_status_controller/io_states",
+    "robot_description": "/robot_description",
+    "tf": "/tf",
+    "tf_static": "/tf_static",
 }
 
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -181,6 +215,14 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
               "states open it)"),
     ParamSpec("io_states_period", 0.1, "seconds between io_states messages (wall clock; also sent on every "
               "accepted set_io)", (0.01, 60.0)),
+    ParamSpec("publish_tf", True, "publish /tf (links on every state, the cube, the target) and /tf_static "
+              "(fixed joints, the camera)"),
+    ParamSpec("mesh_uri", "file", "mesh URIs in /robot_description: file (this machine's example-robot-data) "
+              "or package (package://example-robot-data/...)", choices=("file", "package")),
+    ParamSpec("camera_frame_prefix", "camera", "the simulated camera's tf frames <prefix>_link, "
+              "<prefix>_color_frame, <prefix>_color_optical_frame (realsense-ros' camera_name); '' = none"),
+    ParamSpec("cube_frame", "klsac_sim_cube", "tf frame of the ground-truth cube ('' = none)"),
+    ParamSpec("target_frame", "klsac_target", "tf frame of the task target ('' = none)"),
     ParamSpec("set_io_rate_limit", 20.0, "set_io calls admitted per second (burst: twice that); more are "
               "refused (success false)", (0.1, 10000.0)),
 )
@@ -250,6 +292,15 @@ class SimNode(Node):
         self.create_service(SetIO, TOPICS["set_io"], self._on_set_io)
         self.create_timer(float(p["io_states_period"]), self._publish_io_states)
         self._running_pub = self.create_publisher(Bool, TOPICS["program_running"], latched)
+        self._description = robot_description(str(p["mesh_uri"]))
+        self._joints = parse_joints(self._description)
+        self.create_publisher(String, TOPICS["robot_description"], latched).publish(String(data=self._description))
+        self._tf_pub: Any = None
+        self._tf_static_pub: Any = None
+        if p["publish_tf"]:
+            # the QoS of tf2_ros' TransformBroadcaster and StaticTransformBroadcaster
+            self._tf_pub = self.create_publisher(TFMessage, TOPICS["tf"], QoSProfile(depth=100))
+            self._tf_static_pub = self.create_publisher(TFMessage, TOPICS["tf_static"], latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(p["diagnostics_period"]), self._publish_diagnostics)
         self._publish_driver_state(bool(p["program_running"]), float(p["speed_scaling"]))
@@ -263,6 +314,8 @@ class SimNode(Node):
             if self._camera:
                 self.create_timer(float(p["camera_period"]), self._on_camera_timer)
         self.reset_episode(self._seed)
+        if self._tf_pub is not None:
+            self._publish_tf_static()
         self.get_logger().info(
             f"sim_node: {'obstacles' if self.env.obstacles else 'grasp'} task, "
             f"{'lock-step' if self._lockstep else f'real time at {1.0 / self._control_period():.1f} Hz'}, "
@@ -346,6 +399,30 @@ class SimNode(Node):
         self._publish_io_states()
         response.success = True
         return response
+
+    def _publish_tf_static(self) -> None:
+        """Every static frame in one latched message (a late subscriber gets only the last one)."""
+        stamp = ns_to_time(self._sim_ns)
+        static = fixed_transforms(self._joints)
+        if self._p["camera_frame_prefix"]:
+            static += camera_transforms(self.env.camera_pose(), str(self._p["camera_frame_prefix"]))
+        self._tf_static_pub.publish(TFMessage(transforms=[transform_msg(a, b, t, stamp) for a, b, t in static]))
+
+    def _publish_tf(self, stamp: Any, q: np.ndarray, obj_pos: np.ndarray, obj_quat: np.ndarray,
+                    target: np.ndarray) -> None:
+        assert self._tf_pub is not None
+        positions = dict(zip(JOINT_NAMES, (float(v) for v in q)))
+        positions.update(self.env.finger_positions())
+        msgs = [transform_msg(a, b, t, stamp) for a, b, t in moving_transforms(self._joints, positions)]
+        if self._p["cube_frame"]:
+            cube = np.eye(4)
+            cube[:3, :3], cube[:3, 3] = quaternion_to_rotation(obj_quat), obj_pos
+            msgs.append(transform_msg("base_link", str(self._p["cube_frame"]), cube, stamp))
+        if self._p["target_frame"]:
+            goal = np.eye(4)
+            goal[:3, 3] = target
+            msgs.append(transform_msg("base_link", str(self._p["target_frame"]), goal, stamp))
+        self._tf_pub.publish(TFMessage(transforms=msgs))
 
     def _publish_io_states(self) -> None:
         self._io_pub.publish(io_states_msg(IOStates, Digital, Analog, self._io.digital_out, self._io.analog_out))
@@ -530,6 +607,8 @@ class SimNode(Node):
         self._tcp_pub.publish(matrix_to_pose(fk_dh(q), stamp, "base"))
         if camera:
             self._publish_camera(stamp)
+        if self._tf_pub is not None:
+            self._publish_tf(stamp, q, obj_pos, obj_quat, state.target)
         self._js_pub.publish(joint_state_msg(q, stamp, env.joint_velocities()))
         self._last_publish = time.monotonic()
 

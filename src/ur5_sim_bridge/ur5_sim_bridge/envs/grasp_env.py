@@ -248,6 +248,13 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Distance between the finger pads [m] (0.085 open, ~object_size when holding)."""
         return self._scene.gripper_opening()
 
+    def finger_positions(self) -> dict[str, float]:
+        """Measured positions [m] of the two finger joints of the URDF, by joint name
+        (``rg2_left_finger_joint``, ``rg2_right_finger_joint``: half openings, they sum to
+        :meth:`gripper_opening`)."""
+        left, right = self._scene.finger_positions()
+        return {"rg2_left_finger_joint": left, "rg2_right_finger_joint": right}
+
     def gripper_centre(self) -> NDArray[np.float64]:
         """Gripper centre ``g`` in base_link from the measured joints (same as the obs)."""
         return gripper_centre(self._scene.joint_positions())

@@ -325,6 +325,11 @@ class Scene:
         states = self.client.getJointStates(self.robot, [self.left_finger, self.right_finger])
         return float(states[0][0] + states[1][0])
 
+    def finger_positions(self) -> tuple[float, float]:
+        """Positions [m] of ``rg2_left_finger_joint`` and ``rg2_right_finger_joint``."""
+        states = self.client.getJointStates(self.robot, [self.left_finger, self.right_finger])
+        return float(states[0][0]), float(states[1][0])
+
     def flange_pose(self) -> NDArray[np.float64]:
         """tool0 pose from pybullet's wrist_3_link frame and the URDF's fixed tool0 joint."""
         return self.link_pose(self.wrist_3_link) @ _T_WRIST3_TOOL0
