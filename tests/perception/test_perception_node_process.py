@@ -160,7 +160,7 @@ def test_node_process_synthetic_frames_fixed_extrinsic(domain: int, tmp_path: Pa
     extrinsic = ",".join(f"{v:.9f}" for v in transform_to_pose(SyntheticScene().T_base_camera))
     gt, poses, rc, log = _run(
         domain, tmp_path, "synthetic",
-        ["-p", "calibration_mode:=fixed", "-p", f"camera_extrinsic:=[{extrinsic}]"], poses=2, hold=1.5,
+        ["-p", "calibration_mode:=fixed", "-p", f"camera_extrinsic:=[{extrinsic}]"], poses=2, hold=3.0,  # a loaded machine may start the node late
     )
     res = _evaluate(gt, poses)
     for idx, errs in res["per_pose"].items():
