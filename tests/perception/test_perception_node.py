@@ -362,6 +362,30 @@ def test_recalibrate_parameter_and_period(make_node: Any, frames: Frames) -> Non
     np.testing.assert_array_equal(node.T_base_camera, before)
 
 
+def test_recalibrate_requests_are_rate_limited(make_node: Any, frames: Frames) -> None:
+    """Issue 16 #9: anyone on the domain can ask for a re-calibration; a second request
+    within recalibrate_min_interval_s is refused (service and parameter alike) and the
+    calibration is kept; after the interval a request is served again."""
+    from std_srvs.srv import Trigger
+
+    node = _calibrated(make_node(recalibrate_min_interval_s=0.4), frames)
+    first = node._on_recalibrate(Trigger.Request(), Trigger.Response())
+    assert first.success and node.T_base_camera is None
+    for j in range(3):
+        _feed(node, frames, 400.0 + j)
+    assert node.T_base_camera is not None
+    calibrated = node.T_base_camera.copy()
+    second = node._on_recalibrate(Trigger.Request(), Trigger.Response())
+    assert not second.success and second.message.startswith("refused") and "recalibrate_min_interval_s" in second.message
+    res = node.set_parameters([Parameter("recalibrate", value=True)])
+    assert not res[0].successful and "refused" in res[0].reason
+    np.testing.assert_array_equal(node.T_base_camera, calibrated)  # both refusals kept it
+    assert node.recalibrations_refused == 2
+    time.sleep(0.45)
+    assert node.set_parameters([Parameter("recalibrate", value=True)])[0].successful
+    assert node.T_base_camera is None
+
+
 def test_calibration_averages_and_full_orientation(make_node: Any, frames: Frames) -> None:
     node = _calibrated(make_node(orientation_mode="full", object_centre_offset_m=0.0), frames)
     assert node.T_base_camera is not None

@@ -53,6 +53,7 @@
     camera_extrinsic: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]              # fixed mode only
     recalibrate: false                  # set true at run time to re-estimate
     recalibration_period_s: 0.0         # 0 = calibrate once and hold
+    recalibrate_min_interval_s: 5.0     # refuse a recalibrate request sooner than this after the last
 
     # --- synchronisation and health ------------------------------------------------------
     sync_tolerance_s: 0.02

@@ -24,6 +24,7 @@ and the frame is dropped without publishing.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -140,6 +141,8 @@ class ObjectLocalizerNode(Node):
         if p["calibration_mode"] == "fixed":
             self._T_base_camera = pose_to_transform(p["camera_extrinsic"])
         self._recalibration_period_s = float(p["recalibration_period_s"])
+        self._last_recalibrate_request = -math.inf
+        self.recalibrations_refused = 0
         self._intr: CameraIntrinsics | None = None
         self._intr_by_size: dict[tuple[int, int], CameraIntrinsics] = {}
         self._sync: StampSynchronizer[Image, Image] = StampSynchronizer(
@@ -366,9 +369,24 @@ class ObjectLocalizerNode(Node):
         self._logger.info("re-calibration requested")
         return "calibration discarded; re-estimating"
 
+    def _request_recalibration(self) -> tuple[bool, str]:
+        """A recalibrate request from outside (service or parameter), at most one per
+        ``recalibrate_min_interval_s``: a re-estimate takes ``calibration_frames`` frames, and
+        repeated requests (anyone on the domain can send them) would keep the camera
+        uncalibrated and the policy without an object pose."""
+        now = time.monotonic()
+        wait = float(self._p["recalibrate_min_interval_s"]) - (now - self._last_recalibrate_request)
+        if wait > 0:
+            self.recalibrations_refused += 1
+            text = (f"refused: the last recalibrate request was less than {self._p['recalibrate_min_interval_s']:g} s "
+                    f"ago (recalibrate_min_interval_s; {self.recalibrations_refused} refused)")
+            self._logger.warning(text)
+            return False, text
+        self._last_recalibrate_request = now
+        return self._p["calibration_mode"] == "marker", self.recalibrate()
+
     def _on_recalibrate(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.message = self.recalibrate()
-        response.success = self._p["calibration_mode"] == "marker"
+        response.success, response.message = self._request_recalibration()
         return response
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
@@ -377,7 +395,9 @@ class ObjectLocalizerNode(Node):
                 return SetParametersResult(successful=False, reason="must be >= 0")
         for param in params:
             if param.name == "recalibrate" and bool(param.value):
-                self.recalibrate()
+                ok, text = self._request_recalibration()
+                if not ok and text.startswith("refused"):
+                    return SetParametersResult(successful=False, reason=text)
             elif param.name == "recalibration_period_s":
                 self._recalibration_period_s = float(param.value)
         return SetParametersResult(successful=True)

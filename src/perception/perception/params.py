@@ -124,6 +124,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         read_only=False,
     ),
     ParamSpec(
+        "recalibrate_min_interval_s",
+        5.0,
+        "a recalibrate request (service or parameter) sooner than this after the last one is "
+        "refused: nobody on the domain can keep the camera uncalibrated (s)",
+        (0.0, 3600.0),
+    ),
+    ParamSpec(
         "recalibration_period_s",
         0.0,
         "re-run the marker calibration this often (the old one is used meanwhile); 0 = never",
