@@ -258,3 +258,40 @@ def test_obs_bounds_data_fits_every_dimension_from_warmup(tmp_path: Path) -> Non
 def test_obs_bounds_rejects_unknown_mode() -> None:
     with pytest.raises(ValueError, match="agent.obs_bounds"):
         config_from_dict({"agent": {"obs_bounds": "tight"}})
+
+
+def test_terminal_weight_equals_repeating_the_terminal_transitions() -> None:
+    """critic.terminal_weight k is weighted least squares: with gamma 0 (no bootstrap, so
+    the next-action samples do not enter) it must give the weights of an unweighted solve
+    on a buffer holding every terminal transition k times, on the same dictionary."""
+    rng = np.random.default_rng(3)
+    n, k = 300, 4
+    obs = rng.uniform(-1, 1, size=(n, 4))
+    act = rng.uniform(-1, 1, size=(n, 2))
+    rew = rng.normal(size=n)
+    term = rng.random(n) < 0.1
+    crit = {"gamma": 0.0, "data": "buffer", "ridge": 1e-10, "window": None}
+    weighted = _agent(critic={**crit, "terminal_weight": float(k)})
+    repeated = _agent(critic=crit)
+    for i in range(n):
+        for _ in range(k if term[i] else 1):
+            repeated.buffer.add(obs[i], act[i], rew[i], obs[i], bool(term[i]), False)
+        weighted.buffer.add(obs[i], act[i], rew[i], obs[i], bool(term[i]), False)
+    weighted.build_dictionary()
+    repeated.obs_normalizer = weighted.obs_normalizer
+    repeated.dictionary.load_state_arrays(**weighted.dictionary.state_arrays())
+    for a in (weighted, repeated):
+        a._resize_weights()
+    w_k, _, _, _ = weighted._solve_critic(0)
+    w_1, _, _, _ = repeated._solve_critic(0)
+    phi = weighted.dictionary.features(weighted._sa(obs, act))
+    # the fitted Q on the data (the weights themselves are ill-conditioned at this ridge)
+    np.testing.assert_allclose(phi @ w_k, phi @ w_1, rtol=1e-4, atol=1e-4)  # ill-conditioned at ridge 1e-10
+    plain = _agent(critic=crit)
+    for i in range(n):
+        plain.buffer.add(obs[i], act[i], rew[i], obs[i], bool(term[i]), False)
+    plain.obs_normalizer = weighted.obs_normalizer
+    plain.dictionary.load_state_arrays(**weighted.dictionary.state_arrays())
+    plain._resize_weights()
+    q_plain = phi @ plain._solve_critic(0)[0]
+    assert np.max(np.abs(q_plain - phi @ w_k)[term]) > 1e-2  # the weight does something, on terminal rows

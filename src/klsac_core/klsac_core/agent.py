@@ -545,8 +545,13 @@ class KLSAC:
         discount = cfg.gamma * (1.0 - b.terminated.astype(np.float64))  # truncation bootstraps
         reward = cfg.reward_scale * b.reward
         if cfg.form == "fixed_point":
-            return fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
-        return target_terms(phi, phi_next, reward, discount, logp, self.alpha, self.w_bar[i])
+            m, y = fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
+        else:
+            m, y = target_terms(phi, phi_next, reward, discount, logp, self.alpha, self.w_bar[i])
+        if cfg.terminal_weight != 1.0:  # weighted Eqs. (17)-(18): A = Phi^T W M, b = Phi^T W y
+            weight = np.where(b.terminated, cfg.terminal_weight, 1.0)
+            m, y = m * weight[:, None], y * weight
+        return m, y
 
     def _solve_twins_parallel(self, pool: ThreadPoolExecutor) -> list[tuple[np.ndarray, SolveInfo, float, float]]:
         """Both twins' buffer-mode Eq. (19) solves on ``pool``'s threads, equal to the

@@ -143,6 +143,11 @@ class CriticConfig:
         window: ``"buffer"`` mode solves on the demonstrations plus the most recent
             ``window`` transitions (``None``: every stored transition). Bounds the cost of a
             solve, ``O(window d^2)``, which otherwise grows with the buffer.
+        terminal_weight: weight of the terminal transitions' rows in Eqs. (17)-(18)
+            (weighted least squares: ``A = Phi^T W M``, ``b = Phi^T W y``, ``W`` = this value
+            on terminal rows, 1 elsewhere). 1 = the paper. Terminal (contact) rows are a few
+            percent of the data, and the unweighted solve leaves ``Q`` near its neighbours'
+            there (``benchmarks/results/critic_collapse.md``).
         workers: threads of a ``"buffer"`` solve (the kernel and the ``Phi^T M``
             accumulation of the two twins run side by side; the actor's next-action samples
             are drawn first, in the sequential order, so the result is the same for any
@@ -163,9 +168,11 @@ class CriticConfig:
     actor_weights: Literal["online", "target"] = "target"
     window: int | None = None
     workers: int = 1
+    terminal_weight: float = 1.0
 
     def __post_init__(self) -> None:
         _check_finite("critic.gamma", self.gamma)
+        _check_positive("critic.terminal_weight", self.terminal_weight)
         _check_int("critic.workers", self.workers, 1)
         if self.window is not None:
             _check_int("critic.window", self.window, 1)
