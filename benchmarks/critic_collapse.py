@@ -58,8 +58,13 @@ COLLAPSE_SEED = 3_000_000
 
 
 def _novelty(agent: Any, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """``actor.novelty_weight``'s term (``klsac_core.agent.novelty_residual``) of each row."""
+    import torch
+
+    from klsac_core.agent import novelty_residual
+
     phi = agent.dictionary.features(agent._sa(np.atleast_2d(obs), np.atleast_2d(action)))
-    return 1.0 - phi.max(axis=-1) ** 2
+    return novelty_residual(torch.as_tensor(phi)).numpy()
 
 
 def _critic_stats(agent: Any, cases: list[dict[str, Any]]) -> dict[str, Any]:

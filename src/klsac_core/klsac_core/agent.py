@@ -703,7 +703,10 @@ class KLSAC:
     def q_values_torch(self, obs_norm: torch.Tensor, action: torch.Tensor,
                        which: str = "online") -> tuple[torch.Tensor, torch.Tensor]:
         """Twin ``Q_i(s, a) = w_i^T phi(c)`` (Eq. (11)) in torch, differentiable in ``action``."""
-        phi = self.dictionary.features_torch(self.kernel_input_torch(obs_norm, action))
+        return self._q_of_features(self.dictionary.features_torch(self.kernel_input_torch(obs_norm, action)), which)
+
+    def _q_of_features(self, phi: torch.Tensor, which: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """Twin ``Q_i = w_i^T phi`` (Eq. (11)) of given features."""
         w1, w2 = self._critic_weights_torch(which)
         return phi @ w1, phi @ w2
 
@@ -722,9 +725,8 @@ class KLSAC:
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         action, logp = self.actor.sample(obs, self.torch_generator)
-        phi = self.dictionary.features_torch(self.kernel_input_torch(obs, action))
-        w1, w2 = self._critic_weights_torch(self.config.critic.actor_weights)
-        q1, q2 = phi @ w1, phi @ w2  # Eq. (11), as q_values_torch
+        phi = self.dictionary.features_torch(self.kernel_input_torch(obs, action))  # also the novelty's
+        q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
         alpha = self.log_alpha.detach().exp()
         q = torch.minimum(q1, q2)
         q_abs = float(q.detach().abs().mean())

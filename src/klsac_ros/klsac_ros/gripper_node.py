@@ -49,18 +49,15 @@ false``, no answer within ``call_timeout``, no service) is retried every
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections import Counter, deque
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -76,6 +73,7 @@ from ur5_sim_bridge.conversions import (
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import TCP_OFFSET, gripper_centre
+from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.ur_io import FUN_SET_DIGITAL_OUT, PIN_TOOL_DOUT0, GripperIO, output_name
 from ur_msgs.srv import SetIO
@@ -325,26 +323,7 @@ class GripperNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``gripper_node``."""
-    rclpy.init(args=args)
-    node: GripperNode | None = None
-    code = 0
-    try:
-        node = GripperNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:  # a bad parameter at start (named in the message)
-        if node is not None:
-            raise
-        print(f"gripper_node: cannot start: {err}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
-
+    run_node("gripper_node", GripperNode, args)
 
 if __name__ == "__main__":
     main()

@@ -44,18 +44,15 @@ import gc
 import itertools
 import math
 import os
-import sys
 import time
 from collections import deque
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -96,6 +93,7 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
+from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["PolicyNode", "load_policy", "main"]
@@ -606,30 +604,16 @@ class PolicyNode(Node):
         )
 
 
-def main(args: list[str] | None = None) -> None:
-    """Console entry point ``policy_node``."""
-    rclpy.init(args=args)
-    node: PolicyNode | None = None
-    code = 0
-    try:
-        node = PolicyNode()
-        # Everything allocated so far (torch, the actor, the env code) is long-lived: keep
-        # the garbage collector from re-scanning it in the middle of a control callback.
-        gc.collect()
-        gc.freeze()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (CheckpointError, ValueError) as err:  # a bad checkpoint or parameter: one clear line
-        print(f"policy_node: cannot start: {err}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+def _freeze_heap() -> None:
+    """Everything allocated so far (torch, the actor, the env code) is long-lived: keep the
+    garbage collector from re-scanning it in the middle of a control callback."""
+    gc.collect()
+    gc.freeze()
 
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``policy_node`` (a bad checkpoint or parameter: one clear line)."""
+    run_node("policy_node", PolicyNode, args, start_errors=(CheckpointError, ValueError), before_spin=_freeze_heap)
 
 if __name__ == "__main__":
     main()

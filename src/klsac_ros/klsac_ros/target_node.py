@@ -18,19 +18,17 @@ topic / service                        notes
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from numpy.typing import NDArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from ur5_sim_bridge.conversions import ParamSpec, declare_parameters, pose_msg
+from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["TARGET_PARAMETERS", "TargetNode", "main", "parse_targets"]
@@ -98,24 +96,7 @@ class TargetNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``target_node``."""
-    rclpy.init(args=args)
-    node: TargetNode | None = None
-    code = 0
-    try:
-        node = TargetNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:
-        print(f"target_node: cannot start: {err}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
-
+    run_node("target_node", TargetNode, args)
 
 if __name__ == "__main__":
     main()

@@ -83,16 +83,13 @@ Modes
 
 from __future__ import annotations
 
-import sys
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -131,6 +128,7 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_NAMES, fk_dh
+from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.robot_tf import (
     camera_transforms,
@@ -621,26 +619,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``sim_node``."""
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as err:  # a bad parameter at start (named in the message)
-        if node is not None:
-            raise
-        print(f"sim_node: cannot start: {err}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
-
+    run_node("sim_node", SimNode, args)
 
 if __name__ == "__main__":
     main()
