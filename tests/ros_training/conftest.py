@@ -211,14 +211,16 @@ def wait_until(cond: Callable[[], bool], timeout: float, period: float = 0.1) ->
 WIDE = ["-p", "workspace_min:=[-5.0, -5.0, -5.0]", "-p", "workspace_max:=[5.0, 5.0, 5.0]"]
 
 
-def sim_worker(procs: Procs, w: str, episodes: int, seed: int, actor_seed: int, lockstep: bool = False) -> object:
+def sim_worker(procs: Procs, w: str, episodes: int, seed: int, actor_seed: int, lockstep: bool = False,
+               sim_extra: tuple[str, ...] = ()) -> object:
     """Start one worker of the full graph in namespace ``/w``: sim_node (lock-step stepping,
-    no camera) and policy_node in training mode; returns the policy node's process."""
+    no camera; ``sim_extra``: more of its ``--ros-args``) and policy_node in training mode;
+    returns the policy node's process."""
     from klsac_ros.training.graph import worker_ros_args
 
     ns = worker_ros_args(w)
     procs.node(f"sim_{w}", "ur5_sim_bridge", "sim_node", "--params-file", str(ROOT / "config" / "sim_node.yaml"),
-               "-p", "publish_camera:=false", "-p", "lockstep:=true", "-p", f"seed:={seed}", *ns)
+               "-p", "publish_camera:=false", "-p", "lockstep:=true", "-p", f"seed:={seed}", *sim_extra, *ns)
     return procs.node(
         f"policy_{w}", "klsac_ros", "policy_node", "--params-file", str(ROOT / "config" / "policy_node.yaml"),
         "-p", "training:=true", "-p", "mode:=lockstep", "-p", "object_source:=ground_truth", "-p", "use_status:=true",
@@ -235,14 +237,22 @@ def worker_done(policy: object) -> int:
 
 
 def run_lockstep_graph(procs: Procs, tmp_path: Path, overrides: dict[str, Any], episodes: int, seed: int,
-                       actor_seed: int, timeout: float, trainer_extra: tuple[str, ...] = ()) -> tuple[Path, int, Proc]:
+                       actor_seed: int, timeout: float, trainer_extra: tuple[str, ...] = (),
+                       late_program: bool = False) -> tuple[Path, int, Proc]:
     """trainer_node (lock-step) + one full sim worker for ``episodes``; returns the checkpoint
     folder, the transitions the worker sent and the (stopped) trainer process.
-    ``trainer_extra``: more ``-p name:=value`` arguments of trainer_node."""
+    ``trainer_extra``: more ``-p name:=value`` arguments of trainer_node. ``late_program``:
+    the robot program starts stopped and runs only once the simulator has re-sent the first
+    training state 3 times, each copy a decision the policy node refuses
+    (``rt_program_resume``): refused decisions must leave the run as it was."""
     ckpt = tmp_path / "ckpt"
     trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, overrides), *trainer_extra)
     trainer.wait_for("lockstep schedule", 90)
-    policy = sim_worker(procs, "w0", episodes, seed, actor_seed, lockstep=True)
+    sim_extra = ("-p", "program_running:=false") if late_program else ()
+    policy = sim_worker(procs, "w0", episodes, seed, actor_seed, lockstep=True, sim_extra=sim_extra)
+    if late_program:
+        resume = procs.script("resume", "rt_program_resume", "--ns", "/w0", "--resends", "3")
+        assert resume.wait(timeout) == 0, resume.tail() + "\n" + policy.tail()  # type: ignore[attr-defined]
     policy.wait_for("training episodes done", timeout)  # type: ignore[attr-defined]
     sent = worker_done(policy)
     assert wait_until(lambda: "transitions" in trainer.output, 5)

@@ -14,7 +14,10 @@
    and steps than ``config/klsac.yaml`` so that it fits the CI budget; with those,
    ``benchmarks/results/learning_success.md``). The lock-step run must equal the
    in-process run (:func:`klsac_ros.training.reference.train_reference` with the same bag)
-   episode for episode, with zero tolerance.
+   episode for episode, with zero tolerance, although the robot program starts stopped
+   (the policy node refuses its first decisions; refusing must draw no action) and the
+   simulator re-sends its state whenever the trainer is slow (a re-sent copy of an old
+   state must never cause a second reset).
 2. ``test_async_learning_curve_matches_in_process`` -- the asynchronous graph (trainer +
    one acting worker at ~25 Hz) against the in-process reference from the same seeds.
    Weights reach the asynchronous actor a few steps later than in process, so the runs
@@ -77,7 +80,8 @@ def test_lockstep_graph_learns_to_place(procs: Procs, tmp_path: Path) -> None:
                                   "actor": {"bc_pretrain_steps": PRETRAIN_STEPS}}},
                        mode="lockstep", seed=TRAINER_SEED, checkpoint_interval=120.0)
     ckpt, sent, trainer = run_lockstep_graph(procs, tmp_path, cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
-                                             LEARN_ACTOR_SEED, 900, trainer_extra=("-p", f"demo_bags:={bag}"))
+                                             LEARN_ACTOR_SEED, 900, trainer_extra=("-p", f"demo_bags:={bag}"),
+                                             late_program=True)
     assert f"demonstrations: {DEMO_EPISODES} episodes" in trainer.output
 
     from klsac_ros.bag.dataset import load_bag_dataset

@@ -643,3 +643,80 @@ def test_training_profiles_of_nodes_yaml(workspace: Path) -> None:
             for key in (f"sim_{w}", f"policy_{w}"):
                 assert dict(by_key[key].remappings) == {"__ns": f"/{w}", **worker_remappings(w)}, key
             assert by_key[f"policy_{w}"].parameters["training"] is True
+
+
+def _lockstep_episodes(seed: int, episodes: int, length: int, first_seed: int, refuse_p: float) -> tuple[list, list]:
+    """A model of the lock-step simulator (``sim_node``: one step per command for the
+    current state, stale commands dropped, ``reset(seed)`` seeds the layout stream and
+    ``reset(-1)`` moves it on, a refused reset changes nothing, the current state re-sent
+    when idle) and of delivery (per topic in order, topics interleaved at random, so a
+    re-sent state may arrive after the reset's response), driving an
+    :class:`EpisodeSequencer`. Returns the seeds of the resets the simulator performed and
+    the ``(layout, step)`` of every command it stepped."""
+    from collections import deque
+
+    from klsac_ros.training.acting import EpisodeSequencer
+
+    rng = np.random.default_rng(seed)
+    sim_ep, sim_step, stream = 0, 0, ("boot", 0)
+    layout = {0: stream}
+    states: deque = deque([(0, 0, False)])
+    requests: deque = deque()
+    responses: deque = deque()
+    performed: list[int] = []
+    stepped: list[tuple] = []
+    seq = EpisodeSequencer(first_seed, episodes)
+    answered = None
+    for _ in range(50_000):
+        if seq.finished:
+            break
+        moves = [m for m, queue in (("deliver", states), ("serve", requests), ("respond", responses)) if queue]
+        move = "resend" if not moves or rng.random() < 0.15 else moves[rng.integers(len(moves))]
+        if move == "deliver":
+            ep, step, ended = states.popleft()
+            if (ep, step) == answered:
+                continue  # policy_node drops a re-send of the state it answered
+            v = seq.on_state(ep, step, ended)
+            if v.action == "act":
+                requests.append(("step", ep, step))
+                answered = (ep, step)
+            elif v.action == "reset":
+                requests.append(("reset", v.seed))
+        elif move == "serve":
+            kind, *args = requests.popleft()
+            if kind == "step" and tuple(args) == (sim_ep, sim_step) and sim_step < length:
+                stepped.append((layout[sim_ep], sim_step))
+                sim_step += 1
+                states.append((sim_ep, sim_step, sim_step == length))
+            elif kind == "reset":
+                if rng.random() < refuse_p:
+                    responses.append(False)
+                    continue
+                s = int(args[0])
+                stream = (s, 0) if s >= 0 else (stream[0], stream[1] + 1)
+                performed.append(s)
+                sim_ep, sim_step = sim_ep + 1, 0
+                layout[sim_ep] = stream
+                states.append((sim_ep, 0, False))
+                responses.append(True)
+        elif move == "respond":
+            seq.reset_done(responses.popleft())
+        else:
+            states.append((sim_ep, sim_step, sim_step == length))
+    assert seq.finished, "the worker never finished its episodes"
+    return performed, stepped
+
+
+@pytest.mark.parametrize("refuse_p", [0.0, 0.3])
+def test_episode_sequencer_resets_once_per_episode_whatever_the_resends(refuse_p: float) -> None:
+    """The in-process loop (klsac_core.training.train) does reset(first_seed), then
+    reset(-1) once per episode, and steps each episode from 0 to its end. Over topics the
+    same must happen whatever re-sent copies of old states arrive around a reset (the CI
+    failure of the lock-step learning test: a re-sent terminal state seen after the reset's
+    response asked for a second reset, moving the layout stream on)."""
+    episodes, length, first = 6, 4, 11
+    expected_stepped = [((first, e), s) for e in range(episodes) for s in range(length)]
+    for seed in range(200):
+        performed, stepped = _lockstep_episodes(seed, episodes, length, first, refuse_p)
+        assert performed == [first] + [-1] * (episodes - 1), seed
+        assert stepped == expected_stepped, seed

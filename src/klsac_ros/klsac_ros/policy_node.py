@@ -537,6 +537,15 @@ class PolicyNode(Node):
 
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
         ready_ns = time.perf_counter_ns()
+        if self._training is not None:
+            reason = "dry_run" if self._dry_run else self._gate()
+            if reason:
+                # training draws no action for a state whose command cannot go out: the
+                # sampler's stream (and so the run) must not depend on when the driver's
+                # state arrived; a re-send of the state is decided anew
+                self._block(reason)
+                self._last_decided_stamp = -1
+                return
         g_fk = gripper_centre(q)
         g = values["gripper"] if "gripper" in values else g_fk
         obstacles = values.get("obstacles") if self._obstacles else None

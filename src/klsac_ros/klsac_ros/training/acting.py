@@ -9,6 +9,9 @@ training mode, by the in-process reference run and by the tests' acting loops.
   :class:`~klsac_ros.training.conversions.TransitionRecord` with the worker's ``seq``;
 * :class:`LockstepGate` -- lock-step training: may the next control step start, i.e. has
   the trainer processed every transition sent and is its newest policy in use;
+* :class:`EpisodeSequencer` -- which simulator episode the worker trains in and when it
+  asks for a reset: exactly one reset per training episode, whatever copies of old states
+  (the simulator's idle re-sends, late deliveries) arrive around the reset;
 * :func:`reset_seed` -- the seed of each episode's reset, as ``klsac_core.training.train``
   does it (the first reset is seeded, later ones continue the env's own stream).
 """
@@ -26,13 +29,89 @@ from klsac_core.policy import ActorPolicy
 
 from .conversions import WEIGHTS_FORMAT, ProgressInfo, TransitionRecord, WeightsInfo
 
-__all__ = ["LockstepGate", "PolicyHolder", "SamplingPolicy", "TransitionAssembler", "reset_seed"]
+__all__ = ["EpisodeSequencer", "LockstepGate", "PolicyHolder", "SamplingPolicy", "StateVerdict",
+           "TransitionAssembler", "reset_seed"]
 
 
 def reset_seed(episode_index: int, first_seed: int) -> int:
     """Seed for the reset of episode ``episode_index`` (0-based): ``first_seed`` for the
     first, ``-1`` ("continue the env's random stream", ``ResetEpisode`` semantics) after."""
     return int(first_seed) if episode_index == 0 else -1
+
+
+@dataclass(frozen=True)
+class StateVerdict:
+    """What to do with one simulator state: ``"act"``, ``"skip"`` or ``"reset"`` (call the
+    reset service with ``seed`` now, then report :meth:`EpisodeSequencer.reset_done`)."""
+
+    action: str
+    seed: int | None = None
+
+
+class EpisodeSequencer:
+    """Episodes of one training worker over the simulator's reset service (thread-safe).
+
+    The simulator numbers its episodes (``TaskStatus.episode``, increasing with every
+    reset). The worker trains in one at a time: it asks for a reset when the state it sees
+    is not the running training episode's, or ends it; a state of the episode the reset
+    was asked from (or older) seen after the request -- the lock-step simulator re-sends
+    its current state when idle, and a copy may be delivered after the reset's response --
+    is skipped, never a second reset: every extra ``reset(-1)`` would move the env's
+    layout stream on and the run would no longer equal the in-process one
+    (:func:`klsac_core.training.train`: ``reset(first_seed)``, then ``reset(-1)`` once per
+    episode). A training episode starts with step 0 of a newer simulator episode. A
+    refused or failed reset is asked again at the next state.
+
+    Args:
+        first_seed: seed of the first training episode's reset (:func:`reset_seed`).
+        max_episodes: training episodes to start (0: unlimited); then every state is skipped.
+    """
+
+    def __init__(self, first_seed: int, max_episodes: int = 0) -> None:
+        self.first_seed = int(first_seed)
+        self.max_episodes = int(max_episodes)
+        self.episode: int | None = None  # simulator episode id of the running training episode
+        self.started = 0
+        self.finished = False
+        self.resets_asked = 0
+        self._reset_from: int | None = None  # simulator episode id when the pending reset was asked
+        self._in_flight = False
+        self._lock = threading.Lock()
+
+    def on_state(self, episode: int, step: int, ended: bool) -> StateVerdict:
+        """A state of simulator episode ``episode`` at ``step`` (``ended``: terminated or
+        truncated) arrived: act on it, skip it, or ask for a reset."""
+        with self._lock:
+            if self.finished:
+                return StateVerdict("skip")
+            if self._reset_from is None and episode == self.episode:
+                return self._ask(episode) if ended else StateVerdict("act")
+            if self._reset_from is not None:
+                if episode <= self._reset_from:
+                    return StateVerdict("skip")  # a copy of a state from before the reset asked for
+                if step == 0 and not ended:
+                    self.episode, self._reset_from = episode, None  # the reset we asked for happened
+                    self.started += 1
+                    return StateVerdict("act")
+            return self._ask(episode)
+
+    def _ask(self, episode: int) -> StateVerdict:
+        if self._in_flight:
+            return StateVerdict("skip")
+        if self.max_episodes and self.started >= self.max_episodes:
+            self.finished = True
+            return StateVerdict("skip")
+        self._in_flight = True
+        self._reset_from = episode
+        self.resets_asked += 1
+        return StateVerdict("reset", reset_seed(self.started, self.first_seed))
+
+    def reset_done(self, success: bool) -> None:
+        """The reset service answered (``success`` False: refused, failed or no answer)."""
+        with self._lock:
+            self._in_flight = False
+            if not success and self._reset_from is not None:
+                self._reset_from = None  # ask again at the next state
 
 
 class PolicyHolder:

@@ -26,7 +26,6 @@ out. Actions are sampled
 
 from __future__ import annotations
 
-import threading
 from typing import Any
 
 import numpy as np
@@ -35,7 +34,7 @@ from rclpy.node import Node
 from klsac_interfaces.msg import PolicyWeights, TaskStatus, TrainerProgress, Transition
 from klsac_interfaces.srv import ResetEpisode
 
-from .acting import LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
+from .acting import EpisodeSequencer, LockstepGate, PolicyHolder, TransitionAssembler, reset_seed
 from .conversions import progress_from_msg, transition_msg, weights_from_msg
 from .qos import (
     PROGRESS_QOS,
@@ -110,13 +109,9 @@ class TrainingWorker:
         self._status: dict[int, Any] = {}
         self._closed_stamp = -1
         self._current: tuple[int, int] | None = None  # (episode, step) of the state acted on
-        self._episode: int | None = None  # sim episode id of the running training episode
-        self._reset_from: int | None = None  # sim episode id when the pending reset was asked
-        self.episodes_started = 0
+        self.episodes = EpisodeSequencer(self.first_seed, self.max_episodes)
         self.episodes_done = 0
-        self._resetting = False
-        self.finished = False
-        self._lock = threading.Lock()
+        self._finished_logged = False
         self._pub = node.create_publisher(Transition, TRANSITIONS_TOPIC, transition_qos())
         node.create_subscription(PolicyWeights, WEIGHTS_TOPIC, self._on_weights, WEIGHTS_QOS)
         node.create_subscription(TaskStatus, status_topic, self._on_status, 10)
@@ -177,17 +172,14 @@ class TrainingWorker:
         if stamp_ns != self._closed_stamp:
             self._closed_stamp = stamp_ns
             self._close(obs, status, episode, step, stamp_ns)
-        if self.finished:
-            return "skip"
-        if self._episode != episode:
-            if self._reset_from is not None and episode > self._reset_from and step == 0 and not ended:
-                self._episode, self._reset_from = episode, None  # the reset we asked for happened
-                self.episodes_started += 1
-            else:
-                self._request_reset(episode)
-                return "skip"
-        elif ended:
-            self._request_reset(episode)
+        verdict = self.episodes.on_state(episode, step, ended)
+        if verdict.action == "reset":
+            assert verdict.seed is not None
+            self._request_reset(verdict.seed)
+        if verdict.action != "act":
+            if self.episodes.finished and not self._finished_logged:
+                self._finished_logged = True
+                self.log.info(f"training episodes done: {self.episodes_done}, {self.asm.next_seq} transitions")
             return "skip"
         self._current = (episode, step)
         return "act" if self.may_act() else "wait"
@@ -218,22 +210,22 @@ class TrainingWorker:
                         reset_seed(self.episodes_started - 1, self.first_seed))
 
     # ------------------------------------------------------------------ episodes
-    def _request_reset(self, from_episode: int) -> None:
-        with self._lock:
-            if self._resetting:
-                return
-            if self.max_episodes and self.episodes_started >= self.max_episodes:
-                if not self.finished:
-                    self.finished = True
-                    self.log.info(f"training episodes done: {self.episodes_done}, {self.asm.next_seq} transitions")
-                return
-            if not self._reset.service_is_ready():
-                self.log.warning(f"waiting for {self._reset.srv_name}", throttle_duration_sec=5.0)
-                return
-            self._resetting = True
-            self._reset_from = from_episode
+    @property
+    def episodes_started(self) -> int:
+        return self.episodes.started
+
+    @property
+    def finished(self) -> bool:
+        return self.episodes.finished
+
+    def _request_reset(self, seed: int) -> None:
+        """Call the reset service (the sequencer has marked the reset in flight)."""
+        if not self._reset.service_is_ready():
+            self.log.warning(f"waiting for {self._reset.srv_name}", throttle_duration_sec=5.0)
+            self.episodes.reset_done(False)  # asked again at the next state (the sim re-sends when idle)
+            return
         req = ResetEpisode.Request()
-        req.seed = reset_seed(self.episodes_started, self.first_seed)
+        req.seed = int(seed)
         self._reset.call_async(req).add_done_callback(self._on_reset_done)
 
     def _on_reset_done(self, future: Any) -> None:
@@ -242,12 +234,9 @@ class TrainingWorker:
         except Exception as err:  # noqa: BLE001
             res = None
             self.log.error(f"reset failed: {err!r}")
-        with self._lock:
-            self._resetting = False
-            if res is None or not res.success:
-                self._reset_from = None
         if res is not None and not res.success:
             self.log.error(f"reset refused: {res.message}")
+        self.episodes.reset_done(res is not None and bool(res.success))
 
     def stats(self) -> dict[str, Any]:
         return {
