@@ -1,8 +1,8 @@
 """Does KLSAC pick the cube up and place it? Training from scratch with a config file, several
 seeds, deterministic evaluation on held-out layouts at fixed checkpoints.
 
-Writes ``OUT.json``, ``OUT.md`` and ``OUT.png`` (default ``benchmarks/results/learning_success``)
-and, while running, one resumable JSON line per finished (seed, checkpoint) to ``OUT.partial.jsonl``.
+Writes ``OUT.json``, ``OUT.md`` and ``OUT.png`` (default ``benchmarks/results/learning_success``;
+``--json-only``: the JSON alone) and, while running, one resumable JSON line per finished (seed, checkpoint) to ``OUT.partial.jsonl``.
 
 Run::
 
@@ -20,7 +20,10 @@ episodes the current actor is evaluated **deterministically** (``tanh(mean)``) o
 the seed (0..4) and continues the env's own generator, so no evaluation layout is a training
 seed. Reported per checkpoint: place success (cube on the target at the end), grasp rate
 (the gripper held the cube at some step), contacts (episode ended by a table/obstacle
-contact), final gripper-cube and cube-target distances, env steps, wall-clock.
+contact), final gripper-cube and cube-target distances, env steps, wall-clock; and every
+training episode since the previous checkpoint (``train_curve``: return, final gripper-cube
+distance, placed), the curves of the paper's Tables 3-4 and Figs. 2-5. ``--algo sac|td3|ddpg``
+runs SB3's algorithm with the same aids (``benchmarks/sb3_aids.py``) under the same protocol.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -113,6 +117,7 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     t0 = time.perf_counter()
     train_stats: list[Any] = []
     demonstrator = ScriptedExpert(env.cfg, obstacles=obstacles)
+    prev = [0]  # training episodes at the previous checkpoint
 
     def checkpoint(done: int) -> None:
         wall = time.perf_counter() - t0
@@ -122,6 +127,9 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
                "atoms": len(agent.dictionary), "alpha": agent.alpha}
         recent = train_stats[-eval_every:]
         row["train_place_recent"] = float(np.mean([bool(s.success) for s in recent])) if recent else float("nan")
+        row["train_curve"] = [_curve_entry(s.episode_return, s.final_distances.get("dist_object_gripper", np.nan),
+                                           bool(s.success)) for s in train_stats[len(train_stats) - (done - prev[0]):]]
+        prev[0] = done
         rows.append(row)
         if save_dir:
             agent.save(Path(save_dir) / f"seed{seed}" / f"episode{done}")
@@ -147,6 +155,12 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     return rows
 
 
+def _curve_entry(episode_return: float, dist_object_gripper: float, success: bool) -> list[float]:
+    """One training episode of ``row["train_curve"]``: ``[return, final gripper-cube distance
+    [m], placed (0/1)]`` (the paper's Tables 3-4 and Figs. 2-5 use the first two)."""
+    return [float(episode_return), float(dist_object_gripper), float(success)]
+
+
 class _SB3Predictor:
     """``predict(obs, deterministic)`` -> action, for an SB3 model."""
 
@@ -157,14 +171,15 @@ class _SB3Predictor:
         return np.asarray(self.model.predict(obs, deterministic=deterministic)[0])
 
 
-def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
-                 obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
+def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: int, eval_every: int,
+                 eval_episodes: int, obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
                  env_sets: list[str] | None = None) -> list[dict[str, Any]]:
-    """SB3 SAC with the config's training aids (``benchmarks/sb3_aids.py``), same protocol."""
+    """SB3 ``algo`` (sac, td3, ddpg) with the config's training aids (``benchmarks/sb3_aids.py``),
+    same protocol."""
     if env_sets:
-        raise ValueError("--env-set: KLSAC only (the SAC runs use the default env)")
+        raise ValueError("--env-set: KLSAC only (the SB3 runs use the default env)")
     import torch
-    from sb3_aids import DemoSink, make_aided_sac
+    from sb3_aids import DemoSink, make_aided
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -176,7 +191,7 @@ def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_ev
     demo_env = UR5GraspEnv(obstacles=obstacles)
     eval_env = UR5GraspEnv(obstacles=obstacles)
     venv = DummyVecEnv([lambda: UR5GraspEnv(obstacles=obstacles)])
-    model = make_aided_sac(venv, seed + 500_000)  # its own training stream, disjoint from the evaluation
+    model = make_aided(algo, venv, seed + 500_000)  # its own training stream, disjoint from the evaluation
     sink = DemoSink(model, seed)
     t0 = time.perf_counter()
     n_demo = cfg.agent.demo_episodes
@@ -191,16 +206,18 @@ def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_ev
                        q_normalize=False, bc_weight=0.0, seed=seed)
     pred = _SB3Predictor(model)
     rows: list[dict[str, Any]] = []
-    state = {"t0": t0, "done": 0, "placed": []}
+    state: dict[str, Any] = {"t0": t0, "done": 0, "placed": [], "curve": [], "ret": 0.0}
 
     def checkpoint() -> None:
         t_eval = time.perf_counter()
         done = int(state["done"])
         recent = state["placed"][-eval_every:]
-        row = {"seed": seed, "algo": "sac", "episode": done, "demo_episodes": n_demo,
+        row = {"seed": seed, "algo": algo, "episode": done, "demo_episodes": n_demo,
                "total_episodes": n_demo + done, "env_steps": sink.env_steps + int(model.num_timesteps),
                "train_wall_s": t_eval - state["t0"], **evaluate_policy(eval_env, pred, eval_episodes),
-               "train_place_recent": float(np.mean(recent)) if recent else float("nan")}
+               "train_place_recent": float(np.mean(recent)) if recent else float("nan"),
+               "train_curve": state["curve"]}
+        state["curve"] = []
         rows.append(row)
         if save_dir:
             model.save(Path(save_dir) / f"seed{seed}" / f"episode{done}.zip")
@@ -211,10 +228,14 @@ def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_ev
 
     class Episodes(BaseCallback):
         def _on_step(self) -> bool:
-            for done, info in zip(self.locals["dones"], self.locals["infos"]):
+            for done, info, reward in zip(self.locals["dones"], self.locals["infos"], self.locals["rewards"]):
+                state["ret"] += float(reward)
                 if done:
                     state["done"] += 1
                     state["placed"].append(bool(info.get("success")))
+                    state["curve"].append(_curve_entry(state["ret"], info.get("dist_object_gripper", np.nan),
+                                                       bool(info.get("success"))))
+                    state["ret"] = 0.0
                     if state["done"] % eval_every == 0 or state["done"] == episodes:
                         checkpoint()
             return int(state["done"]) < episodes
@@ -228,6 +249,10 @@ def run_seed_sac(config: str, sets: list[str], seed: int, episodes: int, eval_ev
     return rows
 
 
+_ALGO_TITLE = {"sac": "SB3 SAC + the training aids of", "td3": "SB3 TD3 + the training aids of",
+               "ddpg": "SB3 DDPG + the training aids of"}
+
+
 def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.2f} ± {np.std(values):.2f}"
 
@@ -236,7 +261,7 @@ def render(res: dict[str, Any]) -> str:
     m = res["machine"]
     rows = res["rows"]
     lines = [
-        f"# Place success of {'SB3 SAC + the training aids of' if res.get('algo') == 'sac' else 'KLSAC on'} "
+        f"# Place success of {_ALGO_TITLE.get(res.get('algo', 'klsac'), 'KLSAC on')} "
         f"{res['env']} with `{res['config']}`"
         + (f" and {', '.join(f'`{x}`' for x in res['set'])}" if res["set"] else ""),
         "",
@@ -333,8 +358,8 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2, help="training processes at once (one seed each)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per training process (the actor's "
                    "gradient steps; critic.workers sets the solve's threads)")
-    p.add_argument("--algo", choices=("klsac", "sac"), default="klsac",
-                   help="sac: SB3 SAC with the config's training aids (benchmarks/sb3_aids.py)")
+    p.add_argument("--algo", choices=("klsac", "sac", "td3", "ddpg"), default="klsac",
+                   help="sac, td3, ddpg: SB3's algorithm with the config's training aids (benchmarks/sb3_aids.py)")
     p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
@@ -344,6 +369,8 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
     p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "
                    "SAVE_DIR/seedS/episodeN (e.g. under runs/)")
+    p.add_argument("--json-only", action="store_true",
+                   help="write OUT.json only (one cell of a grid; benchmarks/comparison_learning.py reports the grid)")
     p.add_argument("--reevaluate", action="store_true",
                    help="no training: evaluate again every checkpoint of --save-dir listed in OUT.json (the "
                         "evaluation is deterministic; adds metrics the run did not record) and rewrite the files")
@@ -380,7 +407,8 @@ def main() -> int:
         _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
     n = len(todo)
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
-        new = list(pool.map(run_seed if args.algo == "klsac" else run_seed_sac, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
+        fn = run_seed if args.algo == "klsac" else functools.partial(run_seed_sb3, args.algo)
+        new = list(pool.map(fn, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
                             [str(partial)] * n, [args.save_dir] * n, [args.threads] * n,
                             [args.env_set] * n))
@@ -392,6 +420,9 @@ def main() -> int:
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
     _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
+    if args.json_only:
+        print(Path(f"{args.out}.json"))
+        return 0
     _atomic_write(Path(f"{args.out}.md"), render(res))
     plot(res, Path(f"{args.out}.png"))
     print(Path(f"{args.out}.md"))

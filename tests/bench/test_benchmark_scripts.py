@@ -68,6 +68,8 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
     assert [r["episode"] for r in res["rows"]] == [0, 2]
     assert all(r["demo_episodes"] == 4 and r["total_episodes"] == 4 + r["episode"] for r in res["rows"])
     assert all(0.0 <= r["place_success"] <= r["grasp_rate"] + 1e-9 <= 1.0 + 1e-9 for r in res["rows"])
+    assert [len(r["train_curve"]) for r in res["rows"]] == [0, 2]  # the training episodes since the last one
+    assert all(c[1] >= 0.0 and c[2] in (0.0, 1.0) for c in res["rows"][1]["train_curve"])
     assert Path(f"{out}.png").stat().st_size > 0 and "| 2 | 6 |" in Path(f"{out}.md").read_text()
     assert len(Path(f"{out}.partial.jsonl").read_text().splitlines()) == 2
     rank = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "critic_ranking.py"), "--checkpoint",
