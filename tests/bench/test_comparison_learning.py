@@ -1,0 +1,74 @@
+"""benchmarks/comparison_learning.py: the per-seed summary, the confidence intervals and the
+report of a partial grid (references computed here by hand / by numerical integration)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import comparison_learning as cl  # noqa: E402
+
+
+def _t_coverage(q: float, df: int) -> float:
+    """P(|T| <= q) for Student's t with ``df`` degrees of freedom (trapezoid on its pdf)."""
+    x = np.linspace(-q, q, 200_001)
+    c = math.gamma((df + 1) / 2) / (math.sqrt(df * math.pi) * math.gamma(df / 2))
+    y = c * (1 + x**2 / df) ** (-(df + 1) / 2)
+    return float(np.sum((y[1:] + y[:-1]) * np.diff(x)) / 2)
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 10])
+def test_t_quantiles_cover_95_percent(n: int) -> None:
+    assert _t_coverage(cl._t95(n), n - 1) == pytest.approx(0.95, abs=2e-4)
+
+
+def test_mean_ci_by_hand() -> None:
+    m, h = cl.mean_ci([0.9, 1.0, 0.95, 0.97, 0.93])
+    sd = math.sqrt(sum((v - 0.95) ** 2 for v in [0.9, 1.0, 0.95, 0.97, 0.93]) / 4)
+    assert m == pytest.approx(0.95) and h == pytest.approx(2.776 * sd / math.sqrt(5))
+    assert math.isnan(cl.mean_ci([0.5])[1]) and math.isnan(cl.mean_ci([])[0])
+
+
+def _cell(seed: int, successes: list[float], algo: str = "td3") -> dict:
+    rows = []
+    for k, ps in enumerate(successes):
+        ep = 200 * k
+        curve = [[float(10 * (ep + i)), 0.01 * i, float(i % 2)] for i in range(200)] if k else []
+        rows.append({"seed": seed, "algo": algo, "episode": ep, "demo_episodes": 400, "total_episodes": 400 + ep,
+                     "env_steps": 20 * (400 + ep), "train_wall_s": 10.0 * ep, "place_success": ps,
+                     "contacts": 0.1, "obstacle_contacts": 0.0, "train_curve": curve})
+    return {"rows": rows, "algo": algo}
+
+
+def test_seed_summary_by_hand() -> None:
+    s = cl.seed_summary(_cell(3, [0.5, 0.94, 0.96, 0.99]), threshold=0.95)
+    assert s["episodes_to_threshold"] == 800  # the first checkpoint >= 95 %: training episode 400 + 400 demos
+    # the last 20 training episodes: i = 180..199 of the third block (ep = 600)
+    assert s["final_distance"] == pytest.approx(np.mean([0.01 * i for i in range(180, 200)]))
+    assert s["final_reward"] == pytest.approx(np.mean([10.0 * (600 + i) for i in range(180, 200)]))
+    assert s["final_train_success"] == pytest.approx(0.5) and s["wall_s"] == 6000.0
+    assert cl.seed_summary(_cell(3, [0.5, 0.6]), threshold=0.95)["episodes_to_threshold"] is None
+
+
+def test_report_of_a_partial_grid(tmp_path: Path) -> None:
+    for seed in (0, 1):
+        (tmp_path / f"grasp_td3_s{seed}.json").write_text(json.dumps(_cell(seed, [0.8, 0.9, 0.97])))
+    (tmp_path / "grasp_klsac_s0.json").write_text(json.dumps(_cell(0, [0.99, 0.99, 0.98], "klsac")))
+    args = type("A", (), {"out": str(tmp_path), "paper": str(tmp_path / "none.json")})()
+    assert cl.report(args) == 0
+    md = (tmp_path / "results.md").read_text()
+    assert "| TD3 (learning config) | 0,1 (3 missing) |" in md
+    assert "| DDPG (learning config) | missing |" in md and "| SAC (learning config) | missing |" in md
+    assert "| 800 / 800 |" in md  # TD3 reaches 95 % at checkpoint 800 on both seeds
+    res = json.loads((tmp_path / "results.json").read_text())
+    td3 = res["tasks"]["grasp"]["algorithms"]["td3"]
+    assert td3["episodes_to_threshold"] == [800, 800] and td3["core_hours"] == pytest.approx(2 * 4000 / 3600)
+    assert {"distance_grasp.png", "reward_grasp.png", "success_grasp.png"} <= set(res["figures"])
