@@ -98,9 +98,32 @@ def _env_config(env_sets: list[str]) -> Any:
     return dataclasses.replace(EnvConfig(), **over)
 
 
+def randomization(spec: str) -> Any:
+    """``--randomize``: a preset name of ``ur5_sim_bridge.envs.randomization`` (none, cell) or a
+    YAML file (relative to the repo) with a ``randomization:`` mapping."""
+    import yaml
+
+    from ur5_sim_bridge.envs.randomization import RandomizationConfig, preset
+
+    if not spec or spec in ("none", "cell"):
+        return preset(spec or "none")
+    data = yaml.safe_load((ROOT / spec).read_text(encoding="utf-8")) or {}
+    return RandomizationConfig.from_dict(data.get("randomization", data))
+
+
+def _training_env(env_cfg: Any, obstacles: bool, randomize: str, seed: int) -> Any:
+    """The training (and demonstration) env, domain-randomised with ``--randomize``."""
+    from ur5_sim_bridge.envs import UR5GraspEnv
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv
+
+    env = UR5GraspEnv(env_cfg, obstacles=obstacles)
+    rnd = randomization(randomize)
+    return RandomizedEnv(env, rnd, seed=seed + 7_000_000) if rnd.enabled else env
+
+
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
              obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
-             env_sets: list[str] | None = None) -> list[dict[str, Any]]:
+             env_sets: list[str] | None = None, randomize: str = "") -> list[dict[str, Any]]:
     import torch
 
     from klsac_core.agent import KLSAC
@@ -110,13 +133,13 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
     env_cfg = _env_config(env_sets or [])
-    env = UR5GraspEnv(env_cfg, obstacles=obstacles)
+    env = _training_env(env_cfg, obstacles, randomize, seed)
     eval_env = UR5GraspEnv(env_cfg, obstacles=obstacles)  # success does not depend on the reward mode
     agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     train_stats: list[Any] = []
-    demonstrator = ScriptedExpert(env.cfg, obstacles=obstacles)
+    demonstrator = ScriptedExpert(env_cfg, obstacles=obstacles)
     prev = [0]  # training episodes at the previous checkpoint
 
     def checkpoint(done: int) -> None:
@@ -173,7 +196,7 @@ class _SB3Predictor:
 
 def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: int, eval_every: int,
                  eval_episodes: int, obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
-                 env_sets: list[str] | None = None) -> list[dict[str, Any]]:
+                 env_sets: list[str] | None = None, randomize: str = "") -> list[dict[str, Any]]:
     """SB3 ``algo`` (sac, td3, ddpg) with the config's training aids (``benchmarks/sb3_aids.py``),
     same protocol."""
     if env_sets:
@@ -184,18 +207,18 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from klsac_core.training import demonstrate
-    from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
+    from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv
 
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
-    demo_env = UR5GraspEnv(obstacles=obstacles)
+    demo_env = _training_env(EnvConfig(), obstacles, randomize, seed)
     eval_env = UR5GraspEnv(obstacles=obstacles)
-    venv = DummyVecEnv([lambda: UR5GraspEnv(obstacles=obstacles)])
+    venv = DummyVecEnv([lambda: _training_env(EnvConfig(), obstacles, randomize, seed + 1)])
     model = make_aided(algo, venv, seed + 500_000)  # its own training stream, disjoint from the evaluation
     sink = DemoSink(model, seed)
     t0 = time.perf_counter()
     n_demo = cfg.agent.demo_episodes
-    demonstrate(demo_env, sink, ScriptedExpert(demo_env.cfg, obstacles=obstacles), n_demo,  # type: ignore[arg-type]
+    demonstrate(demo_env, sink, ScriptedExpert(EnvConfig(), obstacles=obstacles), n_demo,  # type: ignore[arg-type]
                 cfg.agent.demo_noise, seed=seed)
     if n_demo:
         model.set_aids(np.stack(sink.obs), np.stack(sink.labels), q_weight=cfg.actor.q_weight,
@@ -242,7 +265,7 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
 
     checkpoint()
     if episodes:
-        model.learn(total_timesteps=episodes * demo_env.cfg.max_episode_steps + 1, callback=Episodes())
+        model.learn(total_timesteps=episodes * EnvConfig().max_episode_steps + 1, callback=Episodes())
     for e in (demo_env, eval_env):
         e.close()
     venv.close()
@@ -369,6 +392,10 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
     p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "
                    "SAVE_DIR/seedS/episodeN (e.g. under runs/)")
+    p.add_argument("--randomize", default="", metavar="PRESET|FILE",
+                   help="domain randomisation of the training and demonstration envs (evaluation stays nominal): "
+                        "'cell' (ur5_sim_bridge.envs.randomization.preset) or a YAML file with a randomization: "
+                        "mapping; benchmarks/sim2real.py evaluates under the perturbations")
     p.add_argument("--json-only", action="store_true",
                    help="write OUT.json only (one cell of a grid; benchmarks/comparison_learning.py reports the grid)")
     p.add_argument("--reevaluate", action="store_true",
@@ -383,7 +410,8 @@ def main() -> int:
         p.error(f"--config: no such file {ROOT / args.config}")
     try:
         _config(args.config, args.set)
-    except ValueError as err:
+        randomization(args.randomize)
+    except (ValueError, OSError) as err:
         p.error(str(err))
     seeds = [int(s) for s in args.seeds.split(",")]
     if min(args.workers, len(seeds)) > 1 and not any(s.startswith("critic.workers=") for s in args.set):
@@ -411,10 +439,11 @@ def main() -> int:
         new = list(pool.map(fn, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
                             [str(partial)] * n, [args.save_dir] * n, [args.threads] * n,
-                            [args.env_set] * n))
+                            [args.env_set] * n, [args.randomize] * n))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
     res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit,
+           "randomize": args.randomize,
            "threads": args.threads, "workers": args.workers, "env_set": args.env_set,
            "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),

@@ -135,6 +135,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._extra_physics = False
         self._pending_collision = False  # a contact while command_gripper ran physics
         self._grasped_at_step = False  # `grasped` at the end of the last control step
+        self._episode_physics: Any = None  # randomization.EpisodePhysics of the next resets
 
     # ======================================================================================
     # gymnasium API
@@ -147,7 +148,13 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         super().reset(seed=seed)
         obj, target, obstacles = self._sample_layout(options or {})
         sc = self._scene
-        sc.reset_world(self._home, obj, target, obstacles)
+        physics = self._episode_physics
+        if physics is not None:  # domain randomisation: the bodies rest on the shifted table
+            dz = physics.table_height_offset
+            obj = obj + [0.0, 0.0, dz + 0.5 * (physics.object_size - self.cfg.object_size)]
+            target = target + [0.0, 0.0, dz + 0.5 * (physics.object_size - self.cfg.object_size)]
+            obstacles = obstacles + [0.0, 0.0, dz]
+        sc.reset_world(self._home, obj, target, obstacles, physics)
         self._target = target
         self._obstacle_centres = obstacles
         self._steps = 0
@@ -185,6 +192,12 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.minimum(np.maximum(a, -1.0), 1.0)
         q = self._scene.joint_positions()
         return self._control_step(q + a * self.cfg.max_joint_step, q)
+
+    def set_episode_physics(self, physics: Any) -> None:
+        """Cube mass, friction, size and table height offset of the following episodes (a
+        :class:`~.randomization.EpisodePhysics`; None: the config's). Takes effect at the
+        next ``reset``; :class:`~.randomization.RandomizedEnv` draws one per episode."""
+        self._episode_physics = physics
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         """RGB image of the simulated D435i for ``render_mode="rgb_array"``, else None."""

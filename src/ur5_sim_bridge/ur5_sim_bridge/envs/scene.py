@@ -167,10 +167,8 @@ class Scene:
             assets.marker_texture(cfg.aruco_dictionary, cfg.object_marker_id,
                                   cfg.object_marker_size / s, _CUBE_COLOUR),
         )
-        self._cube_shapes = (
-            c.createCollisionShape(p.GEOM_BOX, halfExtents=[s / 2] * 3),
-            c.createVisualShape(p.GEOM_MESH, fileName=str(assets.MARKER_CUBE_OBJ), meshScale=[s, s, s]),
-        )
+        self._cube_shapes = self._make_cube_shapes(s)
+        self._cube_shapes_by_size: dict[float, tuple[int, int]] = {round(s, 4): self._cube_shapes}
         self._cube_texture = c.loadTexture(str(cube_tex))
         self.cube = -1
 
@@ -240,12 +238,29 @@ class Scene:
         """Disconnect the physics client and delete the scratch files (idempotent)."""
         self._finalizer()
 
+    def _make_cube_shapes(self, size: float) -> tuple[int, int]:
+        c = self.client
+        return (
+            c.createCollisionShape(p.GEOM_BOX, halfExtents=[size / 2] * 3),
+            c.createVisualShape(p.GEOM_MESH, fileName=str(assets.MARKER_CUBE_OBJ), meshScale=[size] * 3),
+        )
+
+    def cube_shapes(self, size: float) -> tuple[int, int]:
+        """Collision and visual shape of a cube of edge ``size`` (rounded to 0.1 mm and kept:
+        pybullet cannot remove visual shapes, so a randomised size must not make new ones
+        every episode)."""
+        key = round(float(size), 4)
+        if key not in self._cube_shapes_by_size:
+            self._cube_shapes_by_size[key] = self._make_cube_shapes(key)
+        return self._cube_shapes_by_size[key]
+
     def reset_world(
         self,
         q: NDArray[np.float64],
         cube_pos: NDArray[np.float64],
         target_pos: NDArray[np.float64],
         obstacle_centres: NDArray[np.float64],
+        physics: Any = None,
     ) -> None:
         """Start state of an episode: arm at ``q`` at rest, gripper open, cube, target disc
         and obstacles at the given positions.
@@ -255,21 +270,30 @@ class Scene:
         clear them either, so moving them would make an episode depend on the previous one.
         Re-creating them drops every contact cache the robot has, making episodes bitwise
         reproducible for a seed.
+
+        ``physics`` (a :class:`~.randomization.EpisodePhysics`, or None for the config's
+        values): the cube's mass, friction and size and the table's height offset for this
+        episode (domain randomisation; the caller places the bodies at the shifted heights).
         """
         c = self.client
+        cfg = self.cfg
+        mass, friction, shapes, dz = cfg.object_mass, cfg.object_friction, self._cube_shapes, 0.0
+        if physics is not None:
+            mass, friction = physics.object_mass, physics.object_friction
+            shapes, dz = self.cube_shapes(physics.object_size), physics.table_height_offset
         for body in (self.table, self.cube, *self.obstacles):
             if body >= 0:
                 c.removeBody(body)
         self.table = c.createMultiBody(
             baseMass=0.0, baseCollisionShapeIndex=self._table_shapes[0],
-            baseVisualShapeIndex=self._table_shapes[1], basePosition=[0.0, 0.0, self._table_z],
+            baseVisualShapeIndex=self._table_shapes[1], basePosition=[0.0, 0.0, self._table_z + dz],
         )
         self.cube = c.createMultiBody(
-            baseMass=self.cfg.object_mass, baseCollisionShapeIndex=self._cube_shapes[0],
-            baseVisualShapeIndex=self._cube_shapes[1], basePosition=[float(v) for v in cube_pos],
+            baseMass=mass, baseCollisionShapeIndex=shapes[0],
+            baseVisualShapeIndex=shapes[1], basePosition=[float(v) for v in cube_pos],
         )
         c.changeVisualShape(self.cube, -1, textureUniqueId=self._cube_texture, rgbaColor=[1, 1, 1, 1])
-        c.changeDynamics(self.cube, -1, lateralFriction=self.cfg.object_friction,
+        c.changeDynamics(self.cube, -1, lateralFriction=friction,
                          spinningFriction=0.002, rollingFriction=0.0)
         self.obstacles = [
             c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
@@ -277,7 +301,7 @@ class Scene:
             for (col, vis), pos in zip(self._obstacle_shapes, obstacle_centres)
         ]
         self._hazards = frozenset([self.table, *self.obstacles])
-        self.place_target(target_pos)
+        self.place_target(target_pos, dz)
         for j in (*self.arm_joints, self.left_finger, self.right_finger):
             c.resetJointState(self.robot, j, 0.0, 0.0)
         self.set_arm_positions(q)
@@ -375,10 +399,11 @@ class Scene:
         pos, quat = self.client.getBasePositionAndOrientation(self.cube)
         return np.asarray(pos, dtype=np.float64), np.asarray(quat, dtype=np.float64)
 
-    def place_target(self, pos: ArrayLike) -> None:
-        """Move the visual target disc under ``pos`` (on the table top)."""
+    def place_target(self, pos: ArrayLike, table_height_offset: float = 0.0) -> None:
+        """Move the visual target disc under ``pos`` (on the table top, shifted by
+        ``table_height_offset``)."""
         xy = np.asarray(pos, dtype=np.float64).reshape(-1)[:2]
-        xyz = [float(xy[0]), float(xy[1]), self.cfg.table_top_z + 0.0005]
+        xyz = [float(xy[0]), float(xy[1]), self.cfg.table_top_z + table_height_offset + 0.0005]
         self.client.resetBasePositionAndOrientation(self.target_marker, xyz, [0, 0, 0, 1])
 
     # --- camera ------------------------------------------------------------------------------

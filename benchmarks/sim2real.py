@@ -1,0 +1,192 @@
+"""How does a trained policy degrade when the world is not the simulator's? (issue 17)
+
+For each policy (a KLSAC checkpoint directory, or an SB3 model ``.zip`` of
+``learning_success.py --algo sac|td3|ddpg --save-dir``), deterministic place success on
+``--episodes`` layouts (reset seeds ``EVAL_SEED + i``: disjoint from every training stream)
+under: the nominal simulator, each perturbation of ``randomization.preset("cell")`` alone,
+and all of them together (``ur5_sim_bridge.envs.randomization``: the perturbation of an
+episode is a function of its reset seed, so every policy meets the same perturbed worlds).
+Writes ``OUT.json``, ``OUT.md`` and a bar plot ``OUT.png``.
+
+Run::
+
+    .venv/bin/python benchmarks/sim2real.py --policy NAME=PATH [--policy NAME=PATH ...] [--obstacles]
+        [--episodes 100] [--out benchmarks/results/sim2real]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+for sub in ("klsac_core", "ur5_sim_bridge"):
+    sys.path.insert(0, str(ROOT / "src" / sub))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_core import machine  # noqa: E402
+from critic_quality import _atomic_write  # noqa: E402
+from learning_success import EVAL_SEED  # noqa: E402
+
+
+def conditions() -> list[tuple[str, Any]]:
+    """``(name, RandomizationConfig)``: nominal, each perturbation alone, all together."""
+    from ur5_sim_bridge.envs.randomization import PERTURBATIONS, preset
+
+    cell = preset("cell")
+    return [("nominal", preset("none")), *((name, cell.only(name)) for name in PERTURBATIONS), ("all", cell)]
+
+
+def load_policy(path: str) -> Any:
+    """``predict(obs, deterministic=True)`` of a KLSAC checkpoint or an SB3 ``.zip``."""
+    p = Path(path)
+    if p.suffix == ".zip":
+        import stable_baselines3 as sb3
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        data, _, _ = load_from_zip_file(str(p), device="cpu", load_data=True)
+        policy_class = getattr((data or {}).get("policy_class"), "__name__", "")
+        # SAC's policy is SACPolicy; TD3's and DDPG's (SB3's DDPG is a TD3) are TD3Policy
+        cls = sb3.SAC if policy_class.startswith("SAC") else sb3.TD3
+        model = cls.load(str(p), device="cpu")
+
+        class SB3:
+            def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+                return np.asarray(model.predict(obs, deterministic=deterministic)[0])
+
+        return SB3()
+    from klsac_core.agent import KLSAC
+
+    return KLSAC.load(p)
+
+
+def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int) -> dict[str, float]:
+    from ur5_sim_bridge.envs import UR5GraspEnv
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv
+
+    env = RandomizedEnv(UR5GraspEnv(obstacles=obstacles), rnd)
+    placed = grasped = contacts = obstacle_contacts = 0
+    try:
+        for i in range(episodes):
+            obs, info = env.reset(seed=EVAL_SEED + i)
+            done = held = False
+            while not done:
+                obs, _r, te, tr, info = env.step(policy.predict(obs, deterministic=True))
+                held = held or bool(info["grasped"])
+                done = te or tr
+            placed += bool(info["success"])
+            grasped += held
+            contacts += bool(info["collision"])
+            obstacle_contacts += bool(info.get("obstacle_collision", False))
+    finally:
+        env.close()
+    return {"place_success": placed / episodes, "grasp_rate": grasped / episodes, "contacts": contacts / episodes,
+            "obstacle_contacts": obstacle_contacts / episodes}
+
+
+def render(res: dict[str, Any]) -> str:
+    names = [p["name"] for p in res["policies"]]
+    lines = [f"# Sim-to-real: place success under perturbations ({res['env']})", "",
+             f"`{res['command']}` at commit `{res['commit'][:10]}`, {res['episodes']} deterministic episodes per cell "
+             f"(reset seeds {EVAL_SEED}-{EVAL_SEED + res['episodes'] - 1}, the same perturbed worlds for every "
+             "policy). Perturbation ranges: `ur5_sim_bridge.envs.randomization.preset('cell')` "
+             f"({json.dumps(res['preset'])}). Cells: place success (contacts). A 100-episode rate has a "
+             "standard error of about 2 points near 95 %.", "",
+             "| condition | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
+    for cond in res["conditions"]:
+        cells = [f"{100 * p['results'][cond]['place_success']:.0f} % ({100 * p['results'][cond]['contacts']:.0f} %)"
+                 for p in res["policies"]]
+        lines.append(f"| {cond} | " + " | ".join(cells) + " |")
+    lines += ["", "Policies:", ""] + [f"- **{p['name']}**: `{p['path']}`" for p in res["policies"]]
+    return "\n".join(lines) + "\n"
+
+
+def plot(res: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conds = res["conditions"]
+    n = len(res["policies"])
+    fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(conds)), 4))
+    width = 0.8 / max(n, 1)
+    for k, p in enumerate(res["policies"]):
+        ax.bar(np.arange(len(conds)) + k * width, [100 * p["results"][c]["place_success"] for c in conds], width,
+               label=p["name"])
+    ax.set_xticks(np.arange(len(conds)) + 0.4 - width / 2, conds, rotation=30, ha="right")
+    ax.set_ylabel("place success [%]")
+    ax.set_ylim(0, 105)
+    ax.set_title(res["env"])
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--policy", action="append", required=True, metavar="NAME=PATH",
+                    help="a KLSAC checkpoint directory or an SB3 .zip (repeatable)")
+    ap.add_argument("--obstacles", action="store_true")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--only", default="", help="comma-separated conditions to run (default: all)")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sim2real")
+    args = ap.parse_args()
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    import torch
+
+    torch.set_num_threads(1)
+    pols = []
+    for item in args.policy:
+        name, sep, path = item.partition("=")
+        if not sep or not Path(path).exists():
+            ap.error(f"--policy: expected NAME=PATH of an existing checkpoint, got {item!r}")
+        pols.append((name, path))
+    conds = conditions()
+    if args.only:
+        keep = set(args.only.split(","))
+        unknown = keep - {c for c, _ in conds}
+        if unknown:
+            ap.error(f"--only: unknown conditions {sorted(unknown)}")
+        conds = [c for c in conds if c[0] in keep]
+    from ur5_sim_bridge.envs.randomization import preset
+
+    res: dict[str, Any] = {
+        "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "episodes": args.episodes,
+        "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(), "policies": [],
+        "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                 check=False).stdout.strip(),
+        "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
+    }
+    for name, path in pols:
+        policy = load_policy(path)
+        entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
+        for cond, rnd in conds:
+            t0 = time.perf_counter()
+            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes)
+            print(f"{name} {cond}: {entry['results'][cond]} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        res["policies"].append(entry)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
+    _atomic_write(Path(f"{args.out}.md"), render(res))
+    plot(res, Path(f"{args.out}.png"))
+    print(Path(f"{args.out}.md"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

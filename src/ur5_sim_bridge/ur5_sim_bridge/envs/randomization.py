@@ -1,0 +1,213 @@
+"""Domain randomisation of the grasp tasks: the ways a real cell differs from the simulator.
+
+:class:`RandomizationConfig` (one YAML section, ``randomization:``; every field off by
+default, and off leaves the env bit-identical) lists the perturbations; :class:`RandomizedEnv`
+(a ``gymnasium.Wrapper`` of :class:`~.grasp_env.UR5GraspEnv`) applies them. Per episode, at
+``reset``, it draws from its own generator (seeded from the reset seed: the same seed gives
+the same perturbation and the same layout):
+
+================================  =============================================  ===========================================
+field                              what changes                                   real-world source of the default range
+================================  =============================================  ===========================================
+``object_mass_scale``             cube mass x U(lo, hi) (pybullet dynamics)       an unknown payload; ``preset("cell")``: x0.5-2
+``object_friction_scale``         cube lateral friction x U(lo, hi)              material / dust / gripper pads: x0.5-1.5
+``object_size_scale``             cube edge x U(lo, hi) (collision + visual)     the cell's cube is not the 4 cm CAD cube: +-10 %
+``table_height_offset``           table top, cube and target z + U(lo, hi) [m]   table / base calibration: +-1 cm
+``joint_offset``                  measured joints = true + U(-j, j) per joint    kinematic calibration error (UR5 repeatability is
+                                  (what the policy sees, incl. the gripper       +-0.1 mm, but the nominal DH model vs the real arm
+                                  position by forward kinematics; increments     differ by up to ~0.01 rad per joint)
+                                  act on the true joints)
+``action_latency_steps``          the command of step t is executed at t + k     driver + network latency: one 41.7 ms control
+                                  (the first k steps hold still)                 step at 24 Hz with ur_robot_driver at 125-500 Hz
+``object_position_noise``         observed cube position + N(0, s^2) per step    marker detection jitter; ``benchmarks/results/
+                                  and axis [m]                                   perception.md`` measures ~1 mm in simulation,
+                                                                                 a D435i at 0.6 m adds depth noise (~2 % of range
+                                                                                 RMS at 1 m): 2 mm
+``object_position_bias``          observed cube position + N(0, s^2) per         hand-eye (extrinsic) calibration residual of the
+                                  episode and axis [m]                           camera: 3 mm
+================================  =============================================  ===========================================
+
+The observation noise, bias and joint offset change only what the policy observes; reward,
+grasp, success and contacts are the simulator's truth, as on a real cell where success is
+what happens to the cube. Not modelled here (the issue lists them; see docs): camera pose
+error and a perception-in-the-loop mode that localises from rendered frames (the camera is
+re-calibrated from the table marker on a real cell, so its pose error reaches the policy as
+the bias above).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, NoReturn, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from . import task
+from .kinematics import gripper_centre
+
+__all__ = ["PERTURBATIONS", "EpisodePhysics", "RandomizationConfig", "RandomizedEnv", "preset"]
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class EpisodePhysics:
+    """Physical parameters of one episode that differ from :class:`~.config.EnvConfig`
+    (``UR5GraspEnv.set_episode_physics``; the scene builds the episode with them)."""
+
+    object_mass: float
+    object_friction: float
+    object_size: float
+    table_height_offset: float = 0.0
+
+
+def _fail(name: str, msg: str) -> NoReturn:
+    raise ValueError(f"randomization.{name}: {msg}")
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Ranges of the perturbations (module docstring); the defaults perturb nothing."""
+
+    object_mass_scale: Range = (1.0, 1.0)
+    object_friction_scale: Range = (1.0, 1.0)
+    object_size_scale: Range = (1.0, 1.0)
+    table_height_offset: Range = (0.0, 0.0)
+    joint_offset: float = 0.0
+    action_latency_steps: int = 0
+    object_position_noise: float = 0.0
+    object_position_bias: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, low in (("object_mass_scale", 0.05), ("object_friction_scale", 0.05),
+                          ("object_size_scale", 0.5)):
+            r = getattr(self, name)
+            if len(r) != 2 or not (low <= float(r[0]) <= float(r[1]) <= 1.0 / low):
+                _fail(name, f"must be (lo, hi) with {low} <= lo <= hi <= {1.0 / low:g}, got {r!r}")
+        lo, hi = self.table_height_offset
+        if not (-0.05 <= lo <= hi <= 0.05):
+            _fail("table_height_offset", f"must be (lo, hi) with -0.05 <= lo <= hi <= 0.05 m, got {(lo, hi)!r}")
+        if not (0.0 <= self.joint_offset <= 0.1):
+            _fail("joint_offset", f"must be in [0, 0.1] rad, got {self.joint_offset!r}")
+        if self.action_latency_steps not in (0, 1, 2, 3):
+            _fail("action_latency_steps", f"must be 0-3 control steps, got {self.action_latency_steps!r}")
+        for name in ("object_position_noise", "object_position_bias"):
+            if not (0.0 <= getattr(self, name) <= 0.05):
+                _fail(name, f"must be in [0, 0.05] m, got {getattr(self, name)!r}")
+
+    @property
+    def enabled(self) -> bool:
+        return self != RandomizationConfig()
+
+    @property
+    def physics(self) -> bool:
+        """Does any per-episode physical parameter vary?"""
+        return (self.object_mass_scale, self.object_friction_scale, self.object_size_scale,
+                self.table_height_offset) != ((1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> RandomizationConfig:
+        """From a YAML mapping (unknown keys raise ValueError naming them)."""
+        data = dict(data or {})
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown randomization field(s): {', '.join(unknown)} (known: {', '.join(sorted(names))})")
+        kwargs: dict[str, Any] = {k: tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v
+                                  for k, v in data.items()}
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in fields(self)}
+
+    def only(self, name: str) -> RandomizationConfig:
+        """This config with every perturbation but ``name`` switched off."""
+        if name not in {f.name for f in fields(self)}:
+            raise ValueError(f"unknown randomization field {name!r}")
+        return dataclasses.replace(RandomizationConfig(), **{name: getattr(self, name)})
+
+
+#: The perturbations of ``preset("cell")``, in the order of the module table.
+PERTURBATIONS = tuple(f.name for f in fields(RandomizationConfig))
+
+
+def preset(name: str) -> RandomizationConfig:
+    """``"none"`` or ``"cell"`` (every perturbation at the range of the module table)."""
+    if name == "none":
+        return RandomizationConfig()
+    if name == "cell":
+        return RandomizationConfig(
+            object_mass_scale=(0.5, 2.0), object_friction_scale=(0.5, 1.5), object_size_scale=(0.9, 1.1),
+            table_height_offset=(-0.01, 0.01), joint_offset=0.01, action_latency_steps=1,
+            object_position_noise=0.002, object_position_bias=0.003,
+        )
+    raise ValueError(f"unknown randomization preset {name!r} (none, cell)")
+
+
+class RandomizedEnv(gym.Wrapper):
+    """:class:`~.grasp_env.UR5GraspEnv` under :class:`RandomizationConfig` (module docstring).
+
+    ``info["randomization"]`` at reset holds the episode's draw (mass, friction, size,
+    table offset, joint offsets, observation bias).
+    """
+
+    def __init__(self, env: Any, config: RandomizationConfig, seed: int | None = None) -> None:
+        super().__init__(env)
+        self.config = config
+        self._rng = np.random.default_rng(seed)
+        self._offset = np.zeros(6)
+        self._bias = np.zeros(3)
+        self._queue: list[NDArray[np.float64]] = []
+        self._draw: dict[str, Any] = {}
+
+    @property
+    def base(self) -> Any:
+        return self.env.unwrapped
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        cfg = self.config
+        if seed is not None:  # the same reset seed: the same perturbation
+            self._rng = np.random.default_rng([int(seed), 0x5EED])
+        rng = self._rng
+        base = self.base
+        nominal = base.cfg
+        physics = EpisodePhysics(
+            object_mass=nominal.object_mass * float(rng.uniform(*cfg.object_mass_scale)),
+            object_friction=nominal.object_friction * float(rng.uniform(*cfg.object_friction_scale)),
+            object_size=nominal.object_size * float(rng.uniform(*cfg.object_size_scale)),
+            table_height_offset=float(rng.uniform(*cfg.table_height_offset)),
+        )
+        base.set_episode_physics(physics if cfg.physics else None)
+        self._offset = rng.uniform(-cfg.joint_offset, cfg.joint_offset, size=6) if cfg.joint_offset else np.zeros(6)
+        self._bias = rng.normal(0.0, cfg.object_position_bias, size=3) if cfg.object_position_bias else np.zeros(3)
+        self._queue = [np.zeros(6) for _ in range(cfg.action_latency_steps)]
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._draw = {**dataclasses.asdict(physics), "joint_offset": self._offset.tolist(),
+                      "object_position_bias": self._bias.tolist()}
+        info = {**info, "randomization": self._draw}
+        return self._observe(obs), info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = np.asarray(action, dtype=np.float64)
+        if self.config.action_latency_steps:
+            self._queue.append(a)
+            a = self._queue.pop(0)
+        obs, r, terminated, truncated, info = self.env.step(a)
+        return self._observe(obs), r, terminated, truncated, info
+
+    def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        cfg = self.config
+        if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias):
+            return obs
+        base = self.base
+        q = base.joint_positions() + self._offset
+        ts = base.task_state()
+        b = np.asarray(base.object_pose()[0], dtype=np.float64) + self._bias
+        if cfg.object_position_noise:
+            b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
+        obstacles = ts.obstacles if base.obstacles else None
+        low, high = base.observation_space.low, base.observation_space.high
+        return task.build_observation(q, gripper_centre(q), b, ts.target, obstacles, low=low, high=high)

@@ -1,0 +1,158 @@
+"""Domain randomisation (issue 17): every perturbation changes what it claims, measured in
+pybullet or against the unperturbed env; the same seed gives the same perturbation; off by
+default leaves the env bit-identical."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv
+from ur5_sim_bridge.envs.kinematics import gripper_centre
+from ur5_sim_bridge.envs.randomization import RandomizationConfig, RandomizedEnv, preset
+
+
+def _episode(env, seed: int, steps: int = 12) -> list:  # type: ignore[no-untyped-def]
+    obs, info = env.reset(seed=seed)
+    expert = ScriptedExpert(EnvConfig())
+    out = [obs]
+    for _ in range(steps):
+        obs, r, te, tr, info = env.step(expert.act(obs, info))
+        out += [obs, r, te, tr, info["dist_object_gripper"], info["dist_object_target"], info["grasped"]]
+        if te or tr:
+            break
+    return out
+
+
+def _same(a: list, b: list) -> bool:
+    return len(a) == len(b) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(a, b))
+
+
+def test_off_by_default_is_bit_identical() -> None:
+    assert not RandomizationConfig().enabled and preset("cell").enabled
+    bare, wrapped = UR5GraspEnv(), RandomizedEnv(UR5GraspEnv(), RandomizationConfig(), seed=1)
+    try:
+        for seed in (3, 4):
+            assert _same(_episode(bare, seed), _episode(wrapped, seed))
+    finally:
+        bare.close()
+        wrapped.close()
+
+
+def _physics(env):  # type: ignore[no-untyped-def]
+    sc = env.unwrapped._scene
+    c = sc.client
+    dyn = c.getDynamicsInfo(sc.cube, -1)
+    extents = c.getCollisionShapeData(sc.cube, -1)[0][3]  # a box: its full extents
+    table_top = c.getAABB(sc.table)[1][2]
+    return dyn[0], dyn[1], extents[0], table_top
+
+
+@pytest.mark.parametrize("field, value", [
+    ("object_mass_scale", (0.5, 2.0)), ("object_friction_scale", (0.5, 1.5)),
+    ("object_size_scale", (0.9, 1.1)), ("table_height_offset", (-0.01, 0.01)),
+])
+def test_physical_perturbations_are_what_pybullet_simulates(field: str, value: tuple) -> None:
+    nominal = EnvConfig()
+    env = RandomizedEnv(UR5GraspEnv(), dataclasses.replace(RandomizationConfig(), **{field: value}), seed=0)
+    try:
+        seen = []
+        for seed in range(6):
+            _, info = env.reset(seed=seed)
+            d = info["randomization"]
+            mass, friction, size, top = _physics(env)
+            assert mass == pytest.approx(d["object_mass"]) and friction == pytest.approx(d["object_friction"])
+            assert size == pytest.approx(round(d["object_size"], 4), abs=1e-9)
+            assert top == pytest.approx(nominal.table_top_z + d["table_height_offset"], abs=1e-6)
+            for _ in range(30):  # the cube rests on the (shifted) table: its centre at top + size / 2
+                env.unwrapped._scene.step()
+            z = env.unwrapped.object_pose()[0][2]
+            assert z == pytest.approx(top + size / 2, abs=1.5e-3)
+            drawn = {"object_mass_scale": d["object_mass"] / nominal.object_mass,
+                     "object_friction_scale": d["object_friction"] / nominal.object_friction,
+                     "object_size_scale": d["object_size"] / nominal.object_size,
+                     "table_height_offset": d["table_height_offset"]}
+            for k, v in drawn.items():
+                lo, hi = value if k == field else ((0.0, 0.0) if k == "table_height_offset" else (1.0, 1.0))
+                assert lo - 1e-12 <= v <= hi + 1e-12, k
+            seen.append(drawn[field])
+        assert len(set(np.round(seen, 9))) == 6  # a new draw every episode
+    finally:
+        env.close()
+
+
+def test_joint_offset_is_what_the_policy_sees() -> None:
+    env = RandomizedEnv(UR5GraspEnv(), RandomizationConfig(joint_offset=0.01), seed=0)
+    try:
+        obs, info = env.reset(seed=2)
+        off = np.asarray(info["randomization"]["joint_offset"])
+        assert np.all(np.abs(off) <= 0.01) and np.any(np.abs(off) > 1e-3)
+        for _ in range(3):
+            q = env.unwrapped.joint_positions()
+            np.testing.assert_allclose(obs[:6], q + off, atol=1e-6)
+            np.testing.assert_allclose(obs[6:9], gripper_centre(q + off), atol=1e-6)
+            obs, *_ = env.step(np.full(6, 0.3))
+    finally:
+        env.close()
+
+
+def test_one_step_latency_executes_the_previous_command() -> None:
+    late = RandomizedEnv(UR5GraspEnv(), RandomizationConfig(action_latency_steps=1), seed=0)
+    ref = UR5GraspEnv()
+    try:
+        late.reset(seed=5)
+        ref.reset(seed=5)
+        a1, a2 = np.full(6, 0.5), np.full(6, -0.3)
+        late.step(a1)
+        ref.step(np.zeros(6))  # the first step holds still
+        np.testing.assert_array_equal(late.unwrapped.joint_positions(), ref.joint_positions())
+        late.step(a2)
+        ref.step(a1)  # then a1 runs, one step late
+        np.testing.assert_array_equal(late.unwrapped.joint_positions(), ref.joint_positions())
+    finally:
+        late.close()
+        ref.close()
+
+
+def test_object_observation_noise_and_bias() -> None:
+    cfg = RandomizationConfig(object_position_noise=0.004, object_position_bias=0.003)
+    env = RandomizedEnv(UR5GraspEnv(), cfg, seed=0)
+    try:
+        biases, errors = [], []
+        for seed in range(4):
+            obs, info = env.reset(seed=seed)
+            bias = np.asarray(info["randomization"]["object_position_bias"])
+            biases.append(bias)
+            for _ in range(40):
+                errors.append(obs[9:12] - env.unwrapped.object_pose()[0] - bias)
+                obs, *_ = env.step(np.zeros(6))
+        e = np.asarray(errors)
+        assert np.abs(e.mean(axis=0)).max() < 0.0012  # zero-mean jitter around the episode's bias
+        assert e.std() == pytest.approx(0.004, rel=0.15)
+        assert len({tuple(np.round(b, 9)) for b in biases}) == 4 and np.abs(np.asarray(biases)).max() < 0.015
+    finally:
+        env.close()
+
+
+def test_same_seed_same_perturbation() -> None:
+    a, b = (RandomizedEnv(UR5GraspEnv(), preset("cell"), seed=s) for s in (0, 99))
+    try:
+        for seed in (7, 8):
+            ra, rb = _episode(a, seed), _episode(b, seed)
+            assert _same(ra, rb)  # the generator is re-seeded from the reset seed
+        assert not _same(_episode(a, 7), _episode(a, 8))
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"object_mass_scale": [2.0, 1.0]}, "object_mass_scale"), ({"joint_offset": -1}, "joint_offset"),
+    ({"action_latency_steps": 9}, "action_latency_steps"), ({"table_height_offset": [0, 0.2]}, "table_height_offset"),
+    ({"object_position_noise": 1.0}, "object_position_noise"), ({"cube_colour": 1}, "cube_colour"),
+])
+def test_bad_config_names_the_field(data: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        RandomizationConfig.from_dict(data)
