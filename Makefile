@@ -14,7 +14,7 @@ BUILD_STAMP := $(WS)/install/.build-stamp
 PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' \
 	-o -name '*.yaml' -o -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -path '*/assets/*' \
 	-o -path '*/resource/*' \) 2>/dev/null)
-MYPY_PATH := src/klsac_core:src/klsac_bench:src/klsac_ros:src/ur5_sim_bridge:src/perception
+MYPY_PATH := src/klsac_common:src/klsac_core:src/klsac_bench:src/klsac_ros:src/ur5_sim_bridge:src/perception
 ENV_PATHS := PATH="$(abspath $(VENV))/bin:$$PATH" AMENT_PREFIX_PATH="$(abspath $(VENV))"
 
 .PHONY: help venv build test lint typecheck pytest demo bench lock clean
@@ -43,7 +43,7 @@ lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks bin
 
 typecheck: $(VENV_STAMP)
-	MYPYPATH=$(MYPY_PATH) $(VENV)/bin/mypy -p klsac_core -p klsac_bench -p klsac_ros -p ur5_sim_bridge -p perception
+	MYPYPATH=$(MYPY_PATH) $(VENV)/bin/mypy -p klsac_common -p klsac_core -p klsac_bench -p klsac_ros -p ur5_sim_bridge -p perception
 
 pytest: $(BUILD_STAMP)
 	$(VPY) -m pytest $(PYTEST_ARGS)

@@ -33,7 +33,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests" / "perception"
-for p in (ROOT / "src" / "perception", ROOT / "src" / "ur5_sim_bridge", TESTS):
+for p in (ROOT / "src" / "klsac_common", ROOT / "src" / "perception", ROOT / "src" / "ur5_sim_bridge", TESTS):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-for sub in ("klsac_ros", "klsac_core", "ur5_sim_bridge", "perception"):
+for sub in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perception"):
     p = str(ROOT / "src" / sub)
     if p not in sys.path:
         sys.path.insert(0, p)

@@ -232,7 +232,7 @@ def train_run(tmp: Path, name: str, n_workers: int, episodes: int, overrides: di
         d = diag(mon)
         reached: dict[str, float] | None = None
         if criterion is not None:
-            for sub in ("klsac_core", "klsac_ros", "ur5_sim_bridge"):
+            for sub in ("klsac_common", "klsac_core", "klsac_ros", "ur5_sim_bridge"):
                 if str(ROOT / "src" / sub) not in sys.path:
                     sys.path.insert(0, str(ROOT / "src" / sub))
             from klsac_ros.training.resume import load_latest

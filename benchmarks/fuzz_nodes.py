@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-for _sub in ("klsac_ros", "klsac_core", "ur5_sim_bridge", "perception"):
+for _sub in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perception"):
     sys.path.insert(0, str(ROOT / "src" / _sub))
 
 from bench_core import machine  # noqa: E402

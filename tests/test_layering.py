@@ -55,3 +55,39 @@ def test_importing_core_loads_no_ros_module() -> None:
         env={"PYTHONPATH": str(ROOT / "src" / "klsac_core"), "PATH": "/usr/bin:/bin"},
     )
     assert out.stdout.strip() == "", f"importing klsac_core loaded: {out.stdout.strip()}"
+
+
+COMMON = ROOT / "src" / "klsac_common" / "klsac_common"
+PROJECT = {"klsac_core", "klsac_bench", "klsac_ros", "ur5_sim_bridge", "perception", "klsac_interfaces", "ur_msgs",
+           "tf2_msgs"}
+
+
+def test_common_helpers_sit_below_every_node_package() -> None:
+    """klsac_common imports no project package; ROS (rcl_interfaces) only inside
+    declare_parameters, so importing it loads numpy alone."""
+    files = sorted(COMMON.rglob("*.py"))
+    assert files
+    offenders = {str(f.relative_to(ROOT)): sorted(_imported_roots(f) & (PROJECT | BANNED - {"rcl_interfaces"}))
+                 for f in files}
+    assert {k: v for k, v in offenders.items() if v} == {}
+    code = ("import sys, klsac_common.params, klsac_common.geometry\n"
+            "print(','.join(sorted(n for n in sys.modules if n.split('.')[0] in ('rclpy', 'rcl_interfaces'))))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(ROOT / "src" / "klsac_common"), "PATH": "/usr/bin:/bin"})
+    assert out.stdout.strip() == ""
+
+
+def test_shared_helpers_have_one_home() -> None:
+    """ParamSpec, the parameter declaration and the quaternion conversions are defined in
+    klsac_common only (issue 14: they existed twice, with different field orders)."""
+    shared = {"ParamSpec", "declare_parameters", "check_choices", "rotation_to_quaternion", "quaternion_to_rotation",
+              "make_transform", "invert_transform"}
+    homes: dict[str, list[str]] = {}
+    for f in sorted((ROOT / "src").rglob("*.py")):
+        if "/build/" in str(f) or "/install/" in str(f):
+            continue
+        for node in ast.walk(ast.parse(f.read_text(), filename=str(f))):
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in shared and node.col_offset == 0:
+                homes.setdefault(node.name, []).append(str(f.relative_to(ROOT)))
+    assert all(len(v) == 1 and v[0].startswith("src/klsac_common/") for v in homes.values()), homes
+    assert set(homes) == shared

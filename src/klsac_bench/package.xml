@@ -7,6 +7,7 @@
   <maintainer email="dev@klsac.invalid">KLSAC developers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <exec_depend>klsac_common</exec_depend>
   <exec_depend>klsac_core</exec_depend>
   <exec_depend>ur5_sim_bridge</exec_depend>
   <exec_depend>perception</exec_depend>

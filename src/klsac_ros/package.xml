@@ -6,6 +6,7 @@
   <description>KLSAC ROS 2 nodes: policy node, trainer node, bring-up.</description>
   <maintainer email="dev@klsac.invalid">KLSAC developers</maintainer>
   <license>BSD-3-Clause</license>
+  <exec_depend>klsac_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -6,6 +6,7 @@
   <description>ArUco + aligned-depth object localisation for a RealSense D435i (library + ROS 2 node).</description>
   <maintainer email="dev@klsac.invalid">KLSAC developers</maintainer>
   <license>BSD-3-Clause</license>
+  <exec_depend>klsac_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -6,6 +6,7 @@
   <description>Simulated UR5 + RG2 + D435i in pybullet: gymnasium tasks and a ROS 2 bridge speaking the UR driver's topics.</description>
   <maintainer email="dev@klsac.invalid">KLSAC developers</maintainer>
   <license>BSD-3-Clause</license>
+  <exec_depend>klsac_common</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -24,7 +24,7 @@ def ros_env() -> dict[str, str]:
     rng = random.Random(time.time_ns() ^ os.getpid())
     env["ROS_DOMAIN_ID"] = str(rng.randint(1, 100))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    paths = [str(REPO / "src" / p) for p in ("klsac_ros", "klsac_core", "ur5_sim_bridge", "perception")]
+    paths = [str(REPO / "src" / p) for p in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perception")]
     env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -21,7 +21,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-for p in (ROOT / "src" / "perception", ROOT / "src" / "ur5_sim_bridge", HERE):
+for p in (ROOT / "src" / "perception", ROOT / "src" / "ur5_sim_bridge", ROOT / "src" / "klsac_common", HERE):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 

@@ -14,6 +14,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 PERCEPTION_SRC = ROOT / "src" / "perception"
 SIM_SRC = ROOT / "src" / "ur5_sim_bridge"
+COMMON_SRC = ROOT / "src" / "klsac_common"
 
 
 class LegacyArucoShim:
@@ -54,7 +55,7 @@ def ros_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    paths = [str(PERCEPTION_SRC), str(SIM_SRC), str(Path(__file__).resolve().parent)]
+    paths = [str(PERCEPTION_SRC), str(SIM_SRC), str(COMMON_SRC), str(Path(__file__).resolve().parent)]
     if env.get("PYTHONPATH"):
         paths.append(env["PYTHONPATH"])
     env["PYTHONPATH"] = os.pathsep.join(paths)
@@ -97,7 +98,7 @@ def camera_info_msg(K: np.ndarray, width: int, height: int, stamp_s: float = 0.0
 
 
 def pose_list(T: np.ndarray) -> list[float]:
-    from perception.geometry import transform_to_pose
+    from klsac_common.geometry import transform_to_pose
 
     return transform_to_pose(T)
 

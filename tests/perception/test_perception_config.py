@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 import yaml
 from perception_testutils import ROOT, add_sim_path
 
-from perception.geometry import pose_to_transform
+from klsac_common.geometry import pose_to_transform
 from perception.params import DYNAMIC, PARAMETERS
 
 PACKAGE_YAML = ROOT / "src" / "perception" / "config" / "object_localizer.yaml"
@@ -91,12 +92,13 @@ def test_library_modules_do_not_import_ros() -> None:
 
     code = (
         "import sys, importlib\n"
-        "for m in ('aruco','conversions','errors','geometry','localization','params','status','sync',"
+        "for m in ('aruco','conversions','errors','localization','params','status','sync',"
         "'synthetic'):\n"
         "    importlib.import_module('perception.' + m)\n"
         "print(sorted(n for n in sys.modules if n.split('.')[0] in "
         "('rclpy','sensor_msgs','geometry_msgs','diagnostic_msgs','visualization_msgs')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env={"PYTHONPATH": str(ROOT / "src" / "perception"), "PATH": "/usr/bin:/bin"})
+                         env={"PYTHONPATH": os.pathsep.join(str(ROOT / "src" / p) for p in ("perception", "klsac_common")),
+                              "PATH": "/usr/bin:/bin"})
     assert out.stdout.strip().splitlines()[-1] == "[]"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.geometry import (
+from klsac_common.geometry import (
     average_transforms,
     invert_transform,
     make_transform,

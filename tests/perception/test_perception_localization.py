@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from perception_testutils import LegacyArucoShim, yaw_error_deg
 
-from perception.conversions import CameraIntrinsics, depth_to_metres
-from perception.errors import DepthUnavailableError, MarkerNotFoundError
-from perception.geometry import (
+from klsac_common.geometry import (
     make_transform,
     quaternion_to_rotation,
     rotation_about_z,
     rotation_angle,
 )
+from perception.conversions import CameraIntrinsics, depth_to_metres
+from perception.errors import DepthUnavailableError, MarkerNotFoundError
 from perception.localization import (
     CameraCalibrator,
     ObjectLocalizer,

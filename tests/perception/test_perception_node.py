@@ -24,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from perception.geometry import make_transform  # noqa: E402
+from klsac_common.geometry import make_transform  # noqa: E402
 from perception.object_localizer_node import ObjectLocalizerNode  # noqa: E402
 from perception.synthetic import SyntheticScene, render  # noqa: E402
 

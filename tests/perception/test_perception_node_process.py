@@ -26,7 +26,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 
-from perception.geometry import quaternion_to_rotation, yaw_of  # noqa: E402
+from klsac_common.geometry import quaternion_to_rotation, yaw_of  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -154,7 +154,7 @@ def test_node_process_localises_simulator_frames(domain: int, tmp_path: Path) ->
 
 
 def test_node_process_synthetic_frames_fixed_extrinsic(domain: int, tmp_path: Path) -> None:
-    from perception.geometry import transform_to_pose
+    from klsac_common.geometry import transform_to_pose
     from perception.synthetic import SyntheticScene
 
     extrinsic = ",".join(f"{v:.9f}" for v in transform_to_pose(SyntheticScene().T_base_camera))

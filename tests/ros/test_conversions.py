@@ -10,6 +10,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from klsac_common.geometry import quaternion_to_rotation, rotation_to_quaternion
 from klsac_ros.conversions import (
     forward_command_msg,
     obstacles_from_msg,
@@ -36,9 +37,7 @@ from ur5_sim_bridge.conversions import (
     pose_array_msg,
     pose_array_positions,
     pose_msg,
-    quaternion_to_rotation,
     rgb_image_msg,
-    rotation_to_quaternion,
     sec_to_duration,
     sec_to_time,
     stamp_to_ns,

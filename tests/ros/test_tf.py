@@ -52,7 +52,7 @@ CAMERA_TOL_DEG = 1.0
 
 
 def _matrix(tf: Any) -> np.ndarray:
-    from ur5_sim_bridge.conversions import quaternion_to_rotation
+    from klsac_common.geometry import quaternion_to_rotation
 
     t, r = tf.transform.translation, tf.transform.rotation
     m = np.eye(4)

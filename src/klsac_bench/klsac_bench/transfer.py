@@ -191,7 +191,7 @@ class PerceptionEstimator:
         self.calibration_failures = 0
 
     def _setup(self, env: gym.Env) -> None:
-        from perception.geometry import make_transform, rotation_about_z
+        from klsac_common.geometry import make_transform, rotation_about_z
         from perception.localization import CameraCalibrator, ObjectLocalizer
 
         cfg = getattr(env.unwrapped, "cfg", None)

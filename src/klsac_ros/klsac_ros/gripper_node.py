@@ -62,10 +62,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from klsac_common.params import ParamSpec, declare_parameters
 from klsac_ros.gripper import GripperConfig, GripperRule
 from ur5_sim_bridge.conversions import (
-    ParamSpec,
-    declare_parameters,
     diagnostics_msg,
     joint_positions_by_name,
     pose_position,

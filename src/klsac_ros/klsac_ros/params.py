@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ur5_sim_bridge.conversions import ParamSpec
+from klsac_common.params import ParamSpec
 
 __all__ = ["POLICY_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
 

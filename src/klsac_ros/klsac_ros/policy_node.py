@@ -61,6 +61,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
+from klsac_common.params import declare_parameters
 from klsac_core.errors import CheckpointError
 from klsac_core.training import scale_action
 from klsac_interfaces.msg import JointIncrement, TaskStatus
@@ -84,7 +85,6 @@ from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inp
 from klsac_ros.training.conversions import diagnostics_msg
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
-    declare_parameters,
     joint_positions_by_name,
     ns_to_time,
     record_qos,

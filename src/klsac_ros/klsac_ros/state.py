@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ur5_sim_bridge.conversions import quaternion_to_rotation
+from klsac_common.geometry import quaternion_to_rotation
 from ur5_sim_bridge.envs.kinematics import T_BASELINK_BASE, TCP_OFFSET
 
 __all__ = [

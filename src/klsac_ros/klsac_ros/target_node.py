@@ -27,7 +27,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from ur5_sim_bridge.conversions import ParamSpec, declare_parameters, pose_msg
+from klsac_common.params import ParamSpec, declare_parameters
+from ur5_sim_bridge.conversions import pose_msg
 from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 

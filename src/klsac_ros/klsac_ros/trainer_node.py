@@ -56,6 +56,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
+from klsac_common.params import ParamSpec, declare_parameters
 from klsac_core.errors import CheckpointError
 from klsac_interfaces.msg import PolicyWeights, TrainerProgress, Transition
 from klsac_ros.training.config import TrainerConfig, load_training_config, trainer_config_from_dict
@@ -88,7 +89,6 @@ from klsac_ros.training.qos import (
 from klsac_ros.training.resume import load_latest
 from klsac_ros.training.task_metrics import final_distances
 from klsac_ros.training.threads import limit_threads
-from ur5_sim_bridge.conversions import ParamSpec, declare_parameters
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.task import observation_bounds, reward_bounds
 from ur5_sim_bridge.ratelimit import RateLimiter

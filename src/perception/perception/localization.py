@@ -31,16 +31,16 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from perception.aruco import ArucoMarkerDetector, MarkerDetection
-from perception.conversions import CameraIntrinsics
-from perception.errors import DepthUnavailableError, MarkerNotFoundError, PerceptionError
-from perception.geometry import (
+from klsac_common.geometry import (
     average_transforms,
     invert_transform,
     make_transform,
     rotation_about_z,
     yaw_of,
 )
+from perception.aruco import ArucoMarkerDetector, MarkerDetection
+from perception.conversions import CameraIntrinsics
+from perception.errors import DepthUnavailableError, MarkerNotFoundError, PerceptionError
 
 __all__ = [
     "ORIENTATION_MODES",

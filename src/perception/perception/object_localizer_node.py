@@ -32,12 +32,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TransformStamped
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -47,6 +42,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
+from klsac_common.geometry import pose_to_transform, rotation_to_quaternion
+from klsac_common.params import declare_parameters
 from perception.conversions import (
     CameraIntrinsics,
     camera_info_to_intrinsics,
@@ -62,9 +59,8 @@ from perception.errors import (
     PerceptionError,
     UnsupportedEncodingError,
 )
-from perception.geometry import pose_to_transform, rotation_to_quaternion
 from perception.localization import CameraCalibrator, DepthConfig, ObjectLocalizer, ObjectPose
-from perception.params import PARAMETERS, ParamSpec
+from perception.params import PARAMETERS
 from perception.status import CONDITIONS, ConditionTracker
 from perception.sync import StampSynchronizer
 
@@ -91,30 +87,12 @@ def _transform(stamp: Any, parent: str, child: str, T: np.ndarray) -> TransformS
     return msg
 
 
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.choices:
-        d.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if spec.range is not None:
-        lo, hi = spec.range
-        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return d
-
-
 class ObjectLocalizerNode(Node):
     """ArUco + aligned depth -> object PoseStamped in the base frame."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("object_localizer", **kwargs)
-        for spec in PARAMETERS:
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        p = {spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS}
-        for spec in PARAMETERS:
-            if spec.choices and p[spec.name] not in spec.choices:
-                raise ValueError(f"parameter {spec.name}={p[spec.name]!r} not in {spec.choices}")
+        p = declare_parameters(self, PARAMETERS)
         self._p = p
         self._logger = self.get_logger()
         self._localizer = ObjectLocalizer(

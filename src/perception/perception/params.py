@@ -6,22 +6,9 @@ spinning a graph (tests compare ``config/*.yaml`` against :data:`PARAMETERS`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from klsac_common.params import ParamSpec
 
 __all__ = ["PARAMETERS", "DYNAMIC", "ParamSpec"]
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: default, description, optional (min, max) range, read-only flag."""
-
-    name: str
-    default: Any
-    description: str
-    range: tuple[float, float] | None = None
-    read_only: bool = True
-    choices: tuple[str, ...] = ()
 
 
 _IDENTITY_POSE = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]

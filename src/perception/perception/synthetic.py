@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from klsac_common.geometry import make_transform, rotation_about_z
 from perception.aruco import resolve_dictionary_id
-from perception.geometry import make_transform, rotation_about_z
 
 __all__ = [
     "SyntheticScene",

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,18 +29,16 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 from numpy.typing import ArrayLike, NDArray
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
+from klsac_common.geometry import rotation_to_quaternion
 from ur5_sim_bridge.envs.kinematics import JOINT_NAMES
 
 __all__ = [
     "COLOR_FRAME",
     "JOINT_NAMES",
     "CommandError",
-    "ParamSpec",
     "JointNameError",
     "TrajectoryPoint",
     "camera_info_msg",
-    "check_choices",
-    "declare_parameters",
     "diagnostics_msg",
     "depth_image_msg",
     "depth_mm_image_msg",
@@ -58,9 +56,7 @@ __all__ = [
     "pose_array_positions",
     "pose_msg",
     "pose_position",
-    "quaternion_to_rotation",
     "rgb_image_msg",
-    "rotation_to_quaternion",
     "sec_to_duration",
     "sec_to_time",
     "stamp_to_ns",
@@ -282,38 +278,6 @@ def interpolate_trajectory(
 # --------------------------------------------------------------------------- poses
 
 
-def rotation_to_quaternion(rot: ArrayLike) -> NDArray[np.float64]:
-    """Unit quaternion ``(x, y, z, w)`` of a 3x3 rotation matrix (Shepperd's method), w >= 0."""
-    r = np.asarray(rot, dtype=np.float64).reshape(3, 3)
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = np.array([(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s])
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q = np.array([0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s])
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q = np.array([(r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s])
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q = np.array([(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s, (r[1, 0] - r[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
-
-
-def quaternion_to_rotation(quat: ArrayLike) -> NDArray[np.float64]:
-    """3x3 rotation matrix of a quaternion ``(x, y, z, w)`` (normalised first)."""
-    x, y, z, w = np.asarray(quat, dtype=np.float64) / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def _fill_pose(pose: Pose, position: ArrayLike, quat_xyzw: ArrayLike | None) -> Pose:
     p = np.asarray(position, dtype=np.float64).ravel()
     pose.position.x, pose.position.y, pose.position.z = float(p[0]), float(p[1]), float(p[2])
@@ -441,45 +405,6 @@ def camera_info_msg(k: ArrayLike, width: int, height: int, stamp: Time, frame_id
 
 
 # --------------------------------------------------------------------------- parameters
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One node parameter: default, description, optional range/choices, read-only flag."""
-
-    name: str
-    default: Any
-    description: str
-    range: tuple[float, float] | None = None
-    choices: tuple[str, ...] = ()
-    read_only: bool = True
-
-
-def check_choices(specs: Iterable[ParamSpec], values: Mapping[str, Any]) -> None:
-    """Raise ValueError for a value outside its ``choices``."""
-    for spec in specs:
-        if spec.choices and values[spec.name] not in spec.choices:
-            raise ValueError(f"parameter {spec.name}={values[spec.name]!r} not in {spec.choices}")
-
-
-def declare_parameters(node: Any, specs: Iterable[ParamSpec]) -> dict[str, Any]:
-    """Declare ``specs`` on an rclpy node (descriptors with ranges) and return their values."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-    values: dict[str, Any] = {}
-    for spec in specs:
-        d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-        if spec.choices:
-            d.additional_constraints = "one of: " + ", ".join(spec.choices)
-        if spec.range is not None:
-            lo, hi = spec.range
-            if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
-            else:
-                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-        values[spec.name] = node.declare_parameter(spec.name, spec.default, d).value
-    check_choices(specs, values)
-    return values
 
 
 def _diag_fmt(value: Any) -> str:

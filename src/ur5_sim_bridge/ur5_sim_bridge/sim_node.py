@@ -98,16 +98,16 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
+from klsac_common.geometry import quaternion_to_rotation
+from klsac_common.params import ParamSpec, declare_parameters
 from klsac_interfaces.msg import TaskStatus
 from klsac_interfaces.srv import ResetEpisode
 from tf2_msgs.msg import TFMessage
 from ur5_sim_bridge.conversions import (
     COLOR_FRAME,
     CommandError,
-    ParamSpec,
     TrajectoryPoint,
     camera_info_msg,
-    declare_parameters,
     depth_mm_image_msg,
     diagnostics_msg,
     forward_command_positions,
@@ -118,7 +118,6 @@ from ur5_sim_bridge.conversions import (
     ns_to_time,
     pose_array_msg,
     pose_msg,
-    quaternion_to_rotation,
     record_qos,
     rgb_image_msg,
     stamp_to_ns,

@@ -49,7 +49,7 @@ __all__ = ["TRAINING_PARAMETERS", "TrainingWorker", "wait_for_first_weights"]
 
 
 def _param_specs() -> tuple[Any, ...]:
-    from ur5_sim_bridge.conversions import ParamSpec
+    from klsac_common.params import ParamSpec
 
     return (
         ParamSpec("training", False, "training mode: act with the trainer's weights, publish transitions, reset "

@@ -1,4 +1,4 @@
-"""Rigid-transform helpers (numpy only).
+"""Rigid-transform helpers (numpy only), the one home of every node's pose and quaternion conversions.
 
 Conventions: ``T_a_b`` is the 4x4 homogeneous transform that maps points expressed in frame
 ``b`` into frame ``a`` (``p_a = T_a_b @ p_b``). Quaternions are ``(x, y, z, w)`` as in
@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "average_transforms",
@@ -39,9 +40,9 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
     return make_transform(R.T, -R.T @ t)
 
 
-def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
+def rotation_to_quaternion(R: ArrayLike) -> np.ndarray:
     """Rotation matrix to a unit quaternion ``(x, y, z, w)`` with ``w >= 0`` (Shepperd)."""
-    m = np.asarray(R, dtype=np.float64)
+    m = np.asarray(R, dtype=np.float64).reshape(3, 3)
     tr = m[0, 0] + m[1, 1] + m[2, 2]
     if tr > 0.0:
         s = 2.0 * np.sqrt(tr + 1.0)
@@ -59,16 +60,19 @@ def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
     return -q if q[3] < 0.0 else q
 
 
-def quaternion_to_rotation(q: Sequence[float] | np.ndarray) -> np.ndarray:
+def quaternion_to_rotation(q: ArrayLike) -> np.ndarray:
     """Quaternion ``(x, y, z, w)`` (normalised here) to a rotation matrix.
 
     Raises:
-        ValueError: zero or non-finite quaternion.
+        ValueError: not 4 numbers, or a zero or non-finite quaternion.
     """
-    x, y, z, w = (float(v) for v in q)
+    v = np.asarray(q, dtype=np.float64).reshape(-1)
+    if v.shape != (4,):
+        raise ValueError(f"quaternion must be 4 numbers (x, y, z, w), got {v.size}")
+    x, y, z, w = (float(c) for c in v)
     n = np.sqrt(x * x + y * y + z * z + w * w)
     if not np.isfinite(n) or n < 1e-12:
-        raise ValueError(f"invalid quaternion {tuple(q)}")
+        raise ValueError(f"invalid quaternion {tuple(v.tolist())}")
     x, y, z, w = x / n, y / n, z / n, w / n
     return np.array(
         [
