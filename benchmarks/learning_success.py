@@ -121,6 +121,16 @@ def _training_env(env_cfg: Any, obstacles: bool, randomize: str, seed: int) -> A
     return RandomizedEnv(env, rnd, seed=seed + 7_000_000) if rnd.enabled else env
 
 
+def _demonstrator(env_cfg: Any, obstacles: bool, randomize: str) -> Any:
+    """The scripted expert; under ``--randomize`` it acts on the true state while the
+    demonstrations record the perturbed observations (``PrivilegedExpert``)."""
+    from ur5_sim_bridge.envs import ScriptedExpert
+    from ur5_sim_bridge.envs.randomization import PrivilegedExpert
+
+    expert = ScriptedExpert(env_cfg, obstacles=obstacles)
+    return PrivilegedExpert(expert) if randomization(randomize).enabled else expert
+
+
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
              obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
              env_sets: list[str] | None = None, randomize: str = "") -> list[dict[str, Any]]:
@@ -128,7 +138,7 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
 
     from klsac_core.agent import KLSAC
     from klsac_core.training import train
-    from ur5_sim_bridge.envs import ScriptedExpert, UR5GraspEnv
+    from ur5_sim_bridge.envs import UR5GraspEnv
 
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
@@ -139,7 +149,7 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     train_stats: list[Any] = []
-    demonstrator = ScriptedExpert(env_cfg, obstacles=obstacles)
+    demonstrator = _demonstrator(env_cfg, obstacles, randomize)
     prev = [0]  # training episodes at the previous checkpoint
 
     def checkpoint(done: int) -> None:
@@ -207,7 +217,7 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from klsac_core.training import demonstrate
-    from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv
+    from ur5_sim_bridge.envs import EnvConfig, UR5GraspEnv
 
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
@@ -218,7 +228,7 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
     sink = DemoSink(model, seed)
     t0 = time.perf_counter()
     n_demo = cfg.agent.demo_episodes
-    demonstrate(demo_env, sink, ScriptedExpert(EnvConfig(), obstacles=obstacles), n_demo,  # type: ignore[arg-type]
+    demonstrate(demo_env, sink, _demonstrator(EnvConfig(), obstacles, randomize), n_demo,  # type: ignore[arg-type]
                 cfg.agent.demo_noise, seed=seed)
     if n_demo:
         model.set_aids(np.stack(sink.obs), np.stack(sink.labels), q_weight=cfg.actor.q_weight,

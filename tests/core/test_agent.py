@@ -255,6 +255,31 @@ def test_obs_bounds_data_fits_every_dimension_from_warmup(tmp_path: Path) -> Non
     np.testing.assert_array_equal(declared.obs_normalizer.low, -np.ones(4))
 
 
+def test_obs_min_span_widens_a_constant_dimension_only() -> None:
+    """``agent.obs_min_span``: a dimension constant in the data gets a range of exactly
+    ``min_span`` about its value (1 mm off it is 2 mm / min_span, not +-1); a dimension whose
+    fitted range is wider keeps it (plain numpy reference)."""
+    from klsac_core.normalization import BoxNormalizer
+
+    rng = np.random.default_rng(0)
+    data = np.column_stack([rng.uniform(-0.3, 0.4, 200), np.full(200, 0.02), 0.02 + rng.uniform(0, 0.01, 200)])
+    plain, wide = (BoxNormalizer(np.full(3, -np.inf), np.full(3, np.inf), "obs") for _ in range(2))
+    plain.fit(data, 0.1)
+    wide.fit(data, 0.1, min_span=0.05)
+    lo, hi = data.min(axis=0), data.max(axis=0)
+    span = hi - lo
+    np.testing.assert_allclose([wide.low[0], wide.high[0]], [lo[0] - 0.1 * span[0], hi[0] + 0.1 * span[0]])
+    np.testing.assert_allclose([wide.low[1], wide.high[1]], [0.02 - 0.025, 0.02 + 0.025])
+    mid2 = 0.5 * (lo[2] + hi[2])
+    np.testing.assert_allclose([wide.low[2], wide.high[2]], [mid2 - 0.025, mid2 + 0.025])
+    x = np.array([[0.0, 0.021, 0.02]])
+    assert plain.normalize(x)[0, 1] == 1.0  # saturated by a millimetre
+    assert wide.normalize(x)[0, 1] == pytest.approx(0.001 / 0.025)
+    np.testing.assert_allclose(wide.normalize(data)[:, 1], 0.0, atol=1e-12)  # the data itself: at the centre
+    with pytest.raises(ValueError, match="agent.obs_min_span"):
+        config_from_dict({"agent": {"obs_min_span": -1.0}})
+
+
 def test_obs_bounds_rejects_unknown_mode() -> None:
     with pytest.raises(ValueError, match="agent.obs_bounds"):
         config_from_dict({"agent": {"obs_bounds": "tight"}})

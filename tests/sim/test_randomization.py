@@ -156,3 +156,37 @@ def test_same_seed_same_perturbation() -> None:
 def test_bad_config_names_the_field(data: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         RandomizationConfig.from_dict(data)
+
+
+def test_privileged_expert_sees_the_true_state() -> None:
+    from ur5_sim_bridge.envs.randomization import PrivilegedExpert
+
+    seen: list = []
+
+    class Recorder:
+        def reset(self) -> None:
+            seen.clear()
+
+        def act(self, obs, info=None):  # type: ignore[no-untyped-def]
+            seen.append(np.asarray(obs).copy())
+            return np.full(6, 0.2)
+
+    cfg = RandomizationConfig(joint_offset=0.01, object_position_noise=0.004, object_position_bias=0.003)
+    env, bare = RandomizedEnv(UR5GraspEnv(), cfg, seed=0), UR5GraspEnv()
+    try:
+        expert = PrivilegedExpert(Recorder())
+        expert.reset()
+        obs, info = env.reset(seed=4)
+        ref, _ = bare.reset(seed=4)
+        refs = [ref]
+        for _ in range(3):
+            a = expert.act(obs, info)
+            obs, _r, _te, _tr, info = env.step(a)
+            refs.append(bare.step(a)[0])
+        expert.act(obs, info)
+        for got, want in zip(seen, refs, strict=True):
+            np.testing.assert_array_equal(got, want)  # the unperturbed state, not what the policy sees
+        assert not np.array_equal(obs, refs[-1])
+    finally:
+        env.close()
+        bare.close()

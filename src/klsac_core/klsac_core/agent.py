@@ -476,7 +476,8 @@ class KLSAC:
         from_data = self.config.agent.obs_bounds == "data" and len(self.dictionary) == 0
         if from_data or not self.obs_normalizer.is_fitted:
             self.obs_normalizer.fit(np.concatenate([self.buffer.obs[idx], self.buffer.next_obs[idx]]),
-                                    self.config.agent.obs_bound_margin, replace_finite=from_data)
+                                    self.config.agent.obs_bound_margin, replace_finite=from_data,
+                                    min_span=self.config.agent.obs_min_span)
             self._sync_predict_cache()
         stats = self.dictionary.update(self._sa(self.buffer.obs[idx], self.buffer.action[idx]))
         self._ald_mark = self.buffer.total_added

@@ -310,6 +310,10 @@ class AgentConfig:
             ``"uniform"`` (uniform random actions).
         update_every: env steps between critic updates once warm-up is over.
         obs_bound_margin: relative margin added to data-fitted bounds.
+        obs_min_span: data-fitted bounds are at least this wide (state units: m, rad),
+            about the data's centre. 0 (the default) leaves a dimension that is constant in
+            the data (the target's height on a fixed table) with a range of ~1e-6, so a
+            1 mm change on a real table saturates it; ``benchmarks/results/sim2real*.md``.
         obs_bounds: how states are normalised to ``[-1, 1]`` before the kernel:
             ``"declared"`` uses the observation space's finite bounds (infinite ones are
             fitted from the warm-up data); ``"data"`` fits every dimension from the warm-up
@@ -336,6 +340,7 @@ class AgentConfig:
     warmup_policy: Literal["initial", "uniform"] = "initial"
     update_every: int = 1
     obs_bound_margin: float = 0.1
+    obs_min_span: float = 0.0
     obs_bounds: Literal["declared", "data"] = "declared"
     demo_episodes: int = 0
     demo_noise: float = 0.1
@@ -355,6 +360,9 @@ class AgentConfig:
         _check_choice("agent.obs_bounds", self.obs_bounds, ("declared", "data"))
         if self.obs_bound_margin < 0:
             _fail("agent.obs_bound_margin", f"must be >= 0, got {self.obs_bound_margin!r}")
+        _check_finite("agent.obs_min_span", self.obs_min_span)
+        if self.obs_min_span < 0:
+            _fail("agent.obs_min_span", f"must be >= 0, got {self.obs_min_span!r}")
 
 
 @dataclass(frozen=True)

@@ -207,7 +207,7 @@ def critic_quality(
         if obs_bounds == "data":  # as agent.obs_bounds: data, fitted on the training split
             fitted = BoxNormalizer(agent.observation_space.low, agent.observation_space.high, "obs")
             fitted.fit(np.concatenate([obs[~test], nxt[~test]]), cfg.agent.obs_bound_margin,
-                       replace_finite=True)
+                       replace_finite=True, min_span=cfg.agent.obs_min_span)
             norm = fitted.normalize
         else:
             def norm(x: np.ndarray) -> np.ndarray:

@@ -56,12 +56,15 @@ class BoxNormalizer:
     def is_finite_mask(self) -> np.ndarray:
         return np.isfinite(self.low) & np.isfinite(self.high)
 
-    def fit(self, data: np.ndarray, margin: float = 0.1, replace_finite: bool = False) -> None:
+    def fit(self, data: np.ndarray, margin: float = 0.1, replace_finite: bool = False,
+            min_span: float = 0.0) -> None:
         """Replace infinite bounds by the data range widened by ``margin`` (relative).
 
         Finite declared bounds are kept as declared, unless ``replace_finite``: then every
         dimension gets the data range (for spaces whose declared box is much wider than the
-        region the task visits).
+        region the task visits). A fitted range narrower than ``min_span`` is widened to it,
+        about its centre: a dimension that is constant in the data (the table height of
+        every target) would otherwise map a millimetre to the whole of ``[-1, 1]``.
         """
         data = as_float_array(data, self.name, trailing=(self.dim,))
         data = data.reshape(-1, self.dim)
@@ -70,6 +73,9 @@ class BoxNormalizer:
         lo, hi = data.min(axis=0), data.max(axis=0)
         span = np.maximum(hi - lo, 1e-6)
         lo, hi = lo - margin * span, hi + margin * span
+        if min_span > 0.0:
+            mid, half = 0.5 * (lo + hi), 0.5 * np.maximum(hi - lo, min_span)
+            lo, hi = mid - half, mid + half
         mask = np.ones(self.dim, dtype=bool) if replace_finite else ~self.is_finite_mask()
         self.low = np.where(mask, lo, self.low)
         self.high = np.where(mask, hi, self.high)

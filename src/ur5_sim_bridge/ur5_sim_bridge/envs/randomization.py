@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from . import task
 from .kinematics import gripper_centre
 
-__all__ = ["PERTURBATIONS", "EpisodePhysics", "RandomizationConfig", "RandomizedEnv", "preset"]
+__all__ = ["PERTURBATIONS", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig", "RandomizedEnv", "preset"]
 
 Range = tuple[float, float]
 
@@ -151,7 +151,8 @@ class RandomizedEnv(gym.Wrapper):
     """:class:`~.grasp_env.UR5GraspEnv` under :class:`RandomizationConfig` (module docstring).
 
     ``info["randomization"]`` at reset holds the episode's draw (mass, friction, size,
-    table offset, joint offsets, observation bias).
+    table offset, joint offsets, observation bias); ``info["true_obs"]`` at every reset and
+    step the unperturbed observation (for a :class:`PrivilegedExpert`).
     """
 
     def __init__(self, env: Any, config: RandomizationConfig, seed: int | None = None) -> None:
@@ -187,7 +188,7 @@ class RandomizedEnv(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self._draw = {**dataclasses.asdict(physics), "joint_offset": self._offset.tolist(),
                       "object_position_bias": self._bias.tolist()}
-        info = {**info, "randomization": self._draw}
+        info = {**info, "randomization": self._draw, "true_obs": obs}
         return self._observe(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -196,7 +197,7 @@ class RandomizedEnv(gym.Wrapper):
             self._queue.append(a)
             a = self._queue.pop(0)
         obs, r, terminated, truncated, info = self.env.step(a)
-        return self._observe(obs), r, terminated, truncated, info
+        return self._observe(obs), r, terminated, truncated, {**info, "true_obs": obs}
 
     def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         cfg = self.config
@@ -211,3 +212,20 @@ class RandomizedEnv(gym.Wrapper):
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
         return task.build_observation(q, gripper_centre(q), b, ts.target, obstacles, low=low, high=high)
+
+
+class PrivilegedExpert:
+    """A demonstrator that acts on the true state (``info["true_obs"]`` of
+    :class:`RandomizedEnv`) while the transitions store what the policy will observe: the
+    teacher of a real cell sees the cube, the recorded state is the sensors'. Its actions
+    still run through the perturbed world (latency, mass, friction, size)."""
+
+    def __init__(self, expert: Any) -> None:
+        self.expert = expert
+
+    def reset(self) -> None:
+        self.expert.reset()
+
+    def act(self, obs: Any, info: dict[str, Any] | None = None) -> Any:
+        true = obs if info is None else info.get("true_obs", obs)
+        return self.expert.act(true, info)
