@@ -25,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 VENV = ROOT / ".venv"
-PACKAGES = ("klsac_interfaces", "ur_msgs", "tf2_msgs", "klsac_core", "klsac_bench", "ur5_sim_bridge", "perception", "klsac_ros")
+PACKAGES = ("klsac_interfaces", "ur_msgs", "tf2_msgs", "klsac_common", "klsac_core", "klsac_bench", "ur5_sim_bridge", "perception", "klsac_ros")
 CONFIG = ROOT / "config" / "nodes.yaml"
 
 

@@ -48,3 +48,22 @@ def test_real_launch_starts_the_controller_the_policy_commands() -> None:
         assert str(defaults[topic_param]).startswith(f"/{controller}/")
     with pytest.raises(ValueError, match="command_interface"):
         initial_joint_controller("none")
+
+
+def test_real_launch_dry_run_reaches_every_node_that_moves_something(workspace: Path) -> None:
+    """``dry_run:=true`` (the default) must hold the gripper too, not only the arm: every node
+    of the real profile that declares a ``dry_run`` parameter gets the launch argument."""
+    from klsac_ros.gripper_node import GRIPPER_PARAMETERS
+    from klsac_ros.params import POLICY_PARAMETERS
+    from klsac_ros.target_node import TARGET_PARAMETERS
+    from perception.params import PARAMETERS as LOCALIZER_PARAMETERS
+
+    tables = {"policy_node": POLICY_PARAMETERS, "gripper_node": GRIPPER_PARAMETERS,
+              "target_node": TARGET_PARAMETERS, "object_localizer": LOCALIZER_PARAMETERS}
+    real = {n.key for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
+    movers = {k for k in real if any(spec.name == "dry_run" for spec in tables[k])}
+    tree = ast.parse((LAUNCH / "real.launch.py").read_text())
+    overridden = {elt.elts[0].value for elt in ast.walk(tree)
+                  if isinstance(elt, ast.Tuple) and len(elt.elts) == 3
+                  and all(isinstance(e, ast.Constant) for e in elt.elts[:2]) and elt.elts[1].value == "dry_run"}
+    assert movers == {"policy_node", "gripper_node"} and overridden == movers

@@ -14,7 +14,7 @@ Arguments:
     robot_ip:=IP               UR controller address (required)
     checkpoint:=DIR            klsac_core checkpoint for policy_node (required)
     command_interface:=trajectory | forward_position
-    dry_run:=true|false        policy computes and logs but sends nothing (default true)
+    dry_run:=true|false        policy and gripper nodes decide and log but send nothing (default true)
     config:=PATH               nodes YAML (default: share/klsac_ros/config/nodes.yaml)
     launch_drivers:=true|false start the UR and RealSense drivers here (default true)
 """
@@ -35,10 +35,13 @@ from klsac_ros.params import initial_joint_controller
 
 def _nodes(context, *args, **kwargs):
     config = LaunchConfiguration("config").perform(context)
+    dry_run = LaunchConfiguration("dry_run").perform(context).lower() == "true"
     overrides = [
         ("policy_node", "checkpoint", LaunchConfiguration("checkpoint").perform(context)),
         ("policy_node", "command_interface", LaunchConfiguration("command_interface").perform(context)),
-        ("policy_node", "dry_run", LaunchConfiguration("dry_run").perform(context).lower() == "true"),
+        # every node that can move something: the arm (policy) and the gripper (set_io)
+        ("policy_node", "dry_run", dry_run),
+        ("gripper_node", "dry_run", dry_run),
     ]
     prof = load_profile(config, "real", overrides)
     return [
