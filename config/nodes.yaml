@@ -29,9 +29,10 @@ nodes:
     params_files: [gripper_node.yaml]
 
   # --- training over topics (klsac_ros.training): one trainer, acting workers w0, w1, each a
-  # sim_node + policy_node pair in its own namespace. Every absolute name of the pair is
-  # remapped into the namespace (klsac_ros.training.graph.worker_remappings; a test keeps
-  # these lists equal to it); weights, progress and /diagnostics stay global.
+  # sim_node + policy_node pair in its own namespace. Their topic and service names are
+  # relative, so the namespace moves them; /clock is remapped to the worker's simulator
+  # (klsac_ros.training.graph.worker_remappings; a test keeps these equal to it); weights,
+  # progress and /diagnostics stay global.
   trainer_node:
     package: klsac_ros
     executable: trainer_node
@@ -41,31 +42,7 @@ nodes:
     executable: sim_node
     params_files: [sim_node.yaml]
     parameters: {lockstep: true, publish_camera: false, seed: 0}
-    remappings: {
-        __ns: /w0,
-        /camera/camera/aligned_depth_to_color/camera_info: /w0/camera/camera/aligned_depth_to_color/camera_info,
-        /camera/camera/aligned_depth_to_color/image_raw: /w0/camera/camera/aligned_depth_to_color/image_raw,
-        /camera/camera/color/camera_info: /w0/camera/camera/color/camera_info,
-        /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
-        /clock: /w0/clock,
-        /forward_position_controller/commands: /w0/forward_position_controller/commands,
-        /io_and_status_controller/io_states: /w0/io_and_status_controller/io_states,
-        /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
-        /io_and_status_controller/set_io: /w0/io_and_status_controller/set_io,
-        /joint_states: /w0/joint_states,
-        /klsac/object_pose: /w0/klsac/object_pose,
-        /klsac/policy/command: /w0/klsac/policy/command,
-        /klsac/sim/object_pose: /w0/klsac/sim/object_pose,
-        /klsac/sim/reset: /w0/klsac/sim/reset,
-        /klsac/task/obstacles: /w0/klsac/task/obstacles,
-        /klsac/task/status: /w0/klsac/task/status,
-        /klsac/task/target_pose: /w0/klsac/task/target_pose,
-        /robot_description: /w0/robot_description,
-        /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
-        /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose,
-        /tf: /w0/tf,
-        /tf_static: /w0/tf_static}
+    remappings: {__ns: /w0, /clock: /w0/clock}
   policy_w0:
     package: klsac_ros
     executable: policy_node
@@ -80,61 +57,13 @@ nodes:
       deterministic: false
       seed: 0
       episode_seed: 0
-    remappings: {
-        __ns: /w0,
-        /camera/camera/aligned_depth_to_color/camera_info: /w0/camera/camera/aligned_depth_to_color/camera_info,
-        /camera/camera/aligned_depth_to_color/image_raw: /w0/camera/camera/aligned_depth_to_color/image_raw,
-        /camera/camera/color/camera_info: /w0/camera/camera/color/camera_info,
-        /camera/camera/color/image_raw: /w0/camera/camera/color/image_raw,
-        /clock: /w0/clock,
-        /forward_position_controller/commands: /w0/forward_position_controller/commands,
-        /io_and_status_controller/io_states: /w0/io_and_status_controller/io_states,
-        /io_and_status_controller/robot_program_running: /w0/io_and_status_controller/robot_program_running,
-        /io_and_status_controller/set_io: /w0/io_and_status_controller/set_io,
-        /joint_states: /w0/joint_states,
-        /klsac/object_pose: /w0/klsac/object_pose,
-        /klsac/policy/command: /w0/klsac/policy/command,
-        /klsac/sim/object_pose: /w0/klsac/sim/object_pose,
-        /klsac/sim/reset: /w0/klsac/sim/reset,
-        /klsac/task/obstacles: /w0/klsac/task/obstacles,
-        /klsac/task/status: /w0/klsac/task/status,
-        /klsac/task/target_pose: /w0/klsac/task/target_pose,
-        /robot_description: /w0/robot_description,
-        /scaled_joint_trajectory_controller/joint_trajectory: /w0/scaled_joint_trajectory_controller/joint_trajectory,
-        /speed_scaling_state_broadcaster/speed_scaling: /w0/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w0/tcp_pose_broadcaster/pose,
-        /tf: /w0/tf,
-        /tf_static: /w0/tf_static}
+    remappings: {__ns: /w0, /clock: /w0/clock}
   sim_w1:
     package: ur5_sim_bridge
     executable: sim_node
     params_files: [sim_node.yaml]
     parameters: {lockstep: true, publish_camera: false, seed: 100}
-    remappings: {
-        __ns: /w1,
-        /camera/camera/aligned_depth_to_color/camera_info: /w1/camera/camera/aligned_depth_to_color/camera_info,
-        /camera/camera/aligned_depth_to_color/image_raw: /w1/camera/camera/aligned_depth_to_color/image_raw,
-        /camera/camera/color/camera_info: /w1/camera/camera/color/camera_info,
-        /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
-        /clock: /w1/clock,
-        /forward_position_controller/commands: /w1/forward_position_controller/commands,
-        /io_and_status_controller/io_states: /w1/io_and_status_controller/io_states,
-        /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
-        /io_and_status_controller/set_io: /w1/io_and_status_controller/set_io,
-        /joint_states: /w1/joint_states,
-        /klsac/object_pose: /w1/klsac/object_pose,
-        /klsac/policy/command: /w1/klsac/policy/command,
-        /klsac/sim/object_pose: /w1/klsac/sim/object_pose,
-        /klsac/sim/reset: /w1/klsac/sim/reset,
-        /klsac/task/obstacles: /w1/klsac/task/obstacles,
-        /klsac/task/status: /w1/klsac/task/status,
-        /klsac/task/target_pose: /w1/klsac/task/target_pose,
-        /robot_description: /w1/robot_description,
-        /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
-        /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose,
-        /tf: /w1/tf,
-        /tf_static: /w1/tf_static}
+    remappings: {__ns: /w1, /clock: /w1/clock}
   policy_w1:
     package: klsac_ros
     executable: policy_node
@@ -149,31 +78,7 @@ nodes:
       deterministic: false
       seed: 1
       episode_seed: 100
-    remappings: {
-        __ns: /w1,
-        /camera/camera/aligned_depth_to_color/camera_info: /w1/camera/camera/aligned_depth_to_color/camera_info,
-        /camera/camera/aligned_depth_to_color/image_raw: /w1/camera/camera/aligned_depth_to_color/image_raw,
-        /camera/camera/color/camera_info: /w1/camera/camera/color/camera_info,
-        /camera/camera/color/image_raw: /w1/camera/camera/color/image_raw,
-        /clock: /w1/clock,
-        /forward_position_controller/commands: /w1/forward_position_controller/commands,
-        /io_and_status_controller/io_states: /w1/io_and_status_controller/io_states,
-        /io_and_status_controller/robot_program_running: /w1/io_and_status_controller/robot_program_running,
-        /io_and_status_controller/set_io: /w1/io_and_status_controller/set_io,
-        /joint_states: /w1/joint_states,
-        /klsac/object_pose: /w1/klsac/object_pose,
-        /klsac/policy/command: /w1/klsac/policy/command,
-        /klsac/sim/object_pose: /w1/klsac/sim/object_pose,
-        /klsac/sim/reset: /w1/klsac/sim/reset,
-        /klsac/task/obstacles: /w1/klsac/task/obstacles,
-        /klsac/task/status: /w1/klsac/task/status,
-        /klsac/task/target_pose: /w1/klsac/task/target_pose,
-        /robot_description: /w1/robot_description,
-        /scaled_joint_trajectory_controller/joint_trajectory: /w1/scaled_joint_trajectory_controller/joint_trajectory,
-        /speed_scaling_state_broadcaster/speed_scaling: /w1/speed_scaling_state_broadcaster/speed_scaling,
-        /tcp_pose_broadcaster/pose: /w1/tcp_pose_broadcaster/pose,
-        /tf: /w1/tf,
-        /tf_static: /w1/tf_static}
+    remappings: {__ns: /w1, /clock: /w1/clock}
 
 profiles:
   sim:

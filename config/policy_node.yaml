@@ -19,17 +19,17 @@
     object_source: perception         # perception | ground_truth
     gripper_source: fk                # fk | tcp_pose
     use_status: false                 # real robot: there is no /klsac/task/status
-    joint_states_topic: /joint_states
-    tcp_pose_topic: /tcp_pose_broadcaster/pose
-    object_pose_topic: /klsac/object_pose
-    ground_truth_topic: /klsac/sim/object_pose
-    target_topic: /klsac/task/target_pose
-    obstacles_topic: /klsac/task/obstacles
-    status_topic: /klsac/task/status
+    joint_states_topic: joint_states
+    tcp_pose_topic: tcp_pose_broadcaster/pose
+    object_pose_topic: klsac/object_pose
+    ground_truth_topic: klsac/sim/object_pose
+    target_topic: klsac/task/target_pose
+    obstacles_topic: klsac/task/obstacles
+    status_topic: klsac/task/status
     command_interface: trajectory     # trajectory | forward_position | none
-    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory
-    forward_topic: /forward_position_controller/commands
-    command_topic: /klsac/policy/command
+    trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory
+    forward_topic: forward_position_controller/commands
+    command_topic: klsac/policy/command
     dry_run: false
     velocity_limit: 3.141592653589793
     velocity_scale: 1.0

@@ -82,3 +82,20 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
     bad = subprocess.run([sys.executable, script, "--eval-every", "0", "--out", str(out)],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "--eval-every" in bad.stderr
+
+
+def test_sim2real_script_small_run(tmp_path: Path) -> None:
+    """sim2real: the expert on the true state (the ceiling row) under two conditions, 2
+    episodes each; both files and the plot; a bad --only names the option."""
+    out = tmp_path / "s2r"
+    script = str(ROOT / "benchmarks" / "sim2real.py")
+    proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--episodes", "2", "--only",
+                           "nominal,object_size_scale", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(Path(f"{out}.json").read_text())
+    assert res["conditions"] == ["nominal", "object_size_scale"]
+    assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
+    assert Path(f"{out}.png").stat().st_size > 0 and "| nominal | 100 % (0 %) |" in Path(f"{out}.md").read_text()
+    bad = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--only", "gravity", "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "--only" in bad.stderr

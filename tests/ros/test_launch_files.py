@@ -45,7 +45,7 @@ def test_real_launch_starts_the_controller_the_policy_commands() -> None:
     defaults = {p.name: p.default for p in POLICY_PARAMETERS}
     for interface, topic_param in (("trajectory", "trajectory_topic"), ("forward_position", "forward_topic")):
         controller = initial_joint_controller(interface)
-        assert str(defaults[topic_param]).startswith(f"/{controller}/")
+        assert str(defaults[topic_param]).startswith(f"{controller}/")  # relative: /<controller>/... at the root
     with pytest.raises(ValueError, match="command_interface"):
         initial_joint_controller("none")
 

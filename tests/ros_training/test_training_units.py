@@ -578,18 +578,44 @@ def test_final_distances_use_the_task_layout() -> None:
     assert EnvConfig().max_episode_steps == 20
 
 
-def test_worker_remappings_move_every_absolute_name(workspace: Path) -> None:
-    from klsac_ros.training.graph import worker_names, worker_remappings, worker_ros_args
-    from klsac_ros.training.qos import PROGRESS_TOPIC, WEIGHTS_TOPIC
+#: The names a real cell's drivers use (ur_robot_driver, realsense-ros with camera_name
+#: "camera"), written here from their documentation, and this suite's own task topics.
+DRIVER_NAMES = {
+    "/joint_states", "/tcp_pose_broadcaster/pose", "/speed_scaling_state_broadcaster/speed_scaling",
+    "/io_and_status_controller/robot_program_running", "/io_and_status_controller/set_io",
+    "/io_and_status_controller/io_states", "/forward_position_controller/commands",
+    "/scaled_joint_trajectory_controller/joint_trajectory", "/camera/camera/color/image_raw",
+    "/camera/camera/color/camera_info", "/camera/camera/aligned_depth_to_color/image_raw",
+    "/camera/camera/aligned_depth_to_color/camera_info", "/robot_description", "/tf", "/tf_static",
+}
 
-    names = worker_names()
-    for n in ("/joint_states", "/klsac/task/status", "/klsac/sim/reset", "/clock",
-              "/scaled_joint_trajectory_controller/joint_trajectory", "/klsac/sim/object_pose"):
-        assert n in names
-    assert WEIGHTS_TOPIC not in names and PROGRESS_TOPIC not in names and "/diagnostics" not in names
-    assert worker_remappings("w1")["/joint_states"] == "/w1/joint_states"
-    args = worker_ros_args("w1")
-    assert args[:2] == ["-r", "__ns:=/w1"] and "/clock:=/w1/clock" in args
+
+def test_relative_names_resolve_to_the_drivers_at_the_root_and_move_with_a_namespace(workspace: Path) -> None:
+    """Issue 14 #4: topic/service names are relative; at the root namespace they are the UR
+    driver's and realsense-ros' names, under __ns:=/w1 all of them are /w1/... (rclpy's own
+    name expansion is the reference); only the shared training topics are absolute, and a
+    worker remaps only /clock (the time source's absolute name)."""
+    from rclpy.expand_topic_name import expand_topic_name
+
+    from klsac_ros.gripper_node import GRIPPER_PARAMETERS
+    from klsac_ros.params import POLICY_PARAMETERS
+    from klsac_ros.training.graph import worker_ros_args
+    from klsac_ros.training.qos import DIAGNOSTICS_TOPIC, PROGRESS_TOPIC, WEIGHTS_TOPIC
+    from klsac_ros.training.worker import TRAINING_PARAMETERS
+    from perception.params import PARAMETERS as LOCALIZER_PARAMETERS
+    from ur5_sim_bridge.sim_node import TOPICS
+
+    names = set(TOPICS.values()) | {
+        str(p.default) for p in (*POLICY_PARAMETERS, *TRAINING_PARAMETERS, *GRIPPER_PARAMETERS, *LOCALIZER_PARAMETERS)
+        if p.name.endswith(("_topic", "_service"))}
+    assert all(not n.startswith("/") for n in names), sorted(n for n in names if n.startswith("/"))
+    at_root = {expand_topic_name(n, "policy_node", "/") for n in names}
+    assert DRIVER_NAMES <= at_root and "/clock" in at_root and "/klsac/sim/reset" in at_root
+    assert all(expand_topic_name(n, "policy_node", "/w1") == "/w1" + r for n, r in
+               zip(sorted(names), sorted(expand_topic_name(n, "policy_node", "/") for n in names)))
+    for shared in (WEIGHTS_TOPIC, PROGRESS_TOPIC, DIAGNOSTICS_TOPIC):
+        assert shared.startswith("/") and shared not in at_root
+    assert worker_ros_args("w1") == ["-r", "__ns:=/w1", "-r", "/clock:=/w1/clock"]
 
 
 def test_uniform_warmup_is_acted_by_the_holder_and_ends_with_the_warmup() -> None:

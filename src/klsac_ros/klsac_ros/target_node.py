@@ -37,7 +37,7 @@ __all__ = ["TARGET_PARAMETERS", "TargetNode", "main", "parse_targets"]
 TARGET_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("targets", [0.45, -0.15, 0.02], "place targets: x, y, z triples [m] in frame_id (cube centre at rest)"),
     ParamSpec("frame_id", "base_link", "frame of the targets (the policy's frame: base_link)"),
-    ParamSpec("topic", "/klsac/task/target_pose", "geometry_msgs/PoseStamped out"),
+    ParamSpec("topic", "klsac/task/target_pose", "geometry_msgs/PoseStamped out"),
     ParamSpec("period", 0.1, "republish the current target this often, freshly stamped [s]", (0.01, 10.0)),
     ParamSpec("reach", 1.0, "refuse targets farther than this from the base [m] (UR5 reach 0.85)", (0.1, 5.0)),
 )

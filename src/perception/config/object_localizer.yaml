@@ -5,11 +5,11 @@
 /**:
   ros__parameters:
     # --- topics (realsense-ros defaults: rs_launch.py, align_depth.enable:=true) ---------
-    color_topic: /camera/camera/color/image_raw
-    depth_topic: /camera/camera/aligned_depth_to_color/image_raw
-    camera_info_topic: /camera/camera/color/camera_info
-    pose_topic: /klsac/object_pose
-    marker_topic: /klsac/object_marker
+    color_topic: camera/camera/color/image_raw
+    depth_topic: camera/camera/aligned_depth_to_color/image_raw
+    camera_info_topic: camera/camera/color/camera_info
+    pose_topic: klsac/object_pose
+    marker_topic: klsac/object_marker
     base_frame: base_link
     # tf: base_frame -> camera_frame on /tf_static once calibrated (latched), base_frame ->
     # object_frame on /tf per detection. realsense-ros publishes camera_link ->

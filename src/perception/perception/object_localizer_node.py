@@ -162,8 +162,8 @@ class ObjectLocalizerNode(Node):
             else:
                 self._tf_message, self._tf_state = TFMessage, "on"
                 # the QoS of tf2_ros' TransformBroadcaster and StaticTransformBroadcaster
-                self._tf_pub = self.create_publisher(TFMessage, "/tf", QoSProfile(depth=100))
-                self._tf_static_pub = self.create_publisher(TFMessage, "/tf_static", latched)
+                self._tf_pub = self.create_publisher(TFMessage, "tf", QoSProfile(depth=100))
+                self._tf_static_pub = self.create_publisher(TFMessage, "tf_static", latched)
         for msg_type, topic, cb in (
             (Image, str(p["color_topic"]), self._on_color),
             (Image, str(p["depth_topic"]), self._on_depth),

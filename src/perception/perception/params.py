@@ -15,15 +15,15 @@ _IDENTITY_POSE = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     # topics / frames
-    ParamSpec("color_topic", "/camera/camera/color/image_raw", "colour image (rgb8/bgr8/mono8)"),
+    ParamSpec("color_topic", "camera/camera/color/image_raw", "colour image (rgb8/bgr8/mono8)"),
     ParamSpec(
         "depth_topic",
-        "/camera/camera/aligned_depth_to_color/image_raw",
+        "camera/camera/aligned_depth_to_color/image_raw",
         "depth aligned to colour (16UC1 mm or 32FC1 m)",
     ),
-    ParamSpec("camera_info_topic", "/camera/camera/color/camera_info", "colour camera_info"),
-    ParamSpec("pose_topic", "/klsac/object_pose", "geometry_msgs/PoseStamped output"),
-    ParamSpec("marker_topic", "/klsac/object_marker", "visualization_msgs/Marker output"),
+    ParamSpec("camera_info_topic", "camera/camera/color/camera_info", "colour camera_info"),
+    ParamSpec("pose_topic", "klsac/object_pose", "geometry_msgs/PoseStamped output"),
+    ParamSpec("marker_topic", "klsac/object_marker", "visualization_msgs/Marker output"),
     ParamSpec("base_frame", "base_link", "frame_id of the published pose (robot base)"),
     ParamSpec(
         "publish_tf",

@@ -2,7 +2,8 @@
 
 The node wraps :class:`ur5_sim_bridge.envs.UR5GraspEnv` and speaks the interfaces of the
 Universal Robots ROS 2 driver and of realsense-ros, so that a client written for the real
-cell works unchanged:
+cell works unchanged. The names are relative (:data:`TOPICS`): at the root namespace they
+are the ones below; under ``__ns:=/w0`` (a training worker) they all move to ``/w0/...``:
 
 ==================================================  ==========================================
 published                                           type / notes
@@ -151,27 +152,27 @@ __all__ = ["SIM_PARAMETERS", "TOPICS", "SimNode", "main"]
 
 #: Topic and service names (documented in the module docstring and the README).
 TOPICS = {
-    "joint_states": "/joint_states",
-    "tcp_pose": "/tcp_pose_broadcaster/pose",
-    "speed_scaling": "/speed_scaling_state_broadcaster/speed_scaling",
-    "program_running": "/io_and_status_controller/robot_program_running",
-    "forward": "/forward_position_controller/commands",
-    "trajectory": "/scaled_joint_trajectory_controller/joint_trajectory",
-    "color": "/camera/camera/color/image_raw",
-    "color_info": "/camera/camera/color/camera_info",
-    "depth": "/camera/camera/aligned_depth_to_color/image_raw",
-    "depth_info": "/camera/camera/aligned_depth_to_color/camera_info",
-    "target": "/klsac/task/target_pose",
-    "obstacles": "/klsac/task/obstacles",
-    "status": "/klsac/task/status",
-    "object_gt": "/klsac/sim/object_pose",
-    "reset": "/klsac/sim/reset",
-    "clock": "/clock",
-    "set_io": "/io_and_status_controller/set_io",
-    "io_states": "/io_and_status_controller/io_states",
-    "robot_description": "/robot_description",
-    "tf": "/tf",
-    "tf_static": "/tf_static",
+    "joint_states": "joint_states",
+    "tcp_pose": "tcp_pose_broadcaster/pose",
+    "speed_scaling": "speed_scaling_state_broadcaster/speed_scaling",
+    "program_running": "io_and_status_controller/robot_program_running",
+    "forward": "forward_position_controller/commands",
+    "trajectory": "scaled_joint_trajectory_controller/joint_trajectory",
+    "color": "camera/camera/color/image_raw",
+    "color_info": "camera/camera/color/camera_info",
+    "depth": "camera/camera/aligned_depth_to_color/image_raw",
+    "depth_info": "camera/camera/aligned_depth_to_color/camera_info",
+    "target": "klsac/task/target_pose",
+    "obstacles": "klsac/task/obstacles",
+    "status": "klsac/task/status",
+    "object_gt": "klsac/sim/object_pose",
+    "reset": "klsac/sim/reset",
+    "clock": "clock",
+    "set_io": "io_and_status_controller/set_io",
+    "io_states": "io_and_status_controller/io_states",
+    "robot_description": "robot_description",
+    "tf": "tf",
+    "tf_static": "tf_static",
 }
 
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (

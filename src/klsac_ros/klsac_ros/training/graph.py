@@ -1,35 +1,25 @@
-"""Namespaced acting workers: the remappings that put one ``sim_node`` + ``policy_node``
+"""Namespaced acting workers: the ``--ros-args`` that put one ``sim_node`` + ``policy_node``
 pair under ``/<worker>`` (pure, no ROS).
 
-The sim bridge and the policy node speak the UR driver's *absolute* topic names
-(``/joint_states``, ``/scaled_joint_trajectory_controller/joint_trajectory``, ...), as a
-drop-in replacement for the real cell must. A namespace (``__ns``) does not move absolute
-names, so each worker remaps every one of them, ``/joint_states:=/w0/joint_states``, the
-reset service and ``/clock`` included. Only the training topics stay global:
-``/klsac/policy/weights``, ``/klsac/trainer/progress`` and ``/diagnostics``; the relative
-``klsac/transitions`` lands in the worker's namespace by itself.
+The sim bridge and the policy node use *relative* topic and service names
+(``joint_states``, ``scaled_joint_trajectory_controller/joint_trajectory``,
+``klsac/sim/reset``, ...): at the root namespace they resolve to the UR driver's and
+realsense-ros' names (``/joint_states``, ...), which is the drop-in on a real cell; under
+``__ns:=/w0`` every one of them moves to ``/w0/...`` by itself. Two names stay absolute by
+design: the training topics every worker shares (``/klsac/policy/weights``,
+``/klsac/trainer/progress``, ``/diagnostics``), and ``/clock``, which rclpy's time source
+(``use_sim_time``) subscribes to by its absolute name, so a worker remaps it to its own
+simulator's clock.
 """
 
 from __future__ import annotations
 
-__all__ = ["worker_names", "worker_remappings", "worker_ros_args"]
-
-
-def worker_names() -> list[str]:
-    """Every absolute topic/service name the sim bridge or the policy node uses."""
-    from klsac_ros.params import POLICY_PARAMETERS
-    from ur5_sim_bridge.sim_node import TOPICS
-
-    names = set(TOPICS.values())
-    names.update(str(p.default) for p in POLICY_PARAMETERS if p.name.endswith("_topic") and str(p.default).startswith("/"))
-    names.add("/klsac/sim/reset")
-    return sorted(names)
+__all__ = ["worker_remappings", "worker_ros_args"]
 
 
 def worker_remappings(worker: str) -> dict[str, str]:
-    """``name -> /<worker>name`` for :func:`worker_names` (``config/nodes.yaml`` layout)."""
-    ns = "/" + worker.strip("/")
-    return {name: ns + name for name in worker_names()}
+    """The one remapping a worker needs besides its namespace (``config/nodes.yaml``)."""
+    return {"/clock": f"/{worker.strip('/')}/clock"}
 
 
 def worker_ros_args(worker: str) -> list[str]:

@@ -58,7 +58,7 @@ def _param_specs() -> tuple[Any, ...]:
         ParamSpec("training_lockstep", False, "wait for /klsac/trainer/progress before each control step"),
         ParamSpec("episode_seed", 0, "seed of the first training episode's reset (then -1: continue)", (-1, 2**31 - 1)),
         ParamSpec("episodes", 0, "training episodes to run (0: until stopped)", (0, 10**9)),
-        ParamSpec("reset_service", "/klsac/sim/reset", "klsac_interfaces/srv/ResetEpisode of the sim bridge"),
+        ParamSpec("reset_service", "klsac/sim/reset", "klsac_interfaces/srv/ResetEpisode of the sim bridge"),
         ParamSpec("weights_wait", 120.0, "seconds to wait for the first weights at start-up", (0.1, 86400.0)),
     )
 
