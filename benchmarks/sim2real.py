@@ -48,8 +48,31 @@ def conditions() -> list[tuple[str, Any]]:
     return [("nominal", preset("none")), *((name, cell.only(name)) for name in PERTURBATIONS), ("all", cell)]
 
 
-def load_policy(path: str) -> Any:
-    """``predict(obs, deterministic=True)`` of a KLSAC checkpoint or an SB3 ``.zip``."""
+class _ExpertPolicy:
+    """The scripted expert acting on the true state (``PrivilegedExpert``): how much of each
+    perturbation any policy could survive (the ceiling of the table, not a learned policy)."""
+
+    privileged = True
+
+    def __init__(self, obstacles: bool) -> None:
+        from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert
+        from ur5_sim_bridge.envs.randomization import PrivilegedExpert
+
+        self.expert = PrivilegedExpert(ScriptedExpert(EnvConfig(), obstacles=obstacles))
+
+    def reset(self) -> None:
+        self.expert.reset()
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True, info: dict[str, Any] | None = None) -> np.ndarray:
+        return np.asarray(self.expert.act(obs, info))
+
+
+def load_policy(path: str, obstacles: bool = False) -> Any:
+    """``predict(obs, deterministic=True)`` of a KLSAC checkpoint, an exported model directory
+    (``models/...``) or an SB3 ``.zip``; the
+    path ``expert``: the scripted expert on the true state (:class:`_ExpertPolicy`)."""
+    if path == "expert":
+        return _ExpertPolicy(obstacles)
     p = Path(path)
     if p.suffix == ".zip":
         import stable_baselines3 as sb3
@@ -66,6 +89,10 @@ def load_policy(path: str) -> Any:
                 return np.asarray(model.predict(obs, deterministic=deterministic)[0])
 
         return SB3()
+    if (p / "policy.safetensors").is_file() and not (p / "agent.json").exists():
+        from klsac_core.policy import ActorPolicy
+
+        return ActorPolicy.from_checkpoint(p)  # an exported model (models/ur5_grasp)
     from klsac_core.agent import KLSAC
 
     return KLSAC.load(p)
@@ -78,11 +105,15 @@ def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int) -> dict[str,
     env = RandomizedEnv(UR5GraspEnv(obstacles=obstacles), rnd)
     placed = grasped = contacts = obstacle_contacts = 0
     try:
+        privileged = getattr(policy, "privileged", False)
         for i in range(episodes):
             obs, info = env.reset(seed=EVAL_SEED + i)
+            if privileged:
+                policy.reset()
             done = held = False
             while not done:
-                obs, _r, te, tr, info = env.step(policy.predict(obs, deterministic=True))
+                act = policy.predict(obs, True, info) if privileged else policy.predict(obs, deterministic=True)
+                obs, _r, te, tr, info = env.step(act)
                 held = held or bool(info["grasped"])
                 done = te or tr
             placed += bool(info["success"])
@@ -139,7 +170,8 @@ def plot(res: dict[str, Any], path: Path) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", action="append", required=True, metavar="NAME=PATH",
-                    help="a KLSAC checkpoint directory or an SB3 .zip (repeatable)")
+                    help="a KLSAC checkpoint directory, an SB3 .zip, or 'expert' (the scripted expert on the "
+                         "true state: the ceiling) (repeatable)")
     ap.add_argument("--obstacles", action="store_true")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated conditions to run (default: all)")
@@ -153,8 +185,8 @@ def main() -> int:
     pols = []
     for item in args.policy:
         name, sep, path = item.partition("=")
-        if not sep or not Path(path).exists():
-            ap.error(f"--policy: expected NAME=PATH of an existing checkpoint, got {item!r}")
+        if not sep or not (path == "expert" or Path(path).exists()):
+            ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert), got {item!r}")
         pols.append((name, path))
     conds = conditions()
     if args.only:
@@ -173,7 +205,7 @@ def main() -> int:
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
     }
     for name, path in pols:
-        policy = load_policy(path)
+        policy = load_policy(path, args.obstacles)
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
         for cond, rnd in conds:
             t0 = time.perf_counter()
