@@ -98,22 +98,27 @@ def test_joint_offset_is_what_the_policy_sees() -> None:
         env.close()
 
 
-def test_one_step_latency_executes_the_previous_command() -> None:
-    late = RandomizedEnv(UR5GraspEnv(), RandomizationConfig(action_latency_steps=1), seed=0)
-    ref = UR5GraspEnv()
+def test_actuation_latency_lags_each_command_by_its_substeps() -> None:
+    """A command k physics steps late: the previous command's line finishes first and the
+    new one, from the previous target, ends k steps into the next control step (reference:
+    the interpolation written here; the arm tracks its targets within ~1e-3 rad)."""
+    cfg = EnvConfig()
+    late = RandomizedEnv(UR5GraspEnv(), RandomizationConfig(action_latency=(0.0125, 0.0125)), seed=0)
     try:
-        late.reset(seed=5)
-        ref.reset(seed=5)
-        a1, a2 = np.full(6, 0.5), np.full(6, -0.3)
+        _, info = late.reset(seed=5)
+        k, n = 3, cfg.substeps
+        assert info["randomization"]["latency_substeps"] == k
+        home = late.unwrapped.joint_positions()
+        a1, a2 = np.array([0.5, -0.4, 0.3, 0.2, -0.5, 0.4]), np.array([0.3, 0.5, -0.2, -0.3, 0.2, 0.1])
+        t1 = home + a1 * cfg.max_joint_step
         late.step(a1)
-        ref.step(np.zeros(6))  # the first step holds still
-        np.testing.assert_array_equal(late.unwrapped.joint_positions(), ref.joint_positions())
+        q1 = late.unwrapped.joint_positions()
+        np.testing.assert_allclose(q1, home + (n - k) / n * (t1 - home), atol=2e-3)  # k steps short of t1
+        t2 = q1 + a2 * cfg.max_joint_step  # the policy adds to what it measures
         late.step(a2)
-        ref.step(a1)  # then a1 runs, one step late
-        np.testing.assert_array_equal(late.unwrapped.joint_positions(), ref.joint_positions())
+        np.testing.assert_allclose(late.unwrapped.joint_positions(), t1 + (n - k) / n * (t2 - t1), atol=2e-3)
     finally:
         late.close()
-        ref.close()
 
 
 def test_object_observation_noise_and_bias() -> None:
@@ -150,7 +155,7 @@ def test_same_seed_same_perturbation() -> None:
 
 @pytest.mark.parametrize("data, field", [
     ({"object_mass_scale": [2.0, 1.0]}, "object_mass_scale"), ({"joint_offset": -1}, "joint_offset"),
-    ({"action_latency_steps": 9}, "action_latency_steps"), ({"table_height_offset": [0, 0.2]}, "table_height_offset"),
+    ({"action_latency": [0.0, 0.1]}, "action_latency"), ({"table_height_offset": [0, 0.2]}, "table_height_offset"),
     ({"object_position_noise": 1.0}, "object_position_noise"), ({"cube_colour": 1}, "cube_colour"),
 ])
 def test_bad_config_names_the_field(data: dict, field: str) -> None:

@@ -136,6 +136,9 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._pending_collision = False  # a contact while command_gripper ran physics
         self._grasped_at_step = False  # `grasped` at the end of the last control step
         self._episode_physics: Any = None  # randomization.EpisodePhysics of the next resets
+        self._latency_substeps = 0  # physics substeps a command arrives late (randomisation)
+        self._tail: list[list[float]] = []  # the previous command's targets still to run
+        self._last_target = self._home.copy()
 
     # ======================================================================================
     # gymnasium API
@@ -155,6 +158,9 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             target = target + [0.0, 0.0, dz + 0.5 * (physics.object_size - self.cfg.object_size)]
             obstacles = obstacles + [0.0, 0.0, dz]
         sc.reset_world(self._home, obj, target, obstacles, physics)
+        self._latency_substeps = 0 if physics is None else int(physics.latency_substeps)
+        self._tail = [self._home.tolist()] * self._latency_substeps  # nothing commanded yet: hold
+        self._last_target = self._home.copy()
         self._target = target
         self._obstacle_centres = obstacles
         self._steps = 0
@@ -391,8 +397,21 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._pending_collision = False
         n = cfg.substeps
         command, physics_step, check = sc.command_arm, sc.step, sc.robot_collision
-        # Straight joint-space line from q0 to q_t, one target per physics step.
-        targets = (q0 + np.outer(np.arange(1, n + 1) / n, q_t - q0)).tolist()
+        k = self._latency_substeps
+        if k == 0:
+            # Straight joint-space line from q0 to q_t, one target per physics step.
+            targets = (q0 + np.outer(np.arange(1, n + 1) / n, q_t - q0)).tolist()
+        else:
+            # Actuation latency (domain randomisation): the command reaches the controller k
+            # physics steps after the state it answers was measured. Until then the previous
+            # command's line runs on; the new line starts from the previous target (as a
+            # joint trajectory controller starts from its last set-point) and still lasts a
+            # whole control period, so its last k targets run in the next step: the state
+            # the policy sees next lags its command.
+            seg = (self._last_target + np.outer(np.arange(1, n + 1) / n, q_t - self._last_target)).tolist()
+            targets = self._tail + seg[: n - k]
+            self._tail = seg[n - k:]
+        self._last_target = q_t
         for target in targets:
             command(target)
             physics_step()

@@ -17,8 +17,11 @@ field                              what changes                                 
                                   (what the policy sees, incl. the gripper       +-0.1 mm, but the nominal DH model vs the real arm
                                   position by forward kinematics; increments     differ by up to ~0.01 rad per joint)
                                   act on the true joints)
-``action_latency_steps``          the command of step t is executed at t + k     driver + network latency: one 41.7 ms control
-                                  (the first k steps hold still)                 step at 24 Hz with ur_robot_driver at 125-500 Hz
+``action_latency``                a command reaches the controller U(lo, hi) s   DDS + ur_robot_driver (500 Hz on an e-Series,
+                                  after its state was measured (whole physics    125 Hz on a CB3) + the policy's compute:
+                                  steps of 4.2 ms): the previous command runs    4-17 ms of the 41.7 ms control step
+                                  on meanwhile and each command finishes that
+                                  late, so the next state lags the command
 ``object_position_noise``         observed cube position + N(0, s^2) per step    marker detection jitter; ``benchmarks/results/
                                   and axis [m]                                   perception.md`` measures ~1 mm in simulation,
                                                                                  a D435i at 0.6 m adds depth noise (~2 % of range
@@ -62,6 +65,7 @@ class EpisodePhysics:
     object_friction: float
     object_size: float
     table_height_offset: float = 0.0
+    latency_substeps: int = 0
 
 
 def _fail(name: str, msg: str) -> NoReturn:
@@ -77,7 +81,7 @@ class RandomizationConfig:
     object_size_scale: Range = (1.0, 1.0)
     table_height_offset: Range = (0.0, 0.0)
     joint_offset: float = 0.0
-    action_latency_steps: int = 0
+    action_latency: Range = (0.0, 0.0)
     object_position_noise: float = 0.0
     object_position_bias: float = 0.0
 
@@ -92,8 +96,9 @@ class RandomizationConfig:
             _fail("table_height_offset", f"must be (lo, hi) with -0.05 <= lo <= hi <= 0.05 m, got {(lo, hi)!r}")
         if not (0.0 <= self.joint_offset <= 0.1):
             _fail("joint_offset", f"must be in [0, 0.1] rad, got {self.joint_offset!r}")
-        if self.action_latency_steps not in (0, 1, 2, 3):
-            _fail("action_latency_steps", f"must be 0-3 control steps, got {self.action_latency_steps!r}")
+        lo, hi = self.action_latency
+        if not (0.0 <= lo <= hi <= 0.04):
+            _fail("action_latency", f"must be (lo, hi) with 0 <= lo <= hi <= 0.04 s (a control step), got {(lo, hi)!r}")
         for name in ("object_position_noise", "object_position_bias"):
             if not (0.0 <= getattr(self, name) <= 0.05):
                 _fail(name, f"must be in [0, 0.05] m, got {getattr(self, name)!r}")
@@ -106,7 +111,8 @@ class RandomizationConfig:
     def physics(self) -> bool:
         """Does any per-episode physical parameter vary?"""
         return (self.object_mass_scale, self.object_friction_scale, self.object_size_scale,
-                self.table_height_offset) != ((1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0))
+                self.table_height_offset, self.action_latency) != ((1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0),
+                                                                   (0.0, 0.0))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RandomizationConfig:
@@ -141,7 +147,7 @@ def preset(name: str) -> RandomizationConfig:
     if name == "cell":
         return RandomizationConfig(
             object_mass_scale=(0.5, 2.0), object_friction_scale=(0.5, 1.5), object_size_scale=(0.9, 1.1),
-            table_height_offset=(-0.01, 0.01), joint_offset=0.01, action_latency_steps=1,
+            table_height_offset=(-0.01, 0.01), joint_offset=0.01, action_latency=(0.004, 0.017),
             object_position_noise=0.002, object_position_bias=0.003,
         )
     raise ValueError(f"unknown randomization preset {name!r} (none, cell)")
@@ -161,7 +167,6 @@ class RandomizedEnv(gym.Wrapper):
         self._rng = np.random.default_rng(seed)
         self._offset = np.zeros(6)
         self._bias = np.zeros(3)
-        self._queue: list[NDArray[np.float64]] = []
         self._draw: dict[str, Any] = {}
 
     @property
@@ -180,11 +185,12 @@ class RandomizedEnv(gym.Wrapper):
             object_friction=nominal.object_friction * float(rng.uniform(*cfg.object_friction_scale)),
             object_size=nominal.object_size * float(rng.uniform(*cfg.object_size_scale)),
             table_height_offset=float(rng.uniform(*cfg.table_height_offset)),
+            latency_substeps=min(nominal.substeps - 1,
+                                 int(round(float(rng.uniform(*cfg.action_latency)) / nominal.physics_time_step))),
         )
         base.set_episode_physics(physics if cfg.physics else None)
         self._offset = rng.uniform(-cfg.joint_offset, cfg.joint_offset, size=6) if cfg.joint_offset else np.zeros(6)
         self._bias = rng.normal(0.0, cfg.object_position_bias, size=3) if cfg.object_position_bias else np.zeros(3)
-        self._queue = [np.zeros(6) for _ in range(cfg.action_latency_steps)]
         obs, info = self.env.reset(seed=seed, options=options)
         self._draw = {**dataclasses.asdict(physics), "joint_offset": self._offset.tolist(),
                       "object_position_bias": self._bias.tolist()}
@@ -192,11 +198,7 @@ class RandomizedEnv(gym.Wrapper):
         return self._observe(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64)
-        if self.config.action_latency_steps:
-            self._queue.append(a)
-            a = self._queue.pop(0)
-        obs, r, terminated, truncated, info = self.env.step(a)
+        obs, r, terminated, truncated, info = self.env.step(action)
         return self._observe(obs), r, terminated, truncated, {**info, "true_obs": obs}
 
     def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
