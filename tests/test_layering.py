@@ -63,14 +63,14 @@ PROJECT = {"klsac_core", "klsac_bench", "klsac_ros", "ur5_sim_bridge", "percepti
 
 
 def test_common_helpers_sit_below_every_node_package() -> None:
-    """klsac_common imports no project package; ROS (rcl_interfaces) only inside
-    declare_parameters, so importing it loads numpy alone."""
+    """klsac_common imports no project package; ROS (rclpy, rcl_interfaces) only inside the
+    functions that need a node, so importing it loads numpy alone."""
     files = sorted(COMMON.rglob("*.py"))
     assert files
-    offenders = {str(f.relative_to(ROOT)): sorted(_imported_roots(f) & (PROJECT | BANNED - {"rcl_interfaces"}))
+    offenders = {str(f.relative_to(ROOT)): sorted(_imported_roots(f) & (PROJECT | BANNED - {"rclpy"}))
                  for f in files}
     assert {k: v for k, v in offenders.items() if v} == {}
-    code = ("import sys, klsac_common.params, klsac_common.geometry\n"
+    code = ("import sys, klsac_common.params, klsac_common.geometry, klsac_common.node_main\n"
             "print(','.join(sorted(n for n in sys.modules if n.split('.')[0] in ('rclpy', 'rcl_interfaces'))))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={"PYTHONPATH": str(ROOT / "src" / "klsac_common"), "PATH": "/usr/bin:/bin"})
@@ -81,7 +81,7 @@ def test_shared_helpers_have_one_home() -> None:
     """ParamSpec, the parameter declaration and the quaternion conversions are defined in
     klsac_common only (issue 14: they existed twice, with different field orders)."""
     shared = {"ParamSpec", "declare_parameters", "check_choices", "rotation_to_quaternion", "quaternion_to_rotation",
-              "make_transform", "invert_transform"}
+              "make_transform", "invert_transform", "run_node"}
     homes: dict[str, list[str]] = {}
     for f in sorted((ROOT / "src").rglob("*.py")):
         if "/build/" in str(f) or "/install/" in str(f):

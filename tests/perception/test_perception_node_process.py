@@ -167,3 +167,16 @@ def test_node_process_synthetic_frames_fixed_extrinsic(domain: int, tmp_path: Pa
         assert errs, f"no pose for ground-truth pose {idx}; node log:\n{log}"
         assert max(e for e, _ in errs) <= 3.0
     assert rc == 0, log
+
+
+@pytest.mark.parametrize("param, field", [("input_reliability:=lossy", "input_reliability"),
+                                          ("object_marker_id:=5000", "object_marker_id")])
+def test_bad_parameter_is_one_clear_line(param: str, field: str, domain: int) -> None:
+    """object_localizer started with a bad parameter prints ``object_localizer: cannot start:``
+    naming the parameter and exits 2, without a traceback (the shared node entry)."""
+    proc = subprocess.run([str(ROOT / "bin" / "klsac-run"), "perception", "object_localizer", "--ros-args",
+                           "-p", param], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          env={**ros_env(domain)})
+    assert proc.returncode == 2, (proc.stdout[-1500:], proc.stderr[-1500:])
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("object_localizer: cannot start:")]
+    assert len(lines) == 1 and field in lines[0] and "Traceback" not in proc.stderr

@@ -62,6 +62,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from klsac_ros.gripper import GripperConfig, GripperRule
 from ur5_sim_bridge.conversions import (
@@ -72,7 +73,6 @@ from ur5_sim_bridge.conversions import (
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import TCP_OFFSET, gripper_centre
-from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.ur_io import FUN_SET_DIGITAL_OUT, PIN_TOOL_DOUT0, GripperIO, output_name
 from ur_msgs.srv import SetIO

@@ -61,6 +61,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
+from klsac_common.node_main import run_node
 from klsac_common.params import declare_parameters
 from klsac_core.errors import CheckpointError
 from klsac_core.training import scale_action
@@ -93,7 +94,6 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
-from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["PolicyNode", "load_policy", "main"]

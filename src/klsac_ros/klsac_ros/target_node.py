@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from ur5_sim_bridge.conversions import pose_msg
-from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 
 __all__ = ["TARGET_PARAMETERS", "TargetNode", "main", "parse_targets"]

@@ -29,13 +29,11 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
@@ -43,6 +41,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
 from klsac_common.geometry import pose_to_transform, rotation_to_quaternion
+from klsac_common.node_main import run_node
 from klsac_common.params import declare_parameters
 from perception.conversions import (
     CameraIntrinsics,
@@ -479,17 +478,8 @@ class ObjectLocalizerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ObjectLocalizerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Console entry point ``object_localizer`` (a bad parameter: one clear line, exit 2)."""
+    run_node("object_localizer", ObjectLocalizerNode, args)
 
 
 if __name__ == "__main__":

@@ -100,6 +100,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from klsac_common.geometry import quaternion_to_rotation
+from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from klsac_interfaces.msg import TaskStatus
 from klsac_interfaces.srv import ResetEpisode
@@ -128,7 +129,6 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_NAMES, fk_dh
-from ur5_sim_bridge.node_main import run_node
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.robot_tf import (
     camera_transforms,

@@ -1,7 +1,7 @@
 """The console entry of a node: one home for ``rclpy.init`` -> construct -> spin -> clean up.
 
-A node that cannot start (a bad parameter, a bad checkpoint: the errors listed by the
-caller) prints one line ``NAME: cannot start: ...`` and exits 2, with no traceback. An
+A node that cannot start (a bad parameter: out of its range, of the wrong type or not one of
+its choices; a bad checkpoint: the errors listed by the caller) prints one line ``NAME: cannot start: ...`` and exits 2, with no traceback. An
 error once the node runs is a bug and keeps its traceback. Ctrl-C and an external shutdown
 end the spin quietly; the node is destroyed and rclpy shut down in every case.
 """
@@ -28,8 +28,11 @@ def run_node(name: str, make: Callable[[], Any], args: list[str] | None = None,
         before_spin: run once the node exists, before spinning (e.g. ``gc.freeze``).
     """
     import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
 
+    # a parameter outside its declared range or of the wrong type is bad input, as a bad choice is
+    start_errors = (*start_errors, InvalidParameterValueException, InvalidParameterTypeException)
     rclpy.init(args=args)
     node: Any = None
     code = 0
