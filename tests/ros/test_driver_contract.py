@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import random
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -170,3 +171,38 @@ def test_lockstep_one_control_step_per_command(ros, launch) -> None:  # type: ig
         assert sup.exited() == []
     finally:
         client.destroy_node()
+
+
+@pytest.mark.ros
+def test_sim_counts_commands_replaced_before_their_control_tick(ros: Any) -> None:
+    """Issue 16 #8: in real time sim_node executes the newest command at each control tick.
+    A command that a newer one replaced before its tick is counted in /diagnostics
+    (``commands_superseded``), not dropped silently; one executed is never counted."""
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from ur5_sim_bridge.sim_node import SimNode
+
+    node = SimNode(parameter_overrides=[Parameter("lockstep", value=False), Parameter("publish_camera", value=False),
+                                        Parameter("end_episodes", value=False)])
+    try:
+        home = node.env.joint_positions()
+
+        def send(dq: float) -> None:
+            node._on_forward(Float64MultiArray(data=[float(home[0] + dq), *map(float, home[1:])]))
+
+        counts = lambda: (node.diagnostics()[2]["commands_superseded"], node.diagnostics()[2]["steps_total"])  # noqa: E731
+        assert counts() == (0, 0)
+        send(0.01)
+        node._on_control_timer()  # executed: nothing replaced
+        assert counts() == (0, 1)
+        for i in range(1, 5):  # four within one period: three never run
+            send(0.01 + 0.001 * i)
+        node._on_control_timer()
+        assert counts() == (3, 2)
+        node._on_control_timer()  # holding the last command is not a new one
+        send(0.02)
+        assert counts() == (3, 3)
+        assert node.diagnostics()[2]["commands_lost"] == 0
+    finally:
+        node.destroy_node()

@@ -91,6 +91,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -265,6 +266,12 @@ class SimNode(Node):
         self._height = int(p["camera_height"]) or cfg.camera_height
         self.steps_total = 0
         self.commands_rejected = 0
+        # issue 16 #8: real time executes the newest command at each control tick; one that a
+        # newer one replaced before its tick is counted, and so is a message the middleware
+        # reports lost (the depth-10 queues dropped nothing silently)
+        self.commands_superseded = 0
+        self.commands_lost = 0
+        self._unexecuted = False
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         images = QoSProfile(depth=2, reliability=ReliabilityPolicy.RELIABLE)
@@ -283,8 +290,10 @@ class SimNode(Node):
             self._depth_pub = self.create_publisher(Image, TOPICS["depth"], images)
             self._color_info_pub = self.create_publisher(CameraInfo, TOPICS["color_info"], images)
             self._depth_info_pub = self.create_publisher(CameraInfo, TOPICS["depth_info"], images)
-        self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable)
-        self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable)
+        lost = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
+        self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable, event_callbacks=lost)
+        self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable,
+                                 event_callbacks=lost)
         self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
         self._io_pub = self.create_publisher(IOStates, TOPICS["io_states"], reliable)
         self.create_service(SetIO, TOPICS["set_io"], self._on_set_io)
@@ -433,7 +442,8 @@ class SimNode(Node):
             "speed_scaling": self._speed_scaling, "lockstep": self._lockstep, "episode_over": self._episode_over,
             "sim_time_s": self._sim_ns * 1e-9, "gripper_mode": self._p["gripper_mode"],
             "gripper_closed": self.env.gripper_closed, "set_io_calls": self.set_io_calls,
-            "set_io_refused": self.set_io_refused,
+            "set_io_refused": self.set_io_refused, "commands_superseded": self.commands_superseded,
+            "commands_lost": self.commands_lost,
         }
         if not self._program_running:
             return 1, "robot program stopped: commands are dropped", values
@@ -466,6 +476,17 @@ class SimNode(Node):
         self.commands_rejected += 1
         self.get_logger().warning(f"command dropped: {text}", throttle_duration_sec=self._throttle)
 
+    def _on_message_lost(self, info: Any) -> None:
+        self.commands_lost += int(info.total_count_change)
+        self.get_logger().warning(f"{info.total_count_change} command message(s) lost by the middleware",
+                                  throttle_duration_sec=self._throttle)
+
+    def _received(self) -> None:
+        """Real time: a command arrived; count the one it replaces if that never ran."""
+        if self._unexecuted:
+            self.commands_superseded += 1
+        self._unexecuted = True
+
     def _on_forward(self, msg: Float64MultiArray) -> None:
         if not self._program_running:  # as the driver: no External Control program, no motion
             self._reject(f"{TOPICS['forward']}: robot program not running")
@@ -481,6 +502,7 @@ class SimNode(Node):
         if self._lockstep:
             self._step_guarded(q, TOPICS["forward"])
         else:
+            self._received()
             self._hold, self._trajectory = q, None
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -502,6 +524,7 @@ class SimNode(Node):
                 return
             self._step_guarded(points[-1].positions, TOPICS["trajectory"])
         else:
+            self._received()
             start = stamp_ns if stamp_ns > 0 else self._sim_ns
             q_now = self._hold if self._hold is not None else self.env.joint_positions()
             self._trajectory = (start, np.array(q_now), points)
@@ -555,6 +578,7 @@ class SimNode(Node):
         if self._episode_over and self._p["end_episodes"]:
             self._publish_state(camera=False)
             return
+        self._unexecuted = False
         try:
             self._step_once(target)
         except Exception as err:  # noqa: BLE001 - the held command is bad: drop it, keep serving
