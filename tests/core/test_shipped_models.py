@@ -16,7 +16,7 @@ DIRS = sorted(p for p in MODELS.iterdir() if (p / "policy.safetensors").is_file(
 
 
 def test_every_model_directory_is_listed() -> None:
-    assert {p.name for p in DIRS} >= {"ur5_grasp", "ur5_grasp_obstacles", "ur5_grasp_cell"}
+    assert {p.name for p in DIRS} >= {"ur5_grasp", "ur5_grasp_obstacles", "ur5_grasp_cell", "ur5_grasp_obstacles_cell"}
 
 
 @pytest.mark.parametrize("path", DIRS, ids=[p.name for p in DIRS])
