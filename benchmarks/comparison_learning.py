@@ -257,6 +257,32 @@ def plot(cells: dict[tuple[str, str], list[dict[str, Any]]], tasks: dict[str, An
     return files
 
 
+def ranking(task: dict[str, Any]) -> list[tuple[str, float, float, int]]:
+    """``(label, mean, 95 % CI half-width, seeds)`` of the final deterministic place
+    success, best first, over the algorithms with at least one seed."""
+    rows = [(a["label"], *a["final_place_success"], len(a["seeds"])) for a in task["algorithms"].values()
+            if a["seeds"]]
+    return sorted(rows, key=lambda r: -r[1])
+
+
+def ranking_sentence(task: dict[str, Any]) -> str:
+    """The paper's claim (KLSAC ahead of SAC, TD3, DDPG) against the measured order; a gap
+    counts only when the two 95 % intervals do not overlap (one seed: no interval, no claim)."""
+    rows = ranking(task)
+    if len(rows) < 2:
+        return "Ranking: fewer than two algorithms measured."
+    parts = []
+    for (a, ma, ha, _), (b, mb, hb, _) in zip(rows, rows[1:]):
+        separated = not (math.isnan(ha) or math.isnan(hb)) and ma - ha > mb + hb
+        parts.append(f"{a} {'>' if separated else '~'} {b}")
+    seeds = min(r[3] for r in rows)
+    first = rows[0][0]
+    head = ("KLSAC first, as the paper claims" if first == "KLSAC" else f"{first} first, not KLSAC as the paper claims")
+    sure = "" if seeds >= 2 else " (fewer than 2 seeds for some: no difference is established)"
+    return (f"Ranking by final place success ('>' = 95 % intervals apart, '~' = not): {', '.join(parts)}; "
+            f"{head}{sure}.")
+
+
 def render(res: dict[str, Any]) -> str:
     lines = [
         "# The paper's comparison with the learning configuration",
@@ -308,7 +334,7 @@ def render(res: dict[str, Any]) -> str:
                 f"{d['std']:.3f} | {r['mean']:.0f} ± {r['std']:.0f} | | "
                 f"{100 * ok.get('mean', math.nan):.1f} % (training episodes, 2,000) | | - | "
                 f"{wall.get('mean', math.nan):.0f} | |")
-        lines.append("")
+        lines += ["", ranking_sentence(t), ""]
     lines += ["Figures (Figs. 2-5 of the paper and the evaluation curve): " +
               ", ".join(f"`{f}`" for f in res["figures"]), ""]
     return "\n".join(lines)

@@ -68,7 +68,21 @@ def test_report_of_a_partial_grid(tmp_path: Path) -> None:
     assert "| TD3 (learning config) | 0,1 (3 missing) |" in md
     assert "| DDPG (learning config) | missing |" in md and "| SAC (learning config) | missing |" in md
     assert "| 800 / 800 |" in md  # TD3 reaches 95 % at checkpoint 800 on both seeds
+    assert "Ranking by final place success" in md and "KLSAC ~ TD3" in md  # 98 % (1 seed) vs 97 +- 0 % (2)
+    assert "no difference is established" in md
     res = json.loads((tmp_path / "results.json").read_text())
     td3 = res["tasks"]["grasp"]["algorithms"]["td3"]
     assert td3["episodes_to_threshold"] == [800, 800] and td3["core_hours"] == pytest.approx(2 * 4000 / 3600)
     assert {"distance_grasp.png", "reward_grasp.png", "success_grasp.png"} <= set(res["figures"])
+
+
+def test_ranking_needs_separated_intervals() -> None:
+    def algo(label: str, values: list[float]) -> dict:
+        return {"label": label, "seeds": list(range(len(values))), "final_place_success": cl.mean_ci(values)}
+
+    task = {"algorithms": {"klsac": algo("KLSAC", [0.99, 0.98, 0.99]), "sac": algo("SAC", [0.80, 0.84, 0.82]),
+                           "td3": algo("TD3", [0.83, 0.79, 0.85])}}
+    assert [r[0] for r in cl.ranking(task)] == ["KLSAC", "TD3", "SAC"]
+    sentence = cl.ranking_sentence(task)
+    assert "KLSAC > TD3, TD3 ~ SAC" in sentence and "KLSAC first, as the paper claims" in sentence
+    assert "established" not in sentence
