@@ -59,14 +59,21 @@ EVAL_SEED = 1_000_000
 
 
 def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED) -> dict[str, float]:
-    """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``."""
+    """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``.
+
+    An agent with ``privileged = True`` (``benchmarks/sim2real.py``'s expert) is reset at every
+    episode and acts on ``predict(obs, True, info)`` (the env's info: the true state)."""
     placed = grasped = contacts = obstacle_contacts = 0
     d_bg, d_by = [], []
+    privileged = getattr(agent, "privileged", False)
     for i in range(episodes):
         obs, info = env.reset(seed=seed0 + i)
+        if privileged:
+            agent.reset()
         done = held = False
         while not done:
-            obs, _r, te, tr, info = env.step(agent.predict(obs, deterministic=True))
+            act = agent.predict(obs, True, info) if privileged else agent.predict(obs, deterministic=True)
+            obs, _r, te, tr, info = env.step(act)
             held = held or bool(info["grasped"])
             done = te or tr
         placed += bool(info["success"])
@@ -133,7 +140,9 @@ def _demonstrator(env_cfg: Any, obstacles: bool, randomize: str) -> Any:
 
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
              obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
-             env_sets: list[str] | None = None, randomize: str = "") -> list[dict[str, Any]]:
+             env_sets: list[str] | None = None, randomize: str = "", critic: str = "kernel") -> list[dict[str, Any]]:
+    """One KLSAC seed; ``critic="mlp"``: the diagnostic arm of ``benchmarks/neural_critic.py``
+    (KLSAC's loop with a neural critic in place of the kernel solve)."""
     import torch
 
     from klsac_core.agent import KLSAC
@@ -145,7 +154,12 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
     env_cfg = _env_config(env_sets or [])
     env = _training_env(env_cfg, obstacles, randomize, seed)
     eval_env = UR5GraspEnv(env_cfg, obstacles=obstacles)  # success does not depend on the reward mode
-    agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
+    if critic == "mlp":
+        from neural_critic import NeuralCriticKLSAC
+
+        agent = NeuralCriticKLSAC(env.observation_space, env.action_space, cfg, seed=seed)
+    else:
+        agent = KLSAC(env.observation_space, env.action_space, cfg, seed=seed)
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     train_stats: list[Any] = []
@@ -283,7 +297,8 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
 
 
 _ALGO_TITLE = {"sac": "SB3 SAC + the training aids of", "td3": "SB3 TD3 + the training aids of",
-               "ddpg": "SB3 DDPG + the training aids of"}
+               "ddpg": "SB3 DDPG + the training aids of",
+               "klsac_mlp": "KLSAC with a neural critic in place of the kernel solve (benchmarks/neural_critic.py) on"}
 
 
 def _mean_std(values: list[float]) -> str:
@@ -391,8 +406,9 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2, help="training processes at once (one seed each)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per training process (the actor's "
                    "gradient steps; critic.workers sets the solve's threads)")
-    p.add_argument("--algo", choices=("klsac", "sac", "td3", "ddpg"), default="klsac",
-                   help="sac, td3, ddpg: SB3's algorithm with the config's training aids (benchmarks/sb3_aids.py)")
+    p.add_argument("--algo", choices=("klsac", "klsac_mlp", "sac", "td3", "ddpg"), default="klsac",
+                   help="sac, td3, ddpg: SB3's algorithm with the config's training aids (benchmarks/sb3_aids.py); "
+                        "klsac_mlp: KLSAC's loop with a neural critic (benchmarks/neural_critic.py, a diagnostic)")
     p.add_argument("--obstacles", action="store_true", help="klsac/UR5GraspObstacles-v0 (21-D, Eq. (27))")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
@@ -414,6 +430,8 @@ def main() -> int:
     args = p.parse_args()
     if args.reevaluate:
         return _reevaluate(args)
+    if args.algo == "klsac_mlp" and args.save_dir:
+        p.error("--save-dir: the klsac_mlp arm writes no checkpoints")
     if args.episodes < 0 or args.eval_every < 1 or args.eval_episodes < 1:
         p.error("--episodes must be >= 0, --eval-every and --eval-episodes >= 1")
     if not (ROOT / args.config).is_file():
@@ -445,7 +463,8 @@ def main() -> int:
         _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
     n = len(todo)
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
-        fn = run_seed if args.algo == "klsac" else functools.partial(run_seed_sb3, args.algo)
+        fn = (run_seed if args.algo == "klsac" else functools.partial(run_seed, critic="mlp")
+              if args.algo == "klsac_mlp" else functools.partial(run_seed_sb3, args.algo))
         new = list(pool.map(fn, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
                             [str(partial)] * n, [args.save_dir] * n, [args.threads] * n,

@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_core import machine  # noqa: E402
 from critic_quality import _atomic_write  # noqa: E402
-from learning_success import EVAL_SEED  # noqa: E402
+from learning_success import EVAL_SEED, evaluate_policy  # noqa: E402
 
 
 def conditions() -> list[tuple[str, Any]]:
@@ -99,31 +99,16 @@ def load_policy(path: str, obstacles: bool = False) -> Any:
 
 
 def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int) -> dict[str, float]:
+    """``learning_success.evaluate_policy`` in the world perturbed by ``rnd``."""
     from ur5_sim_bridge.envs import UR5GraspEnv
     from ur5_sim_bridge.envs.randomization import RandomizedEnv
 
     env = RandomizedEnv(UR5GraspEnv(obstacles=obstacles), rnd)
-    placed = grasped = contacts = obstacle_contacts = 0
     try:
-        privileged = getattr(policy, "privileged", False)
-        for i in range(episodes):
-            obs, info = env.reset(seed=EVAL_SEED + i)
-            if privileged:
-                policy.reset()
-            done = held = False
-            while not done:
-                act = policy.predict(obs, True, info) if privileged else policy.predict(obs, deterministic=True)
-                obs, _r, te, tr, info = env.step(act)
-                held = held or bool(info["grasped"])
-                done = te or tr
-            placed += bool(info["success"])
-            grasped += held
-            contacts += bool(info["collision"])
-            obstacle_contacts += bool(info.get("obstacle_collision", False))
+        res = evaluate_policy(env, policy, episodes, EVAL_SEED)
     finally:
         env.close()
-    return {"place_success": placed / episodes, "grasp_rate": grasped / episodes, "contacts": contacts / episodes,
-            "obstacle_contacts": obstacle_contacts / episodes}
+    return {k: res[k] for k in ("place_success", "grasp_rate", "contacts", "obstacle_contacts")}
 
 
 def render(res: dict[str, Any]) -> str:

@@ -31,6 +31,7 @@
     forward_topic: forward_position_controller/commands
     command_topic: klsac/policy/command
     dry_run: false
+    managed: false                    # true: lifecycle node (configure, activate = arm); see params.py
     velocity_limit: 3.141592653589793
     velocity_scale: 1.0
     min_trajectory_duration: 0.0

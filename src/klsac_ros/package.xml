@@ -20,6 +20,7 @@
   <exec_depend>ur5_sim_bridge</exec_depend>
   <exec_depend>perception</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- what launch/sim.launch.py, real.launch.py and rviz.launch.py start (a real ROS install; not on this machine) -->

@@ -4,7 +4,6 @@ the running nodes actually use (so a new topic cannot be left out of the policy)
 
 from __future__ import annotations
 
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -61,24 +60,15 @@ def test_committed_policy_equals_the_running_nodes_graph(workspace: Path, launch
     """Start the real profile, read the graph, and compare with the committed file."""
     from rclpy.executors import SingleThreadedExecutor
 
-    from klsac_ros.security import graph_policy, policy_xml
+    from klsac_ros.security import policy_xml, settled_graph_policy
 
     launch("real", [("policy_node", "checkpoint", str(ROOT / "models" / "ur5_grasp"))])
     probe = ros.create_node("_policy_probe")
     executor = SingleThreadedExecutor()
     executor.add_node(probe)
     names = ["object_localizer", "policy_node", "target_node", "gripper_node"]
-    deadline = time.monotonic() + 60
-    text = ""
-    try:
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.2)
-            if set(names) <= {n for n, _ in probe.get_node_names_and_namespaces()}:
-                break
-        end = time.monotonic() + 3.0  # late endpoints
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-        text = policy_xml(graph_policy(probe, names))
+    try:  # every node up and its endpoints unchanged for 3 s (a loaded machine loads slowly)
+        text = policy_xml(settled_graph_policy(probe, names, executor, quiet=3.0, timeout=90.0))
     finally:
         executor.remove_node(probe)
         probe.destroy_node()

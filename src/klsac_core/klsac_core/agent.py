@@ -711,6 +711,14 @@ class KLSAC:
         w1, w2 = self._critic_weights_torch(which)
         return phi @ w1, phi @ w2
 
+    def _actor_q(self, obs_norm: torch.Tensor, action: torch.Tensor,
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The twin ``Q_i(s, a)`` the actor step ascends (Eq. (20); ``critic.actor_weights``)
+        and the kernel features ``phi(c)`` they were computed from (the novelty term's)."""
+        phi = self.dictionary.features_torch(self.kernel_input_torch(obs_norm, action))
+        q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
+        return q1, q2, phi
+
     def _actor_step(self) -> tuple[float, float, float, float, float]:
         """Reparameterised actor step on ``J_pi`` (Eq. 20; gradient Eq. 21; Adam in place of
         the plain SGD of Eq. 22) against ``min(Q1, Q2)``, plus the temperature step.
@@ -726,8 +734,7 @@ class KLSAC:
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         action, logp = self.actor.sample(obs, self.torch_generator)
-        phi = self.dictionary.features_torch(self.kernel_input_torch(obs, action))  # also the novelty's
-        q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
+        q1, q2, phi = self._actor_q(obs, action)
         alpha = self.log_alpha.detach().exp()
         q = torch.minimum(q1, q2)
         q_abs = float(q.detach().abs().mean())

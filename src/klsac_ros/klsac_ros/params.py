@@ -110,6 +110,13 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("forward_topic", "forward_position_controller/commands", "Float64MultiArray out"),
     ParamSpec("command_topic", "klsac/policy/command", "klsac_interfaces/JointIncrement out"),
     ParamSpec("dry_run", False, "compute and log, send nothing to the robot", read_only=False),
+    ParamSpec(
+        "managed",
+        False,
+        "a ROS 2 managed (lifecycle) node: starts unconfigured and sends nothing; configure loads the "
+        "checkpoint and subscribes, activate arms, deactivate disarms (<node>/change_state); ~/arm is "
+        "refused. false: load and subscribe at start, arm with dry_run:=false or ~/arm",
+    ),
     # safety
     ParamSpec("max_joint_step", math.nan, "rad per action unit and per-step clamp (NaN: env config)"),
     ParamSpec("velocity_limit", math.pi, "joint velocity limit [rad/s] for time_from_start", (1e-3, 10.0)),

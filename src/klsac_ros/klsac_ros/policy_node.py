@@ -36,6 +36,34 @@ No command is sent when an input is missing, stale (watchdog ``input_timeout``),
 unknown frame, when the episode is over, or with ``dry_run``. Malformed messages are logged
 (throttled) and dropped. Everything in the callbacks is fast (the actor forward pass is a
 small MLP on one thread); nothing waits on I/O or services.
+
+Arming. Unmanaged (``managed: false``, default): the node loads its checkpoint and
+subscribes at start; ``dry_run: false`` sends at once, ``dry_run: true`` sends nothing until
+the logged, rate-limited ``~/arm`` (std_srvs/SetBool) call arms it. A parameter write can
+only disarm (``dry_run := true``).
+
+Managed mode (``managed: true``): a ROS 2 managed (lifecycle) node, driven through
+``<node>/change_state`` (lifecycle_msgs/ChangeState; ``ros2 lifecycle set``), each transition
+logged at WARN:
+
+=====================  ==================================================================
+transition             effect
+=====================  ==================================================================
+(start)                unconfigured: no checkpoint, no subscriptions, nothing sent
+``configure``          loads the checkpoint, creates the subscriptions and publishers;
+                       a bad checkpoint fails it (logged), the node stays unconfigured
+``activate``           ARMED: commands go out (every gate above still applies;
+                       ``dry_run: true``: computed, none sent)
+``deactivate``         DISARMED: inputs still arrive, nothing is decided or sent
+``cleanup``            releases the actor, subscriptions and publishers: unconfigured
+                       (a later ``configure`` reloads the checkpoint from disk)
+``shutdown``           from any state: released, finalized
+=====================  ==================================================================
+
+In managed mode ``~/arm`` refuses both requests (``success: false``, pointing to the
+transitions): the lifecycle state is the only arming state. A runtime ``dry_run := true``
+is still taken (disarm from anywhere) and holds until the node restarts. ``/diagnostics``
+reports ``lifecycle_state``. Training mode is not managed.
 """
 
 from __future__ import annotations
@@ -52,7 +80,16 @@ import gymnasium as gym
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import (
+    LifecycleNode,
+    LifecycleNodeMixin,
+    LifecyclePublisher,
+    LifecycleState,
+    TransitionCallbackReturn,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -123,8 +160,12 @@ def _policy_obs_dim(policy: Any) -> int | None:
     return None
 
 
-class PolicyNode(Node):
+class PolicyNode(LifecycleNode):
     """KLSAC policy over the UR driver's topics (see the module docstring).
+
+    With ``managed:=false`` (default) the node loads its checkpoint and subscribes in the
+    constructor; with ``managed:=true`` it is a ROS 2 managed (lifecycle) node that starts
+    unconfigured and does both in ``configure`` (see "Managed mode" in the module docstring).
 
     Args:
         policy: an object with ``predict(obs, deterministic=...) -> action``; None loads
@@ -132,8 +173,17 @@ class PolicyNode(Node):
     """
 
     def __init__(self, policy: Any | None = None, **kwargs: Any) -> None:
-        super().__init__("policy_node", **kwargs)
+        # LifecycleNode.__init__ is Node.__init__ + LifecycleNodeMixin.__init__, split here:
+        # whether the node is managed is its own parameter. Unmanaged, the lifecycle state
+        # machine is not made at all (rcl would create its ~/transition_event publisher even
+        # without the services): the node's graph is the plain node's (the SROS2 policy's),
+        # and it advertises no lifecycle it would not honour.
+        Node.__init__(self, "policy_node", **kwargs)
         p = declare_parameters(self, POLICY_PARAMETERS)
+        self._managed = bool(p["managed"])
+        if self._managed:
+            LifecycleNodeMixin.__init__(self)
+            self._refuse_invalid_transitions()
         self._p = p
         self._log = self.get_logger()
         self._throttle = float(p["log_throttle"])
@@ -153,19 +203,15 @@ class PolicyNode(Node):
         if tp["training"]:
             if p["mode"] != "lockstep" or not p["use_status"]:
                 raise ValueError("training mode needs mode:=lockstep and use_status:=true (sim_node in lock-step)")
+            if self._managed:
+                raise ValueError("training mode is not a managed node (managed:=false)")
             from klsac_ros.training.acting import SamplingPolicy
 
             holder = wait_for_first_weights(self, float(tp["weights_wait"]))
             policy = SamplingPolicy(holder)
-        if policy is None:
-            if not p["checkpoint"]:
-                raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
-            policy = load_policy(str(p["checkpoint"]), int(p["seed"]), str(p["signing_key_file"]))
-        self.policy = policy
-        obs_dim = _policy_obs_dim(policy)
-        self._obstacles = obs_dim == OBS_DIM_OBSTACLES
-        self._n_obstacles = 2 if self._obstacles else 0
-        self._obs_low, self._obs_high = observation_bounds(cfg, self._obstacles)
+        self._given_policy = policy
+        if policy is None and not self._managed:
+            policy = self._load_policy()
         step = float(p["max_joint_step"])
         self._max_step = cfg.max_joint_step if math.isnan(step) else step
         self._tcp_offset = TCP_OFFSET if math.isnan(float(p["tcp_offset"])) else float(p["tcp_offset"])
@@ -178,64 +224,209 @@ class PolicyNode(Node):
         )
         self._action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)  # the env's
         self._lockstep = p["mode"] == "lockstep"
-        self._rules = self._make_rules(p)
-        self._cache = InputCache(_INPUTS)
-        self._pending: tuple[int, int] | None = None  # (stamp_ns, received_ns) of the trigger
-        self._last_decided_stamp = -1
         self._joint_age_ns = int(float(p["input_timeout"]) * 1e9)  # real time: /joint_states stamp age
         self._extra_joints = frozenset(n.strip() for n in str(p["extra_joints"]).split(",") if n.strip())
         self._last_decision_ns = 0
-        self._episode = -1
-        self._held = HeldObject()
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.decisions = 0
         self.sent = 0
         self.blocked: dict[str, int] = {}
         self.dropped: dict[str, int] = {}
-
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._cmd_pub = self.create_publisher(JointIncrement, str(p["command_topic"]), record_qos())
-        self._traj_pub = self._fwd_pub = None
-        if p["command_interface"] == "trajectory":
-            self._traj_pub = self.create_publisher(JointTrajectory, str(p["trajectory_topic"]), reliable)
-        elif p["command_interface"] == "forward_position":
-            self._fwd_pub = self.create_publisher(Float64MultiArray, str(p["forward_topic"]), reliable)
-        self.create_subscription(JointState, str(p["joint_states_topic"]), self._on_joint_state, reliable)
-        if p["gripper_source"] == "tcp_pose":
-            self.create_subscription(PoseStamped, str(p["tcp_pose_topic"]), self._on_tcp_pose, reliable)
-        object_topic = p["object_pose_topic"] if p["object_source"] == "perception" else p["ground_truth_topic"]
-        self.create_subscription(PoseStamped, str(object_topic), self._on_object, reliable)
-        self.create_subscription(PoseStamped, str(p["target_topic"]), self._on_target, reliable)
-        if self._obstacles:
-            self.create_subscription(PoseArray, str(p["obstacles_topic"]), self._on_obstacles, reliable)
-        if p["use_status"]:
-            self.create_subscription(TaskStatus, str(p["status_topic"]), self._on_status, reliable)
         # the driver's state: commands only while the program runs and the robot moves
         self._require_running = bool(p["require_program_running"])
         self._min_scaling = float(p["min_speed_scaling"])
-        self._program_running: bool | None = None
-        self._speed_scaling: float | None = None
-        latched_in = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(Bool, str(p["program_running_topic"]), self._on_program_running, latched_in)
-        self.create_subscription(Float64, str(p["speed_scaling_topic"]), self._on_speed_scaling, reliable)
-        # /diagnostics at ~1 Hz: what an operator checks first on a cell
+        # what configure creates and cleanup releases (managed); unmanaged: made below, kept
+        self.policy: Any = None
+        self._subs: list[Any] = []
+        self._pubs: list[Any] = []
+        self._cmd_pub: Any = None
+        self._traj_pub: Any = None
+        self._fwd_pub: Any = None
+        self._obstacles = False
+        self._n_obstacles = 0
+        self._object_topic = ""
+        self._rules: dict[str, InputRule] = {}
+        self._reset_inputs()
+        # unmanaged: always active; managed: between the activate and deactivate transitions
+        self._active = not self._managed
+
+        # /diagnostics at ~1 Hz: what an operator checks first on a cell (also unconfigured)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(p["diagnostics_period"]), self._publish_diagnostics)
         self.create_timer(0.02, self._on_watchdog)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._arm_limit = RateLimiter(1.0, burst=2)
         self.create_service(SetBool, "~/arm", self._on_arm)
+        if self._managed:
+            self._log.warning(f"{self.get_fully_qualified_name()}: managed (lifecycle) node, UNCONFIGURED: "
+                              "nothing is sent; configure loads the checkpoint, activate arms")
+            return
+        self._open(policy)
         if holder is not None:
             from klsac_ros.training.worker import TrainingWorker
 
             self._training = TrainingWorker(self, holder, tp, str(p["status_topic"]))
-        self._log.info(
+        self._log.info(self._summary())
+
+    def _load_policy(self) -> Any:
+        p = self._p
+        if not p["checkpoint"]:
+            raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
+        return load_policy(str(p["checkpoint"]), int(p["seed"]), str(p["signing_key_file"]))
+
+    def _reset_inputs(self) -> None:
+        """Forget every input and decision state (start, and the managed cleanup)."""
+        self._cache = InputCache(_INPUTS)
+        self._pending: tuple[int, int] | None = None  # (stamp_ns, received_ns) of the trigger
+        self._last_decided_stamp = -1
+        self._episode = -1
+        self._held = HeldObject()
+        self._program_running: bool | None = None
+        self._speed_scaling: float | None = None
+
+    def _open(self, policy: Any) -> None:
+        """Take ``policy`` and create what depends on it: the state layout (15-D / 21-D),
+        the input rules, the publishers and the subscriptions (unmanaged: at start; managed:
+        the configure transition; the controller publishers are then lifecycle publishers)."""
+        p = self._p
+        self.policy = policy
+        self._obstacles = _policy_obs_dim(policy) == OBS_DIM_OBSTACLES
+        self._n_obstacles = 2 if self._obstacles else 0
+        self._obs_low, self._obs_high = observation_bounds(self.cfg, self._obstacles)
+        self._rules = self._make_rules(p)
+
+        def pub(msg_type: Any, topic: Any, qos: Any, managed: bool = False) -> Any:
+            make = self.create_lifecycle_publisher if managed and self._managed else self.create_publisher
+            publisher = make(msg_type, str(topic), qos)
+            self._pubs.append(publisher)
+            return publisher
+
+        def sub(msg_type: Any, topic: Any, callback: Any, qos: Any) -> None:
+            self._subs.append(self.create_subscription(msg_type, str(topic), callback, qos))
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._cmd_pub = pub(JointIncrement, p["command_topic"], record_qos())
+        if p["command_interface"] == "trajectory":
+            self._traj_pub = pub(JointTrajectory, p["trajectory_topic"], reliable, managed=True)
+        elif p["command_interface"] == "forward_position":
+            self._fwd_pub = pub(Float64MultiArray, p["forward_topic"], reliable, managed=True)
+        sub(JointState, p["joint_states_topic"], self._on_joint_state, reliable)
+        if p["gripper_source"] == "tcp_pose":
+            sub(PoseStamped, p["tcp_pose_topic"], self._on_tcp_pose, reliable)
+        self._object_topic = p["object_pose_topic"] if p["object_source"] == "perception" else p["ground_truth_topic"]
+        sub(PoseStamped, self._object_topic, self._on_object, reliable)
+        sub(PoseStamped, p["target_topic"], self._on_target, reliable)
+        if self._obstacles:
+            sub(PoseArray, p["obstacles_topic"], self._on_obstacles, reliable)
+        if p["use_status"]:
+            sub(TaskStatus, p["status_topic"], self._on_status, reliable)
+        latched_in = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub(Bool, p["program_running_topic"], self._on_program_running, latched_in)
+        sub(Float64, p["speed_scaling_topic"], self._on_speed_scaling, reliable)
+
+    def _close(self) -> None:
+        """Disarm and release what :meth:`_open` made (the actor, subscriptions, publishers)."""
+        self._active = False
+        for subscription in self._subs:
+            self.destroy_subscription(subscription)
+        for publisher in self._pubs:
+            if isinstance(publisher, LifecyclePublisher):
+                self.destroy_lifecycle_publisher(publisher)
+            else:
+                self.destroy_publisher(publisher)
+        self._subs, self._pubs = [], []
+        self._cmd_pub = self._traj_pub = self._fwd_pub = None
+        self.policy = None
+        self._rules = {}
+        self._reset_inputs()
+
+    def _summary(self) -> str:
+        p = self._p
+        return (
             f"policy_node: {p['mode']}, {'21-D obstacle' if self._obstacles else '15-D grasp'} task, "
-            f"object from {object_topic}, gripper from {p['gripper_source']}, commands -> "
+            f"object from {self._object_topic}, gripper from {p['gripper_source']}, commands -> "
             f"{p['command_interface']}{' (DRY RUN)' if self._dry_run else ''}, "
             f"max step {self._max_step:.3f} rad"
         )
+
+    # -- lifecycle (managed:=true) ---------------------------------------------------------
+    # rclpy runs these in the node's executor, between two callbacks of the single-threaded
+    # spin: once a transition has returned, no callback of the old state is still running.
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """configure: load the checkpoint, create the subscriptions and publishers. A bad
+        checkpoint (or parameter) fails the transition: logged, the node stays unconfigured."""
+        try:
+            self._open(self._given_policy if self._given_policy is not None else self._load_policy())
+        except Exception as err:  # noqa: BLE001 - a bad checkpoint must not end the node
+            self._close()
+            self._log.error(f"lifecycle configure FAILED, still unconfigured: {type(err).__name__}: {err}")
+            return TransitionCallbackReturn.FAILURE
+        _freeze_heap()  # the actor is long-lived too
+        self._log.warning(f"lifecycle CONFIGURED (inactive, nothing is sent until activate): {self._summary()}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """activate: ARMED (commands go out, through every gate; ``dry_run``: none)."""
+        self._pending = None
+        self._last_decided_stamp = -1
+        result = super().on_activate(state)  # enables the controller (lifecycle) publishers
+        self._active = True
+        self._log.warning("lifecycle ACTIVE: " + ("DRY RUN (dry_run): commands computed, none sent" if self._dry_run
+                                                  else "ARMED: commands are sent to the controller"))
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """deactivate: DISARMED; inputs are still received, nothing is decided or sent."""
+        self._active = False
+        self._pending = None
+        result = super().on_deactivate(state)
+        self._log.warning("lifecycle INACTIVE: DISARMED, nothing is sent")
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """cleanup: release the actor, the subscriptions and the publishers."""
+        self._close()
+        self._log.warning("lifecycle UNCONFIGURED (cleanup): checkpoint, subscriptions and publishers released")
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """shutdown (from any state): disarm and release; the node is finalized."""
+        self._close()
+        self._log.warning(f"lifecycle FINALIZED (shutdown from {state.label}): nothing is sent")
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: disarm, release, back to unconfigured."""
+        self._close()
+        self._log.error(f"lifecycle error in a transition from {state.label}: released everything, unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _refuse_invalid_transitions(self) -> None:
+        """rclpy 7 (Jazzy) raises out of ``change_state`` for a transition id not valid from
+        the current state (e.g. activate while unconfigured; ros2/rclpy#1209): the exception
+        would end the spin, and with it the node. Answer ``success: false`` instead, as
+        rclcpp does; the state is unchanged (rcl refuses before any callback runs)."""
+        service = self._service_change_state
+        handle = service.callback
+
+        def change_state(request: ChangeState.Request, response: ChangeState.Response) -> ChangeState.Response:
+            try:
+                return handle(request, response)
+            except _rclpy.RCLError as err:
+                self._log.warning(f"lifecycle change_state refused: transition {request.transition.id} "
+                                  f"is not valid from {self._lifecycle_state()} ({err})")
+                response.success = False
+                return response
+
+        service.callback = change_state
+
+    def _lifecycle_gate(self) -> str:
+        """Why the lifecycle state forbids a command ('' = active, or not managed)."""
+        return "" if self._active else f"lifecycle:{self._lifecycle_state()}"
+
+    def _lifecycle_state(self) -> str:
+        return str(self._state_machine.current_state[1])  # what <node>/get_state answers
 
     # -- configuration ---------------------------------------------------------------------
     def _set_priority(self, priority: int) -> None:
@@ -273,12 +464,15 @@ class PolicyNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Parameters are read at start; at runtime only ``dry_run: true`` (disarm) is taken.
-        Arming is the explicit, logged, rate-limited ``~/arm`` call: a parameter write from
-        anywhere on the DDS domain must not start the robot."""
+        Arming is the explicit, logged, rate-limited ``~/arm`` call (managed: the lifecycle
+        transition activate of a node started with ``dry_run: false``): a parameter write
+        from anywhere on the DDS domain must not start the robot."""
         for param in params:
             if param.name == "dry_run" and not bool(param.value) and self._dry_run:
-                self._log.warning("refused: dry_run := false at runtime; arm with the ~/arm service")
-                return SetParametersResult(successful=False, reason="arming is the ~/arm service, not a parameter")
+                how = ("restart with dry_run:=false and activate (lifecycle)" if self._managed
+                       else "arm with the ~/arm service")
+                self._log.warning(f"refused: dry_run := false at runtime; {how}")
+                return SetParametersResult(successful=False, reason=f"arming is not a parameter: {how}")
             if param.name != "dry_run":
                 return SetParametersResult(successful=False,
                                            reason=f"{param.name}: read at start only (restart the node to change it)")
@@ -290,9 +484,16 @@ class PolicyNode(Node):
 
     def _on_arm(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         """``~/arm`` (std_srvs/SetBool): true arms (commands go to the controller), false
-        disarms; logged at WARN, rate limited."""
+        disarms; logged at WARN, rate limited. Managed: refused either way, arming is the
+        lifecycle state (one way to arm, and what ``get_state`` says is what the node does)."""
         if not self._arm_limit.allow():
             response.success, response.message = False, "rate limited"
+            return response
+        if self._managed:
+            response.success = False
+            response.message = (f"refused: managed node, arm with the lifecycle transition activate and disarm "
+                                f"with deactivate ({self.get_fully_qualified_name()}/change_state)")
+            self._log.warning(f"~/arm {bool(request.data)} {response.message}")
             return response
         self._dry_run = not bool(request.data)
         state = "ARMED: commands are sent to the controller" if request.data else "DISARMED: nothing is sent"
@@ -329,6 +530,9 @@ class PolicyNode(Node):
             self._drop("joint_states", err)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        if not self._active:  # managed, inactive: kept (its age is in /diagnostics), nothing decided
+            self._store("joints", q, stamp_ns, now_ns)
+            return
         if not self._lockstep and not self._fresh_joint_stamp(stamp_ns):
             self._pending = None
             return
@@ -353,11 +557,13 @@ class PolicyNode(Node):
 
     def diagnostics(self) -> tuple[int, str, dict[str, Any]]:
         """``(level, message, values)`` of ``/diagnostics``: counts, latency, the driver's
-        state and the age of every input [s] since its last receipt."""
+        state and the age of every input [s] since its last receipt; managed, the lifecycle
+        state first (``lifecycle_state``; not commanding unless ``active``)."""
         now = time.perf_counter_ns()
         # the newest 1,000 only: the deque holds up to 100,000 and this runs every period
         lat = np.fromiter(itertools.islice(reversed(self.latencies_ms), 1000), dtype=np.float64)
-        values: dict[str, Any] = {
+        values: dict[str, Any] = {"lifecycle_state": self._lifecycle_state()} if self._managed else {}
+        values |= {
             "dry_run": self._dry_run, "program_running": self._program_running,
             "speed_scaling": self._speed_scaling, "decisions": self.decisions, "sent": self.sent,
             "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
@@ -368,7 +574,7 @@ class PolicyNode(Node):
             values[f"age_{name}"] = (now - sample.received_ns) * 1e-9 if sample is not None else math.nan
         values.update({f"blocked_{k}": v for k, v in sorted(self.blocked.items())})
         values.update({f"dropped_{k}": v for k, v in sorted(self.dropped.items())})
-        gate = "dry_run" if self._dry_run else self._gate()
+        gate = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
         return (1, f"not commanding: {gate}", values) if gate else (0, "commanding", values)
 
     def _publish_diagnostics(self) -> None:
@@ -571,7 +777,7 @@ class PolicyNode(Node):
             return
         self.decisions += 1
         stamp = ns_to_time(stamp_ns)
-        reason = "dry_run" if self._dry_run else self._gate()
+        reason = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
         if not reason:
             if self._traj_pub is not None:
                 duration = trajectory_duration(

@@ -25,7 +25,7 @@ import random
 import sys
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -98,13 +98,30 @@ def graph_policy(node: Any, nodes: Iterable[str]) -> dict[tuple[str, str], dict[
     return out
 
 
-def _wait(check: Callable[[], bool], timeout: float, executor: Any) -> bool:
+def settled_graph_policy(node: Any, nodes: Sequence[str], executor: Any, quiet: float = 3.0,
+                         timeout: float = 60.0) -> dict[tuple[str, str], dict[tuple[str, str], list[str]]]:
+    """:func:`graph_policy` once every named node is in the graph and the result has not
+    changed for ``quiet`` seconds: a node's name is in the graph as soon as it exists, its
+    endpoints only once it has loaded what it needs (a checkpoint on a loaded machine can
+    take several seconds).
+
+    Raises:
+        RuntimeError: the nodes did not come up, or the graph kept changing, for ``timeout`` s.
+    """
     deadline = time.monotonic() + timeout
+    wanted = set(nodes)
+    last: Any = None
+    since = time.monotonic()
     while time.monotonic() < deadline:
-        if check():
-            return True
         executor.spin_once(timeout_sec=0.1)
-    return check()
+        if not wanted <= {n for n, _ in node.get_node_names_and_namespaces()}:
+            continue
+        now = graph_policy(node, nodes)
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return now
+    raise RuntimeError(f"the graph of {sorted(wanted)} did not settle in {timeout:.0f} s")
 
 
 def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any]] = (), settle: float = 3.0,
@@ -132,15 +149,10 @@ def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any
             executor = SingleThreadedExecutor()
             executor.add_node(probe)
 
-            def all_up() -> bool:
-                return set(names) <= {n for n, _ in probe.get_node_names_and_namespaces()}
-
-            if not _wait(all_up, timeout, executor):
-                raise RuntimeError(f"nodes did not come up in {timeout:.0f} s: {names}")
+            perms = settled_graph_policy(probe, names, executor, settle, timeout)
             if sup.exited():
                 raise RuntimeError(f"a node exited: {[p.spec.key for p in sup.exited()]}")
-            _wait(lambda: False, settle, executor)  # late endpoints (timers, lazy clients)
-            return policy_xml(graph_policy(probe, names))
+            return policy_xml(perms)
         finally:
             rclpy.try_shutdown()
 
