@@ -76,12 +76,18 @@
             <topic>parameter_events</topic>
             <topic>rosout</topic>
             <topic>scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>~/transition_event</topic>
           </topics>
           <services reply="ALLOW">
             <service>~/arm</service>
+            <service>~/change_state</service>
             <service>~/describe_parameters</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
             <service>~/get_parameter_types</service>
             <service>~/get_parameters</service>
+            <service>~/get_state</service>
+            <service>~/get_transition_graph</service>
             <service>~/get_type_description</service>
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>

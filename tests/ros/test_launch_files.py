@@ -1,15 +1,20 @@
 """The launch files for real ROS installs (``launch`` is not installable here, so they are
 checked statically: they parse, define generate_launch_description, and read the same
-config/nodes.yaml profiles as ``klsac_ros bringup``)."""
+config/nodes.yaml profiles as ``klsac_ros bringup``; real.launch.py is also run against
+stand-ins of the ``launch`` classes that record what they are given)."""
 
 from __future__ import annotations
 
 import ast
+import importlib.util
+import sys
+import types
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-from klsac_ros.nodes_config import load_profile
+from klsac_ros.nodes_config import load_profile, parse_override
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "src" / "klsac_ros" / "launch"
@@ -67,3 +72,65 @@ def test_real_launch_dry_run_reaches_every_node_that_moves_something(workspace: 
                   if isinstance(elt, ast.Tuple) and len(elt.elts) == 3
                   and all(isinstance(e, ast.Constant) for e in elt.elts[:2]) and elt.elts[1].value == "dry_run"}
     assert movers == {"policy_node", "gripper_node"} and overridden == movers
+
+
+class _Recorded:
+    """Stand-in of a ``launch`` / ``launch_ros`` class: keeps its arguments."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.args, self.kwargs = args, kwargs
+
+
+class _LaunchConfiguration(_Recorded):
+    def perform(self, context: dict[str, str]) -> str:
+        return context[self.args[0]]
+
+
+def _load_real_launch(monkeypatch: pytest.MonkeyPatch) -> tuple[types.ModuleType, dict[str, type]]:
+    """real.launch.py imported with stand-ins for ``launch`` and ``launch_ros``."""
+    classes: dict[str, type] = {}
+    modules = {
+        "launch": ["LaunchDescription"],
+        "launch.actions": ["DeclareLaunchArgument", "IncludeLaunchDescription", "OpaqueFunction", "Shutdown"],
+        "launch.conditions": ["IfCondition"],
+        "launch.launch_description_sources": ["PythonLaunchDescriptionSource"],
+        "launch.substitutions": ["LaunchConfiguration"],
+        "launch_ros": [],
+        "launch_ros.actions": ["Node"],
+    }
+    for name, members in modules.items():
+        module = types.ModuleType(name)
+        for member in members:
+            cls = _LaunchConfiguration if member == "LaunchConfiguration" else type(member, (_Recorded,), {})
+            classes[member] = cls
+            setattr(module, member, cls)
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location("klsac_real_launch", LAUNCH / "real.launch.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(module, "get_package_share_directory", lambda pkg: f"/opt/ros/jazzy/share/{pkg}")
+    return module, classes
+
+
+def test_real_launch_managed_argument_reaches_policy_node(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``managed:=true|false`` (default false) sets policy_node's ``managed`` parameter and
+    nothing else; the nodes get exactly the parameters of the documented bring-up command
+    ``bringup --profile real -o policy_node.managed:=...`` (with the launch's other values)."""
+    module, classes = _load_real_launch(monkeypatch)
+    declared = {a.args[0]: a.kwargs for a in module.generate_launch_description().args[0]
+                if isinstance(a, classes["DeclareLaunchArgument"])}
+    assert declared["managed"]["default_value"] == "false"
+    assert declared["managed"]["choices"] == ["true", "false"] and declared["managed"]["description"]
+    config = ROOT / "config" / "nodes.yaml"
+    context = {name: kw.get("default_value") for name, kw in declared.items()}
+    context |= {"robot_ip": "192.168.56.101", "checkpoint": "/cell/models/ur5_grasp", "config": str(config)}
+    for managed in ("false", "true"):
+        nodes = module._nodes({**context, "managed": managed})
+        launched = {n.kwargs["executable"]: n.kwargs["parameters"][-1] for n in nodes}
+        assert launched["policy_node"]["managed"] is (managed == "true")
+        bringup = load_profile(config, "real", [parse_override(o) for o in (
+            "policy_node.checkpoint:=/cell/models/ur5_grasp", "policy_node.command_interface:=trajectory",
+            "policy_node.dry_run:=true", "gripper_node.dry_run:=true", f"policy_node.managed:={managed}")])
+        assert launched == {spec.executable: dict(spec.parameters) for spec in bringup.nodes}
+        assert all("managed" not in params for exe, params in launched.items() if exe != "policy_node")

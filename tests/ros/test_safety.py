@@ -114,3 +114,54 @@ def test_overshoot_within_the_tolerance_is_taken_at_the_limit() -> None:
     assert res.target[2] == np.pi and "joint_limits" in res.clamped
     with pytest.raises(ValueError, match="limit_tolerance"):
         SafetyLimits(np.full(6, 0.12), JOINT_LOWER, JOINT_UPPER, limit_tolerance=-1.0)
+
+
+def test_position_streamer_keeps_every_setpoint_under_the_velocity_limit() -> None:
+    """Random targets and measured states: consecutive setpoints (and the first from where
+    the stream starts) never move a joint faster than limit * scale / rate; the last setpoint
+    of a stream is the target exactly; the motion is a straight line in joint space."""
+    from klsac_ros.safety import PositionStreamer
+
+    rng = np.random.default_rng(5)
+    rate, limit, scale = 125.0, np.pi, 0.5
+    max_step = limit * scale / rate
+    s = PositionStreamer(rate, limit, scale)
+    q = np.array(HOME_Q, dtype=np.float64)
+    start = q.copy()  # where each stream starts: the last setpoint (resumed) or the measured joints
+    for _ in range(200):
+        target = q + rng.uniform(-0.12, 0.12, 6)
+        s.set_target(target, q)
+        prev, points = start.copy(), []
+        while (sp := s.next()) is not None:
+            assert np.max(np.abs(sp - prev)) <= max_step + 1e-12
+            points.append(sp)
+            prev = sp
+        assert np.array_equal(points[-1], target)
+        assert len(points) == int(np.ceil(np.max(np.abs(target - start)) / max_step - 1e-9))
+        for p in points:  # on the segment start -> target
+            t = np.dot(p - start, target - start) / np.dot(target - start, target - start)
+            np.testing.assert_allclose(p, start + t * (target - start), atol=1e-12)
+        q = target + rng.normal(0, 0.001, 6)  # the arm tracked it, within the resume tolerance
+        start = target
+
+
+def test_position_streamer_resumes_stops_and_restarts_from_the_measured_joints() -> None:
+    from klsac_ros.safety import PositionStreamer
+
+    s = PositionStreamer(100.0, 1.0, 1.0, resume_tolerance=0.05)  # 0.01 rad per setpoint
+    q = np.zeros(6)
+    s.set_target(np.full(6, 0.1), q)
+    first = [s.next() for _ in range(3)]
+    np.testing.assert_allclose(first[-1], np.full(6, 0.03))
+    s.set_target(np.full(6, -0.1), np.full(6, 0.02))  # a new decision mid-stream: continue from 0.03
+    np.testing.assert_allclose(s.next(), np.full(6, 0.02))
+    s.stop()
+    assert s.next() is None and not s.active
+    s.set_target(np.full(6, 0.5), np.full(6, 0.3))  # the arm was jogged: start from where it is
+    np.testing.assert_allclose(s.next(), np.full(6, 0.31))
+    with pytest.raises(ValueError, match="rate"):
+        PositionStreamer(0.0, 1.0)
+    with pytest.raises(ValueError, match="velocity_limit"):
+        PositionStreamer(100.0, -1.0)
+    with pytest.raises(ValueError, match="target"):
+        s.set_target(np.full(5, 0.0), np.zeros(6))

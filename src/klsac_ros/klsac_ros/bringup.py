@@ -17,6 +17,8 @@ Usage::
 
     bin/klsac-run klsac_ros bringup --profile sim
     bin/klsac-run klsac_ros bringup --profile sim_ground_truth -o policy_node.dry_run:=true
+    bin/klsac-run klsac_ros bringup --profile real -o policy_node.checkpoint:=DIR \
+        -o policy_node.managed:=true    # = real.launch.py managed:=true (lifecycle node)
 """
 
 from __future__ import annotations

@@ -19,7 +19,8 @@ So every target lies inside the joint limits and at most ``max_delta + limit_tol
 from the measured state (property-tested over random states up to 1.3x the limits).
 
 :func:`trajectory_duration` gives the ``time_from_start`` of a trajectory point so the
-fastest joint stays under the velocity limit.
+fastest joint stays under the velocity limit; :class:`PositionStreamer` does the same for
+the forward position controller, as a stream of setpoints.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ClampResult", "SafetyLimits", "StateOutsideLimitsError", "box_violation", "clamp_increment",
-           "trajectory_duration"]
+__all__ = ["ClampResult", "PositionStreamer", "SafetyLimits", "StateOutsideLimitsError", "box_violation",
+           "clamp_increment", "trajectory_duration"]
 
 
 class StateOutsideLimitsError(ValueError):
@@ -178,3 +179,66 @@ def trajectory_duration(
         raise ValueError("velocity_limit must be > 0 and velocity_scale in (0, 1]")
     peak = float(np.max(np.abs(np.asarray(delta, dtype=np.float64)))) if np.size(delta) else 0.0
     return max(float(min_duration), peak / (velocity_limit * velocity_scale))
+
+
+class PositionStreamer:
+    """Velocity-limited setpoints for a position-streaming controller (pure, no ROS).
+
+    The UR driver's ``forward_position_controller`` takes every message as the next servo
+    setpoint with no interpolation and no limits: a policy target 0.12 rad away sent as one
+    message is a jump the arm tries to make in one control cycle. The node instead calls
+    :meth:`next` at ``rate`` Hz: the setpoint moves from where the stream stands towards the
+    latest target along a straight line in joint space, the fastest joint at
+    ``velocity_limit * velocity_scale`` at most, and stops at the target (the controller
+    holds the last setpoint). :meth:`stop` ends the stream where it stands (a closed gate:
+    nothing more is sent, the arm holds).
+
+    A new stream starts from the last setpoint sent when that is within ``resume_tolerance``
+    of the measured joints (one continuous motion across decisions), else from the
+    measured joints (the arm was moved by something else, e.g. the pendant).
+    """
+
+    def __init__(self, rate: float, velocity_limit: float, velocity_scale: float = 1.0,
+                 resume_tolerance: float = 0.05) -> None:
+        if not (np.isfinite(rate) and rate > 0):
+            raise ValueError(f"rate: must be a positive number of Hz, got {rate!r}")
+        trajectory_duration(np.zeros(1), velocity_limit, velocity_scale)  # validates both
+        if not (np.isfinite(resume_tolerance) and resume_tolerance >= 0):
+            raise ValueError(f"resume_tolerance: must be >= 0, got {resume_tolerance!r}")
+        self.step = float(velocity_limit) * float(velocity_scale) / float(rate)  # rad per setpoint
+        self.resume_tolerance = float(resume_tolerance)
+        self._setpoint: NDArray[np.float64] | None = None  # last one sent
+        self._target: NDArray[np.float64] | None = None
+
+    @property
+    def active(self) -> bool:
+        """A target is set and not yet reached."""
+        return self._target is not None
+
+    def set_target(self, target: ArrayLike, measured: ArrayLike) -> None:
+        """Stream towards ``target`` (absolute joint positions, already clamped)."""
+        tgt = np.asarray(target, dtype=np.float64).reshape(-1)
+        q = np.asarray(measured, dtype=np.float64).reshape(-1)
+        if tgt.shape != q.shape or not (np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))):
+            raise ValueError("target / measured: finite joint vectors of the same length expected")
+        last = self._setpoint
+        if last is None or last.shape != q.shape or float(np.max(np.abs(last - q))) > self.resume_tolerance:
+            self._setpoint = q.copy()
+        self._target = tgt
+
+    def next(self) -> NDArray[np.float64] | None:
+        """The next setpoint to send, or None (no target, or the target was sent)."""
+        if self._target is None or self._setpoint is None:
+            return None
+        gap = self._target - self._setpoint
+        peak = float(np.max(np.abs(gap))) if gap.size else 0.0
+        if peak <= self.step:
+            self._setpoint = self._target.copy()
+            self._target = None
+        else:
+            self._setpoint = self._setpoint + gap * (self.step / peak)
+        return self._setpoint.copy()
+
+    def stop(self) -> None:
+        """End the stream at the last setpoint sent."""
+        self._target = None

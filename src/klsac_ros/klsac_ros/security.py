@@ -12,6 +12,16 @@ relative to the node's namespace otherwise. On the cell the file is the input of
 
 (docs/security.md walks through the keystore, the enclaves and the driver's side).
 
+A node that can run managed (``policy_node managed:=true``, a ROS 2 lifecycle node) is read
+in both modes, and its enclave allows the union: one policy file for the cell whichever
+mode the node is started in (it is the same node, the same enclave). A managed node adds
+the lifecycle services (:data:`LIFECYCLE_SERVICES`) and ``~/transition_event`` at once,
+but its subscriptions and publishers only at ``configure``: the generator runs a managed
+copy of the node next to the unmanaged one (named ``<name>_managed``, so the two can share
+one graph and one start-up), takes it through ``configure`` and then ``activate`` with
+``change_state``, reads the settled graph in each of the two states and folds the copy's
+permissions into the node's own (:func:`managed_copies`, :func:`read_policy`).
+
 This machine cannot run DDS security: the Fast DDS of the ROS 2 wheels is built without
 the security plugins (no ``builtin.PKI-DH`` in ``libfastrtps``), so the policy is
 generated and checked here, and enforced only on a ROS install with security support.
@@ -25,16 +35,42 @@ import random
 import sys
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["ENCLAVE_PREFIX", "POLICY_VERSION", "graph_policy", "main", "policy_xml", "relative_name"]
+if TYPE_CHECKING:
+    from klsac_ros.nodes_config import Profile
+
+__all__ = [
+    "ENCLAVE_PREFIX",
+    "LIFECYCLE_SERVICES",
+    "LIFECYCLE_TOPICS",
+    "MANAGED_SUFFIX",
+    "POLICY_VERSION",
+    "READ_TRANSITIONS",
+    "graph_policy",
+    "main",
+    "managed_copies",
+    "policy_xml",
+    "read_policy",
+    "relative_name",
+    "settled_graph_policy",
+    "transition_nodes",
+]
 
 #: ``policy version`` of sros2's ``policy.xsd`` (sros2 0.13.0, Jazzy).
 POLICY_VERSION = "0.2.0"
 #: Enclave of node ``n``: ``/klsac/n`` (``--ros-args --enclave /klsac/n`` on the cell).
 ENCLAVE_PREFIX = "/klsac"
+#: What a managed (lifecycle) node serves from its start: rcl_lifecycle's communication
+#: interface, made by rclpy's ``LifecycleNodeMixin`` (``enable_communication_interface``).
+LIFECYCLE_SERVICES = ("~/change_state", "~/get_available_states", "~/get_available_transitions",
+                      "~/get_state", "~/get_transition_graph")
+#: ... and publishes (lifecycle_msgs/TransitionEvent on every transition).
+LIFECYCLE_TOPICS = ("~/transition_event",)
+#: Name suffix of the managed copy of a node while its graph is read (:func:`managed_copies`).
+MANAGED_SUFFIX = "_managed"
 
 # (element, rule attribute) per graph query, in the order they are written
 _KINDS = (
@@ -124,13 +160,119 @@ def settled_graph_policy(node: Any, nodes: Sequence[str], executor: Any, quiet: 
     raise RuntimeError(f"the graph of {sorted(wanted)} did not settle in {timeout:.0f} s")
 
 
-def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any]] = (), settle: float = 3.0,
-             timeout: float = 60.0) -> str:
-    """Start ``profile``'s nodes on a private domain (``overrides``: ``(node, parameter,
-    value)``, e.g. the policy's checkpoint) and return their policy document.
+def managed_copies(profile: Profile, keys: Sequence[str]) -> tuple[Profile, dict[str, str]]:
+    """``profile`` plus, for each node key in ``keys``, a copy of that node with ``managed:
+    true`` named ``<name>_managed`` (same namespace, parameters and remappings otherwise).
+
+    Returns:
+        The extended profile and ``{copy's node name: node name}`` (for :func:`read_policy`).
 
     Raises:
-        LookupError / RuntimeError: a node did not come up or exited.
+        ValueError: a key is not a node of the profile.
+    """
+    from dataclasses import replace
+
+    from klsac_ros.nodes_config import Profile
+
+    specs = {spec.key: spec for spec in profile.nodes}
+    unknown = [k for k in keys if k not in specs]
+    if unknown:
+        raise ValueError(f"profile {profile.name!r} does not start {unknown}")
+    copies: dict[str, str] = {}
+    extra = []
+    for key in keys:
+        spec = specs[key]
+        name = spec.name or spec.key  # the node names (keys are the default names)
+        copy = name + MANAGED_SUFFIX
+        extra.append(replace(spec, key=key + MANAGED_SUFFIX, name=copy, parameters={**spec.parameters, "managed": True}))
+        copies[copy] = name
+    return Profile(profile.name, profile.description, (*profile.nodes, *extra)), copies
+
+
+def transition_nodes(node: Any, executor: Any, names: Iterable[str], transition: str = "configure",
+                     timeout: float = 60.0) -> None:
+    """Take each named managed node through the lifecycle ``transition`` (a label:
+    ``configure``, ``activate``, ...) with ``<ns>/<name>/change_state``, as ``ros2
+    lifecycle set NAME TRANSITION`` does, with rclpy ``node`` spun by ``executor``.
+
+    Raises:
+        RuntimeError: a node or its service did not appear, or refused the transition (its
+            log says why, e.g. a bad checkpoint), within ``timeout`` s.
+    """
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    transition_id = getattr(Transition, f"TRANSITION_{transition.upper()}")
+    deadline = time.monotonic() + timeout
+
+    def spin_until(cond: Any, what: str) -> None:
+        while not cond():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{what} in {timeout:.0f} s")
+            executor.spin_once(timeout_sec=0.1)
+
+    def namespace(name: str) -> str | None:
+        return dict(node.get_node_names_and_namespaces()).get(name)
+
+    for name in names:
+        spin_until(lambda n=name: namespace(n) is not None, f"node {name} did not appear")
+        ns = str(namespace(name))
+        client = node.create_client(ChangeState, f"{ns.rstrip('/')}/{name}/change_state")
+        try:
+            spin_until(client.service_is_ready, f"{client.srv_name} did not appear (not a managed node?)")
+            future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+            spin_until(future.done, f"{client.srv_name}: no answer")
+            if not future.result().success:
+                raise RuntimeError(f"{name} refused {transition} (see its log: a bad checkpoint?)")
+        finally:
+            node.destroy_client(client)
+
+
+#: The lifecycle states a managed copy is read in, by the transitions that reach them:
+#: inactive (configure made the subscriptions and publishers) and active (what it runs in).
+READ_TRANSITIONS = ("configure", "activate")
+
+
+def read_policy(node: Any, executor: Any, names: Sequence[str], copies: Mapping[str, str] | None = None,
+                quiet: float = 3.0, timeout: float = 60.0,
+                transitions: Sequence[str] = READ_TRANSITIONS) -> dict[tuple[str, str], dict[tuple[str, str], list[str]]]:
+    """Permissions of the running nodes ``names`` plus their managed ``copies`` (``{copy:
+    node}``, :func:`managed_copies`): the copies are taken through each of ``transitions``
+    in turn and the graph is read once it has settled after each one
+    (:func:`settled_graph_policy`); the union of the reads, with each copy's permissions
+    merged into its node's.
+
+    Raises:
+        RuntimeError / LookupError: a node did not come up, refused a transition, or the
+            graph kept changing, within ``timeout`` s in all.
+    """
+    copies = dict(copies or {})
+    deadline = time.monotonic() + timeout
+    reads = []
+    for transition in transitions if copies else ():
+        transition_nodes(node, executor, copies, transition, max(1.0, deadline - time.monotonic()))
+        reads.append(settled_graph_policy(node, [*names, *copies], executor, quiet,
+                                          max(1.0, deadline - time.monotonic())))
+    if not reads:
+        reads.append(settled_graph_policy(node, names, executor, quiet, timeout))
+    perms: dict[tuple[str, str], dict[tuple[str, str], list[str]]] = {}
+    for read in reads:
+        for (ns, name), found in read.items():
+            into = perms.setdefault((ns, copies.get(name, name)), {})
+            for kind, exprs in found.items():
+                into[kind] = sorted({*into.get(kind, []), *exprs})
+    return perms
+
+
+def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any]] = (), settle: float = 3.0,
+             timeout: float = 90.0, managed: Sequence[str] = ()) -> str:
+    """Start ``profile``'s nodes on a private domain (``overrides``: ``(node, parameter,
+    value)``, e.g. the policy's checkpoint) and return their policy document; each node key
+    in ``managed`` is read unmanaged and managed (configured), and allowed both.
+
+    Raises:
+        LookupError / RuntimeError / ValueError: a node did not come up, exited, or refused
+            configure; a ``managed`` key is not in the profile.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -142,6 +284,7 @@ def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     prof = load_profile(config, profile, list(overrides), None)
     names = [spec.name or spec.key for spec in prof.nodes]  # the node names (keys are the default names)
+    prof, copies = managed_copies(prof, managed)
     with Supervisor(prof, grace=3.0, output=None) as sup:
         rclpy.init()
         try:
@@ -149,7 +292,7 @@ def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any
             executor = SingleThreadedExecutor()
             executor.add_node(probe)
 
-            perms = settled_graph_policy(probe, names, executor, settle, timeout)
+            perms = read_policy(probe, executor, names, copies, settle, timeout)
             if sup.exited():
                 raise RuntimeError(f"a node exited: {[p.spec.key for p in sup.exited()]}")
             return policy_xml(perms)
@@ -168,11 +311,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--checkpoint", default=None,
                         help="policy_node checkpoint (the nodes must run to show their endpoints; "
                         "default: the shipped models/ur5_grasp)")
+    parser.add_argument("--managed", nargs="*", default=None, metavar="NODE",
+                        help="nodes also read as managed (lifecycle) nodes, configured and activated, and allowed both ways "
+                        "(default: policy_node if the profile starts it; --managed alone: none)")
     args = parser.parse_args(argv)
     config = args.config or default_config_path()
     checkpoint = args.checkpoint or str(config.resolve().parent.parent / "models" / "ur5_grasp")
     try:
-        text = generate(args.profile, config, [("policy_node", "checkpoint", checkpoint)])
+        if args.managed is None:
+            from klsac_ros.nodes_config import load_profile
+
+            keys = {spec.key for spec in load_profile(config, args.profile).nodes}
+            args.managed = [k for k in ("policy_node",) if k in keys]
+        text = generate(args.profile, config, [("policy_node", "checkpoint", checkpoint)], managed=args.managed)
     except (LookupError, RuntimeError, ValueError) as err:
         print(f"klsac_ros.security: error: {err}", file=sys.stderr)
         return 2

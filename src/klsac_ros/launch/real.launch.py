@@ -15,8 +15,18 @@ Arguments:
     checkpoint:=DIR            klsac_core checkpoint for policy_node (required)
     command_interface:=trajectory | forward_position
     dry_run:=true|false        policy and gripper nodes decide and log but send nothing (default true)
+    managed:=true|false        policy_node as a ROS 2 managed (lifecycle) node (default false)
     config:=PATH               nodes YAML (default: share/klsac_ros/config/nodes.yaml)
     launch_drivers:=true|false start the UR and RealSense drivers here (default true)
+
+``managed:=true`` starts policy_node unconfigured: nothing is loaded or sent until
+``ros2 lifecycle set /policy_node configure`` (loads the checkpoint) and ``activate`` (arms);
+``deactivate`` disarms and ``~/arm`` is refused. Arming is then the activate transition, so
+start it with ``dry_run:=false`` to move the arm (with ``dry_run:=true`` an active node
+computes and sends nothing, and the gripper node stays in dry run too). The default stays
+``false``: the unmanaged node with ``dry_run:=true`` and ``~/arm`` is today's procedure, and
+a managed default under the ``dry_run:=true`` default would give a node that no transition
+can arm. ``bringup --profile real -o policy_node.managed:=true`` is the same override.
 """
 
 from pathlib import Path
@@ -36,12 +46,15 @@ from klsac_ros.params import initial_joint_controller
 def _nodes(context, *args, **kwargs):
     config = LaunchConfiguration("config").perform(context)
     dry_run = LaunchConfiguration("dry_run").perform(context).lower() == "true"
+    managed = LaunchConfiguration("managed").perform(context).lower() == "true"
     overrides = [
         ("policy_node", "checkpoint", LaunchConfiguration("checkpoint").perform(context)),
         ("policy_node", "command_interface", LaunchConfiguration("command_interface").perform(context)),
         # every node that can move something: the arm (policy) and the gripper (set_io)
         ("policy_node", "dry_run", dry_run),
         ("gripper_node", "dry_run", dry_run),
+        # a plain Node action: `ros2 lifecycle set` drives it (no transition is emitted here)
+        ("policy_node", "managed", managed),
     ]
     prof = load_profile(config, "real", overrides)
     return [
@@ -99,6 +112,13 @@ def generate_launch_description():
             DeclareLaunchArgument("checkpoint"),
             DeclareLaunchArgument("command_interface", default_value="trajectory"),
             DeclareLaunchArgument("dry_run", default_value="true"),
+            DeclareLaunchArgument(
+                "managed",
+                default_value="false",
+                choices=["true", "false"],
+                description="policy_node as a managed (lifecycle) node: starts unconfigured, "
+                "`ros2 lifecycle set /policy_node configure` loads, `activate` arms (with dry_run:=false)",
+            ),
             DeclareLaunchArgument("config", default_value=default_config),
             DeclareLaunchArgument("launch_drivers", default_value="true"),
             ur,
