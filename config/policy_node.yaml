@@ -29,6 +29,7 @@
     command_interface: trajectory     # trajectory | forward_position | none
     trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory
     forward_topic: forward_position_controller/commands
+    forward_rate: 125.0               # real time: velocity-limited setpoints per second (0: one per decision)
     command_topic: klsac/policy/command
     dry_run: false
     managed: false                    # true: lifecycle node (configure, activate = arm); see params.py

@@ -73,6 +73,7 @@ def managed(ros: Any, launch_module: Any, checkpoint_dir: Path) -> Any:
             ("policy_node", "use_sim_time", False),
             ("policy_node", "use_status", False),
             ("policy_node", "command_interface", "forward_position"),
+            ("policy_node", "forward_rate", 0.0),  # one message per decision (streaming: its own test)
             ("policy_node", "input_timeout", TIMEOUT),
             ("policy_node", "log_throttle", 0.0),
         ],

@@ -104,6 +104,7 @@ def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-unty
             ("policy_node", "use_sim_time", False),
             ("policy_node", "use_status", False),
             ("policy_node", "command_interface", "forward_position"),
+            ("policy_node", "forward_rate", 0.0),  # one message per decision (streaming: its own test)
             ("policy_node", "input_timeout", TIMEOUT),
             ("policy_node", "object_hold", 0.0),
             ("policy_node", "log_throttle", 0.0),
@@ -438,3 +439,51 @@ def test_diagnostics_report_counts_inputs_and_the_driver_state(policy: Any) -> N
     assert level == 1 and values["program_running"] == "false"
     feeder.running.publish(Bool(data=True))
     spin_for(feeder.node, 0.1)
+
+
+@pytest.mark.ros
+def test_forward_position_streams_velocity_limited_setpoints_and_stops_with_the_program(
+        policy: Any, launch_module: Any, checkpoint: Path) -> None:
+    """Issue 15 #4: in real time the forward position controller gets setpoints at
+    ``forward_rate`` whose steps respect ``velocity_limit * velocity_scale``; the stream ends
+    at the decision's target (what the module's node, ``forward_rate: 0``, sends as one
+    message), and stops where it is when the robot program stops."""
+    from std_msgs.msg import Bool, Float64MultiArray
+
+    feeder, _ = policy
+    rate, limit = 50.0, 0.02  # 0.0004 rad per setpoint: a 0.015 rad step is ~38 setpoints
+    stream: list[Any] = []
+    feeder.node.create_subscription(Float64MultiArray, "/klsac_test/stream", stream.append, 100)
+    sup = _observer_node(launch_module, checkpoint, "sim_realtime", command_interface="forward_position",
+                         forward_topic="/klsac_test/stream", forward_rate=rate, velocity_limit=limit,
+                         input_timeout=5.0)
+    assert spin_until(feeder.node, lambda: feeder.node.count_publishers("/klsac_test/stream") > 0, 60.0), logs_of(sup)
+    assert spin_until(feeder.node, lambda: (feeder.step(), len(stream) > 0)[1], 60.0), logs_of(sup)
+    spin_for(feeder.node, 3.0)  # the streams of those decisions end
+    # the arm is measured 0.1 rad away from where the last stream ended: a new stream starts there
+    q = np.asarray(HOME_Q, dtype=np.float64) + np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    n_stream = len(stream)
+    feeder.step(q=q)  # one state: one decision of each node
+    target = np.asarray(feeder.expect_command().data)
+    spin_for(feeder.node, 2.5)
+    points = [np.asarray(m.data) for m in stream[n_stream:]]
+    assert len(points) >= 10, (len(points), target - q)
+    prev = q
+    for p in points:
+        assert np.max(np.abs(p - prev)) <= limit / rate + 1e-9
+        prev = p
+    np.testing.assert_allclose(points[-1], target, atol=1e-12)
+
+    n_stream = len(stream)
+    feeder.step()  # HOME: 0.1 rad from the last setpoint, a new stream from HOME
+    assert spin_until(feeder.node, lambda: len(stream) >= n_stream + 3, 3.0), "no new stream"
+    feeder.running.publish(Bool(data=False))  # mid-stream: the program stops
+    spin_for(feeder.node, 0.3)
+    n_after = len(stream)
+    spin_for(feeder.node, 1.0)
+    assert len(stream) == n_after, "setpoints after the program stopped"
+    assert n_after - n_stream < len(points) - 3, "the stream ran to its end"
+    assert "stream_stopped:program_not_running" in (Path(sup.log_dir) / "policy_node.log").read_text()
+    feeder.running.publish(Bool(data=True))
+    spin_for(feeder.node, 0.1)
+    sup.shutdown()

@@ -108,6 +108,10 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("trajectory_topic", "scaled_joint_trajectory_controller/joint_trajectory", "JointTrajectory out"),
     ParamSpec("forward_topic", "forward_position_controller/commands", "Float64MultiArray out"),
+    ParamSpec("forward_rate", 125.0, "forward_position in real time: setpoints per second streamed towards each "
+              "target, the fastest joint at velocity_limit * velocity_scale (the controller takes every message "
+              "as the next servo setpoint, with no limits); 0: one message per decision (lock-step always)",
+              (0.0, 1000.0)),
     ParamSpec("command_topic", "klsac/policy/command", "klsac_interfaces/JointIncrement out"),
     ParamSpec("dry_run", False, "compute and log, send nothing to the robot", read_only=False),
     ParamSpec(
@@ -119,8 +123,10 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     # safety
     ParamSpec("max_joint_step", math.nan, "rad per action unit and per-step clamp (NaN: env config)"),
-    ParamSpec("velocity_limit", math.pi, "joint velocity limit [rad/s] for time_from_start", (1e-3, 10.0)),
-    ParamSpec("velocity_scale", 1.0, "fraction of velocity_limit a trajectory may use", (0.01, 1.0)),
+    ParamSpec("velocity_limit", math.pi, "joint velocity limit [rad/s] for time_from_start and the forward "
+              "stream", (1e-3, 10.0)),
+    ParamSpec("velocity_scale", 1.0, "fraction of velocity_limit a trajectory or the forward stream may use",
+              (0.01, 1.0)),
     ParamSpec("min_trajectory_duration", 0.0, "lower bound of time_from_start [s]", (0.0, 60.0)),
     ParamSpec("workspace_min", [-1.0, -1.0, -0.05], "gripper-centre box lower corner in base_link [m]"),
     ParamSpec("workspace_max", [1.0, 1.0, 1.2], "gripper-centre box upper corner in base_link [m]"),

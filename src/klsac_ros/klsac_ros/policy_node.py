@@ -114,6 +114,7 @@ from klsac_ros.conversions import (
 )
 from klsac_ros.params import POLICY_PARAMETERS
 from klsac_ros.safety import (
+    PositionStreamer,
     SafetyLimits,
     StateOutsideLimitsError,
     clamp_increment,
@@ -242,6 +243,8 @@ class PolicyNode(LifecycleNode):
         self._cmd_pub: Any = None
         self._traj_pub: Any = None
         self._fwd_pub: Any = None
+        self._streamer: PositionStreamer | None = None  # forward_position in real time
+        self._stream_timer: Any = None
         self._obstacles = False
         self._n_obstacles = 0
         self._object_topic = ""
@@ -310,6 +313,10 @@ class PolicyNode(LifecycleNode):
             self._traj_pub = pub(JointTrajectory, p["trajectory_topic"], reliable, managed=True)
         elif p["command_interface"] == "forward_position":
             self._fwd_pub = pub(Float64MultiArray, p["forward_topic"], reliable, managed=True)
+            if not self._lockstep and float(p["forward_rate"]) > 0:
+                self._streamer = PositionStreamer(float(p["forward_rate"]), float(p["velocity_limit"]),
+                                                  float(p["velocity_scale"]))
+                self._stream_timer = self.create_timer(1.0 / float(p["forward_rate"]), self._on_stream_tick)
         sub(JointState, p["joint_states_topic"], self._on_joint_state, reliable)
         if p["gripper_source"] == "tcp_pose":
             sub(PoseStamped, p["tcp_pose_topic"], self._on_tcp_pose, reliable)
@@ -337,6 +344,9 @@ class PolicyNode(LifecycleNode):
                 self.destroy_publisher(publisher)
         self._subs, self._pubs = [], []
         self._cmd_pub = self._traj_pub = self._fwd_pub = None
+        if self._stream_timer is not None:
+            self.destroy_timer(self._stream_timer)
+        self._streamer = self._stream_timer = None
         self.policy = None
         self._rules = {}
         self._reset_inputs()
@@ -681,6 +691,26 @@ class PolicyNode(LifecycleNode):
         if self._pending is not None:
             self._try_decide(time.perf_counter_ns())
 
+    def _on_stream_tick(self) -> None:
+        """forward_position in real time: the next velocity-limited setpoint towards the last
+        decision's target (:class:`~klsac_ros.safety.PositionStreamer`), while every gate
+        stays open and the joint states stay fresh; otherwise the stream ends where it is
+        (the controller holds the last setpoint)."""
+        streamer = self._streamer
+        if streamer is None or not streamer.active or self._fwd_pub is None:
+            return
+        reason = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
+        joints = self._cache.get("joints")
+        if not reason and (joints is None or time.perf_counter_ns() - joints.received_ns > self._joint_age_ns):
+            reason = "stale:joint_states"
+        if reason:
+            streamer.stop()
+            self._block(f"stream_stopped:{reason}")
+            return
+        setpoint = streamer.next()
+        if setpoint is not None:
+            self._fwd_pub.publish(forward_command_msg(setpoint))
+
     # -- decision --------------------------------------------------------------------------
     def _block(self, reason: str) -> None:
         key = reason.split(":")[0] if reason else "unknown"
@@ -790,7 +820,11 @@ class PolicyNode(LifecycleNode):
                 # real time: zero stamp = "start now" for the joint trajectory controller.
                 self._traj_pub.publish(trajectory_msg(result.target, duration, stamp if self._lockstep else None))
             elif self._fwd_pub is not None:
-                self._fwd_pub.publish(forward_command_msg(result.target))
+                if self._streamer is None:  # lock-step: one command is one simulator step
+                    self._fwd_pub.publish(forward_command_msg(result.target))
+                else:  # real time: velocity-limited setpoints at forward_rate (_on_stream_tick)
+                    self._streamer.set_target(result.target, q)
+                    self._on_stream_tick()
             else:
                 reason = "command_interface:none"
         sent = reason == ""
