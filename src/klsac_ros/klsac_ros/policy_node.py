@@ -584,7 +584,7 @@ class PolicyNode(LifecycleNode):
             values[f"age_{name}"] = (now - sample.received_ns) * 1e-9 if sample is not None else math.nan
         values.update({f"blocked_{k}": v for k, v in sorted(self.blocked.items())})
         values.update({f"dropped_{k}": v for k, v in sorted(self.dropped.items())})
-        gate = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
+        gate = self._command_gate()
         return (1, f"not commanding: {gate}", values) if gate else (0, "commanding", values)
 
     def _publish_diagnostics(self) -> None:
@@ -605,6 +605,11 @@ class PolicyNode(LifecycleNode):
             self._speed_scaling = None
             return
         self._speed_scaling = value
+
+    def _command_gate(self) -> str:
+        """Why no command may go out now ('' = one may): the lifecycle state (managed),
+        ``dry_run``, then the driver's state (:meth:`_gate`)."""
+        return self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
 
     def _gate(self) -> str:
         """Why the driver's state forbids a command now ('' = it does not)."""
@@ -699,7 +704,7 @@ class PolicyNode(LifecycleNode):
         streamer = self._streamer
         if streamer is None or not streamer.active or self._fwd_pub is None:
             return
-        reason = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
+        reason = self._command_gate()
         joints = self._cache.get("joints")
         if not reason and (joints is None or time.perf_counter_ns() - joints.received_ns > self._joint_age_ns):
             reason = "stale:joint_states"
@@ -774,7 +779,7 @@ class PolicyNode(LifecycleNode):
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
         ready_ns = time.perf_counter_ns()
         if self._training is not None:
-            reason = "dry_run" if self._dry_run else self._gate()
+            reason = self._command_gate()
             if reason:
                 # training draws no action for a state whose command cannot go out: the
                 # sampler's stream (and so the run) must not depend on when the driver's
@@ -807,7 +812,7 @@ class PolicyNode(LifecycleNode):
             return
         self.decisions += 1
         stamp = ns_to_time(stamp_ns)
-        reason = self._lifecycle_gate() or ("dry_run" if self._dry_run else self._gate())
+        reason = self._command_gate()
         if not reason:
             if self._traj_pub is not None:
                 duration = trajectory_duration(
