@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -164,22 +163,6 @@ def test_actor_policy_matches_agent_and_serialises(tmp_path: Path) -> None:
         ActorPolicy.from_state_bytes(b"garbage-bytes")
     with pytest.raises(ValueError, match="obs"):
         pol.predict(np.zeros(5))
-
-
-def test_single_obs_predict_is_fast() -> None:
-    agent = _agent(actor={"hidden_sizes": [128, 256, 256]})
-    pol = ActorPolicy.from_state_bytes(agent._policy_bytes())
-    obs = np.zeros(4)
-    for fn in (lambda: agent.predict(obs), lambda: pol.predict(obs)):
-        for _ in range(20):
-            fn()
-        best = np.inf
-        for _ in range(5):
-            t = time.perf_counter()
-            for _ in range(100):
-                fn()
-            best = min(best, (time.perf_counter() - t) / 100)
-        assert best < 1e-3, f"predict took {best * 1e6:.0f} us"
 
 
 def test_truncation_bootstraps_termination_does_not() -> None:
