@@ -130,6 +130,9 @@ profiles:
         object_source: perception
         use_status: true
         object_max_lag: 1.0
+        # the gripper hides the cube's marker when it is near it: act on the last pose (the
+        # cube only moves when pushed or grasped) instead of stopping the episode
+        object_hold: 30.0
   real:
     description: >-
       Real cell: the UR driver (ur_robot_driver) and realsense2_camera are started by
@@ -141,6 +144,9 @@ profiles:
         mode: realtime
         object_source: perception
         use_status: false
+        # the gripper hides the cube's marker when it is near it: act on the last pose (the
+        # cube only moves when pushed or grasped) instead of stopping the episode
+        object_hold: 30.0               # (found by tests/ros/test_cell_episode.py: 0 stops at the cube)
         velocity_scale: 0.5
         min_trajectory_duration: 0.1
         sched_priority: 20            # SCHED_FIFO if permitted (p99 latency), else a warning
@@ -163,6 +169,9 @@ profiles:
         object_source: perception
         use_status: true
         object_max_lag: 1.0
+        # the gripper hides the cube's marker when it is near it: act on the last pose (the
+        # cube only moves when pushed or grasped) instead of stopping the episode
+        object_hold: 30.0
       gripper_node: {use_sim_time: true}
   train:
     description: >-

@@ -561,10 +561,18 @@ class SimNode(Node):
         if time.monotonic() - self._last_publish >= float(self._p["republish_period"]):
             self._publish_state(camera=self._camera)
 
+    def _stand(self) -> None:
+        """Real time, no step this tick: the arm stands, the clock goes on. The driver's
+        ``/joint_states`` carry a fresh stamp every cycle whether the arm moves or not; a
+        stamp repeated at rest would read as a frozen driver (``policy_node`` answers a stamp
+        once: a command dropped here, e.g. racing a program stop, would never be re-decided)."""
+        self._sim_ns += self._period_ns
+        self._publish_state(camera=False)
+
     def _on_control_timer(self) -> None:
         if not self._program_running:  # the program stopped: the arm stands, the commands are gone
             self._hold = self._trajectory = None
-            self._publish_state(camera=False)
+            self._stand()
             return
         if self._trajectory is not None:
             start_ns, q0, points = self._trajectory
@@ -573,10 +581,10 @@ class SimNode(Node):
         elif self._hold is not None:
             target = self._hold
         else:
-            self._publish_state(camera=False)  # resting: no command since the reset
+            self._stand()  # resting: no command since the reset
             return
         if self._episode_over and self._p["end_episodes"]:
-            self._publish_state(camera=False)
+            self._stand()
             return
         self._unexecuted = False
         try:

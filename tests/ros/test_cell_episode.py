@@ -1,0 +1,98 @@
+"""Issue 15, "done when": the cell's nodes through a whole episode, in real time.
+
+``sim_node`` stands in for the UR driver and the camera exactly as a cell would see them: it
+publishes ``/joint_states``, the latched ``robot_program_running``, the speed scaling, the
+D435i's colour/depth topics, serves ``/io_and_status_controller/set_io`` and closes its
+gripper *only* when the tool output is set (``gripper_mode: io``), and moves only on the
+scaled JTC topic. The profile ``sim_io`` runs the cell's nodes against it: ``object_localizer``
+(ArUco + depth on the rendered frames), ``policy_node`` with the shipped grasp policy
+(``models/ur5_grasp``) in real time, and ``gripper_node`` calling ``set_io`` by the grasp rule.
+This client reads only the driver's documented topics, the task status and the driver's
+``program_running`` stand-in parameter.
+
+What is checked: while the robot program is stopped no trajectory reaches the controller;
+once it runs the policy commands; the program stopped mid-episode stops the commands within
+``input_timeout``; resumed, the episode goes on and ends with the cube on the target, the
+gripper having closed and opened through the tool output (the ``real`` profile's nodes
+differ only in their inputs: the task status and the target come from the simulator here).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ros_helpers import logs_of, spin_for, spin_until
+
+ROOT = Path(__file__).resolve().parents[2]
+JTC = "/scaled_joint_trajectory_controller/joint_trajectory"
+TOOL_OUT = 16  # ur_msgs PIN_TOOL_DOUT0: gripper_node's default pin
+
+
+@pytest.mark.ros
+def test_shipped_policy_places_on_the_cell_stand_in_and_obeys_the_program_state(ros: Any, launch: Any) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import Bool
+    from trajectory_msgs.msg import JointTrajectory
+
+    from klsac_interfaces.msg import TaskStatus
+    from ur5_sim_bridge.conversions import record_qos
+    from ur_msgs.msg import IOStates
+
+    sup = launch("sim_io", [("sim_node", "program_running", False),  # the pendant's program not started
+                            ("policy_node", "checkpoint", str(ROOT / "models" / "ur5_grasp"))])
+    node = Node("cell_client")
+    commands: list[float] = []  # receipt times of the controller's trajectories
+    status: list[Any] = []
+    tool_out: list[bool] = []
+    running: list[bool] = []
+    node.create_subscription(JointTrajectory, JTC, lambda m: commands.append(time.monotonic()), 10)
+    node.create_subscription(TaskStatus, "/klsac/task/status", status.append, record_qos())
+    node.create_subscription(IOStates, "/io_and_status_controller/io_states",
+                             lambda m: tool_out.append(bool(m.digital_out_states[TOOL_OUT].state)), 10)
+    node.create_subscription(Bool, "/io_and_status_controller/robot_program_running",
+                             lambda m: running.append(bool(m.data)),
+                             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    params = node.create_client(SetParameters, "/sim_node/set_parameters")
+    try:
+        assert spin_until(node, lambda: bool(status) and running == [False] and params.service_is_ready()
+                          and node.count_subscribers(JTC) > 0 and bool(tool_out), 90.0), logs_of(sup)
+
+        def set_running(value: bool) -> float:
+            fut = params.call_async(SetParameters.Request(parameters=[Parameter(
+                name="program_running", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))]))
+            assert spin_until(node, fut.done, 10.0) and fut.result().results[0].successful
+            assert spin_until(node, lambda: running[-1] is value, 10.0)
+            return time.monotonic()
+
+        # the perception and the policy are up (their logs) but the program is stopped: nothing
+        assert spin_until(node, lambda: "program_not_running" in (sup.log_dir / "policy_node.log").read_text(),
+                          60.0), logs_of(sup)
+        spin_for(node, 1.0)
+        assert commands == [], "a trajectory while the robot program was stopped"
+        set_running(True)
+        assert spin_until(node, lambda: len(commands) >= 3, 30.0), logs_of(sup)
+        assert not status[-1].terminated and not status[-1].truncated
+        stopped = set_running(False)  # mid-episode
+        spin_for(node, 1.5)
+        late = [t - stopped for t in commands if t > stopped + 0.5]  # policy_node input_timeout 0.5 s
+        assert late == [], f"trajectories {late} s after the program stopped"
+        step = status[-1].step
+        set_running(True)
+        n = len(commands)
+        assert spin_until(node, lambda: len(commands) > n, 10.0), "no command after the program resumed"
+        assert spin_until(node, lambda: status[-1].terminated or status[-1].truncated, 60.0), logs_of(sup)
+        final = status[-1]
+        assert final.success, (final, logs_of(sup))
+        assert final.step > step and any(s.grasped for s in status)
+        assert True in tool_out and tool_out[-1] is False  # closed, then opened, through set_io
+        assert sup.exited() == []
+        log = (sup.log_dir / "gripper_node.log").read_text()
+        assert "close: gripper centre" in log and "open: held cube" in log
+    finally:
+        node.destroy_node()
