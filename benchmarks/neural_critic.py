@@ -98,15 +98,9 @@ class NeuralCriticKLSAC(KLSAC):
 
     def update(self, atoms_added: int = 0, t0: float | None = None) -> UpdateStats:
         t0 = time.perf_counter() if t0 is None else t0
-        cfg = self.config
         self._critic_step()
         self.critic_updates += 1
-        actor_loss = alpha_loss = entropy = bc_loss = ratio = float("nan")
-        due = (self.critic_updates % cfg.actor.update_delay == 0 if cfg.actor.delay_unit == "updates"
-               else self.episodes % cfg.actor.update_delay == 0)
-        if due:
-            for _ in range(cfg.actor.gradient_steps):
-                actor_loss, alpha_loss, entropy, bc_loss, ratio = self._actor_step()
+        due, (actor_loss, alpha_loss, entropy, bc_loss, ratio) = self._actor_phase()
         return UpdateStats(
             env_steps=self.env_steps, critic_updates=self.critic_updates, critic_solved=True,
             critic_residual=self._q_loss, critic_method="mlp", q_mean=self._q_mean,

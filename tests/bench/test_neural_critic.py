@@ -48,13 +48,19 @@ def _reward(obs: np.ndarray, act: np.ndarray) -> np.ndarray:
     return obs[:, 0] + 2.0 * act[:, 1] - act[:, 0] ** 2
 
 
+def _one_step_episodes(agent, rng: np.random.Generator, n: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """``n`` terminal transitions with uniform states and actions and :func:`_reward`; the states."""
+    obs = rng.uniform(-1, 1, (n, 3))
+    act = rng.uniform(-1, 1, (n, 2))
+    for o, a, r in zip(obs, act, _reward(obs, act)):
+        agent.buffer.add(o, a, float(r), o, True, False)
+    return obs
+
+
 def test_terminal_transitions_fit_the_scaled_reward() -> None:
     agent = _agent()
     rng = np.random.default_rng(1)
-    obs = rng.uniform(-1, 1, (2000, 3))
-    act = rng.uniform(-1, 1, (2000, 2))
-    for o, a, r in zip(obs, act, _reward(obs, act)):
-        agent.buffer.add(o, a, float(r), o, True, False)
+    _one_step_episodes(agent, rng, 2000)
     for _ in range(1000):
         agent._critic_step()
     test_o = rng.uniform(-1, 1, (500, 3))
@@ -97,10 +103,7 @@ def test_the_actor_ascends_the_neural_critic() -> None:
     action gradient (finite differences of the critic, not the agent's own gradient)."""
     agent = _agent()
     rng = np.random.default_rng(2)
-    obs = rng.uniform(-1, 1, (1000, 3))
-    act = rng.uniform(-1, 1, (1000, 2))
-    for o, a, r in zip(obs, act, _reward(obs, act)):
-        agent.buffer.add(o, a, float(r), o, True, False)
+    obs = _one_step_episodes(agent, rng, 1000)
     for _ in range(800):
         agent._critic_step()
     s = torch.as_tensor(obs[:256], dtype=torch.float32)

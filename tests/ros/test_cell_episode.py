@@ -90,7 +90,12 @@ def test_shipped_policy_places_on_the_cell_stand_in_and_obeys_the_program_state(
         final = status[-1]
         assert final.success, (final, logs_of(sup))
         assert final.step > step and any(s.grasped for s in status)
-        assert True in tool_out and tool_out[-1] is False  # closed, then opened, through set_io
+        # closed, then opened, through set_io: the stand-in's own account (io_states is
+        # periodic, a short close can fall between two messages) and its last output state
+        sim_log = (sup.log_dir / "sim_node.log").read_text()
+        closed_at = sim_log.find("PIN_TOOL_DOUT0 = 1 -> gripper closed, cube grasped")
+        assert 0 <= closed_at < sim_log.find("PIN_TOOL_DOUT0 = 0 -> gripper open", closed_at), sim_log
+        assert spin_until(node, lambda: tool_out[-1] is False, 5.0)
         assert sup.exited() == []
         log = (sup.log_dir / "gripper_node.log").read_text()
         assert "close: gripper centre" in log and "open: held cube" in log

@@ -673,16 +673,7 @@ class KLSAC:
             self._last_solve = (float(np.mean(residuals)), method, q_mean)
         self.critic_updates += 1
 
-        actor_loss = alpha_loss = entropy = bc_loss = ratio = float("nan")
-        actor_updated = False
-        if cfg.actor.delay_unit == "updates":
-            due = self.critic_updates % cfg.actor.update_delay == 0
-        else:
-            due = self.episodes % cfg.actor.update_delay == 0
-        if due:
-            for _ in range(cfg.actor.gradient_steps):
-                actor_loss, alpha_loss, entropy, bc_loss, ratio = self._actor_step()
-            actor_updated = True
+        actor_updated, (actor_loss, alpha_loss, entropy, bc_loss, ratio) = self._actor_phase()
         residual, method, q_mean = self._last_solve
         return UpdateStats(
             env_steps=self.env_steps, critic_updates=self.critic_updates, critic_solved=solve,
@@ -692,6 +683,24 @@ class KLSAC:
             alpha=self.alpha, entropy=entropy, seconds=time.perf_counter() - t0,
             bc_loss=bc_loss, q_entropy_ratio=ratio,
         )
+
+    def _actor_phase(self) -> tuple[bool, tuple[float, float, float, float, float]]:
+        """The delayed actor update of Algorithm 2 (Table 2: every ``actor.update_delay``
+        updates or episodes, ``actor.gradient_steps`` steps of :meth:`_actor_step`).
+
+        Returns:
+            ``(ran, last step's (loss, alpha_loss, entropy, bc_loss, q_entropy_ratio))``,
+            NaNs when it did not run.
+        """
+        cfg = self.config.actor
+        count = self.critic_updates if cfg.delay_unit == "updates" else self.episodes
+        nan = float("nan")
+        last = (nan, nan, nan, nan, nan)
+        if count % cfg.update_delay != 0:
+            return False, last
+        for _ in range(cfg.gradient_steps):
+            last = self._actor_step()
+        return True, last
 
     def _critic_weights_torch(self, which: str) -> list[torch.Tensor]:
         cached = self._torch_w.get(which)
