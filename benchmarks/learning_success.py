@@ -58,22 +58,43 @@ RESULTS = ROOT / "benchmarks" / "results"
 EVAL_SEED = 1_000_000
 
 
-def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED) -> dict[str, float]:
+def discounted_returns_to_go(rewards: list[float], gamma: float) -> list[float]:
+    """``G_t = sum_k gamma^k r_{t+k}`` for every step ``t`` of one episode (no bootstrap past
+    its end): the quantity a critic with discount ``gamma`` estimates at the visited states."""
+    out = [0.0] * len(rewards)
+    g = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        g = rewards[t] + gamma * g
+        out[t] = g
+    return out
+
+
+def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED,
+                    gamma: float | None = None) -> dict[str, float]:
     """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``.
+
+    Besides the task metrics it reports the objective the learner maximises: ``return`` (the
+    mean undiscounted episode return in the env's reward units) and, with ``gamma``,
+    ``value_gamma``: the discounted return-to-go :func:`discounted_returns_to_go` averaged
+    over every visited step of every episode (what ``Q(s, pi(s))`` estimates on the policy's
+    own states, before ``critic.reward_scale``). A learner that raises ``value_gamma`` while
+    place success falls optimises its objective correctly: the objective is what is wrong.
 
     An agent with ``privileged = True`` (``benchmarks/sim2real.py``'s expert) is reset at every
     episode and acts on ``predict(obs, True, info)`` (the env's info: the true state)."""
     placed = grasped = contacts = obstacle_contacts = 0
-    d_bg, d_by = [], []
+    d_bg, d_by, returns, values = [], [], [], []
     privileged = getattr(agent, "privileged", False)
     for i in range(episodes):
         obs, info = env.reset(seed=seed0 + i)
         if privileged:
             agent.reset()
         done = held = False
+        rewards: list[float] = []
         while not done:
             act = agent.predict(obs, True, info) if privileged else agent.predict(obs, deterministic=True)
-            obs, _r, te, tr, info = env.step(act)
+            obs, r, te, tr, info = env.step(act)
+            rewards.append(float(r))
             held = held or bool(info["grasped"])
             done = te or tr
         placed += bool(info["success"])
@@ -82,10 +103,16 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED)
         obstacle_contacts += bool(info.get("obstacle_collision", False))
         d_bg.append(info["dist_object_gripper"])
         d_by.append(info["dist_object_target"])
-    return {"place_success": placed / episodes, "grasp_rate": grasped / episodes,
-            "contacts": contacts / episodes, "obstacle_contacts": obstacle_contacts / episodes,
-            "final_d_gripper_cube": float(np.mean(d_bg)),
-            "final_d_cube_target": float(np.mean(d_by))}
+        returns.append(sum(rewards))
+        if gamma is not None:
+            values += discounted_returns_to_go(rewards, gamma)
+    out = {"place_success": placed / episodes, "grasp_rate": grasped / episodes,
+           "contacts": contacts / episodes, "obstacle_contacts": obstacle_contacts / episodes,
+           "final_d_gripper_cube": float(np.mean(d_bg)),
+           "final_d_cube_target": float(np.mean(d_by)), "return": float(np.mean(returns))}
+    if gamma is not None:
+        out["value_gamma"] = float(np.mean(values))
+    return out
 
 
 def _env_config(env_sets: list[str]) -> Any:
@@ -170,7 +197,8 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
         wall = time.perf_counter() - t0
         row = {"seed": seed, "episode": done, "demo_episodes": agent.demo_episodes,
                "total_episodes": agent.demo_episodes + done, "env_steps": agent.env_steps,
-               "train_wall_s": wall, **evaluate_policy(eval_env, agent, eval_episodes),
+               "train_wall_s": wall, **evaluate_policy(eval_env, agent, eval_episodes, gamma=cfg.critic.gamma),
+               "gamma": cfg.critic.gamma,
                "atoms": len(agent.dictionary), "alpha": agent.alpha}
         recent = train_stats[-eval_every:]
         row["train_place_recent"] = float(np.mean([bool(s.success) for s in recent])) if recent else float("nan")
@@ -381,9 +409,10 @@ def _reevaluate(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     res = json.loads(Path(f"{args.out}.json").read_text(encoding="utf-8"))
     env = UR5GraspEnv(obstacles="Obstacles" in res["env"])
+    gamma = _config(res["config"], res["set"]).critic.gamma
     for row in res["rows"]:
         agent = KLSAC.load(Path(args.save_dir) / f"seed{row['seed']}" / f"episode{row['episode']}")
-        new = evaluate_policy(env, agent, res["eval_episodes"], res["eval_seed"])
+        new = {**evaluate_policy(env, agent, res["eval_episodes"], res["eval_seed"], gamma=gamma), "gamma": gamma}
         changed = {k for k in new if k in row and abs(new[k] - row[k]) > 1e-12}
         if changed:
             raise SystemExit(f"seed {row['seed']} episode {row['episode']}: re-evaluation differs in {sorted(changed)}")

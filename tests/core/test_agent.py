@@ -303,3 +303,31 @@ def test_terminal_weight_equals_repeating_the_terminal_transitions() -> None:
     plain._resize_weights()
     q_plain = phi @ plain._solve_critic(0)[0]
     assert np.max(np.abs(q_plain - phi @ w_k)[term]) > 1e-2  # the weight does something, on terminal rows
+
+
+@pytest.mark.parametrize("q_action", ["mean", "sample"])
+def test_actor_q_term_is_taken_where_q_action_says(q_action: str) -> None:
+    """``actor.q_action: mean`` (TD3+BC): the Eq. (20) term is ``-Q(s, tanh(mean(s)))``, the
+    action ``predict(deterministic=True)`` returns; ``sample`` (the paper) is not."""
+    agent = _agent(actor={"q_action": q_action, "auto_alpha": False, "alpha": 1e-12, "update_delay": 1})
+    train(PointReachEnv(), agent, 6, seed=3)
+    assert agent.critic_updates > 0
+    state = agent.rng.bit_generator.state
+    idx = agent.rng.integers(0, len(agent.buffer), size=agent.config.actor.batch_size)
+    obs = agent.buffer.obs[idx]
+    act = np.stack([agent.predict(o, deterministic=True) for o in obs])  # the deployed action
+    with torch.no_grad():
+        q1, q2 = agent.q_values_torch(torch.as_tensor(agent.obs_normalizer.normalize(obs), dtype=torch.float32),
+                                      torch.as_tensor(act, dtype=torch.float32), agent.config.critic.actor_weights)
+    ref = -float(torch.minimum(q1, q2).mean())
+    agent.rng.bit_generator.state = state
+    loss = agent._actor_step()[0]
+    if q_action == "mean":
+        assert loss == pytest.approx(ref, rel=1e-4, abs=1e-6)
+    else:
+        assert abs(loss - ref) > 1e-3 * max(abs(ref), 1e-3)
+
+
+def test_bad_q_action_names_the_field() -> None:
+    with pytest.raises(ValueError, match="actor.q_action"):
+        _agent(actor={"q_action": "mode"})

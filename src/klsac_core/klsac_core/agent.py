@@ -733,8 +733,10 @@ class KLSAC:
         the plain SGD of Eq. 22) against ``min(Q1, Q2)``, plus the temperature step.
 
         ``actor.q_weight`` scales the Eq. (20) term (divided by ``mean |min Q|`` with
-        ``actor.q_normalize``); with demonstrations stored, ``actor.bc_weight`` adds the
-        behaviour-cloning term of :meth:`_bc_loss`.
+        ``actor.q_normalize``); with ``actor.q_action: mean`` its ``Q`` is taken at the
+        deterministic ``tanh(mean(s))`` (TD3+BC) and ``alpha log pi`` at the sample; with
+        demonstrations stored, ``actor.bc_weight`` adds the behaviour-cloning term of
+        :meth:`_bc_loss`.
 
         Returns:
             ``(loss, alpha_loss, entropy, bc_loss, q_entropy_ratio)``.
@@ -743,7 +745,11 @@ class KLSAC:
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         action, logp = self.actor.sample(obs, self.torch_generator)
-        q1, q2, phi = self._actor_q(obs, action)
+        if cfg.q_action == "mean":
+            mean, _ = self.actor(obs)
+            q1, q2, phi = self._actor_q(obs, torch.tanh(mean))
+        else:
+            q1, q2, phi = self._actor_q(obs, action)
         alpha = self.log_alpha.detach().exp()
         q = torch.minimum(q1, q2)
         q_abs = float(q.detach().abs().mean())

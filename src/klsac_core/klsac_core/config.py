@@ -227,6 +227,11 @@ class ActorConfig:
             all atoms projects at least as well). Gaussian features vanish away from the
             atoms, so ``Q -> 0`` there whatever the data say; this keeps the actor where the
             critic has data. 0 = off (the paper).
+        q_action: where the Eq. (20) term evaluates ``Q``: ``"sample"`` (the paper, SAC: at
+            the reparameterised sample ``tanh(mean + eps std)``, Eq. (23)) or ``"mean"``
+            (TD3+BC: at the deterministic action ``tanh(mean)``, the one a deployed policy
+            takes; the entropy term ``alpha log pi`` still acts on the sample, so it alone sets
+            the exploration std).
     """
 
     hidden_sizes: tuple[int, ...] = (128, 256, 256)
@@ -248,6 +253,7 @@ class ActorConfig:
     bc_pretrain_steps: int = 0
     bc_pretrain_lr: float = 1e-3
     novelty_weight: float = 0.0
+    q_action: Literal["sample", "mean"] = "sample"
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -284,6 +290,7 @@ class ActorConfig:
             _fail("actor.q_normalize", f"must be a bool, got {self.q_normalize!r}")
         _check_int("actor.bc_pretrain_steps", self.bc_pretrain_steps, 0)
         _check_positive("actor.bc_pretrain_lr", self.bc_pretrain_lr)
+        _check_choice("actor.q_action", self.q_action, ("sample", "mean"))
 
 
 @dataclass(frozen=True)
