@@ -76,12 +76,13 @@ class NeuralCriticKLSAC(KLSAC):
     def _critic_step(self) -> None:
         cfg = self.config.critic
         idx = self.rng.integers(0, len(self.buffer), size=self.q_batch)
-        b = self.buffer.get(idx)
+        b = self._transitions(idx)  # one-step, or critic.n_step rows
         obs = torch.as_tensor(self._norm_obs(b.obs), dtype=torch.float32)
         nxt = torch.as_tensor(self._norm_obs(b.next_obs), dtype=torch.float32)
         act = torch.as_tensor(b.action, dtype=torch.float32)
         reward = torch.as_tensor(cfg.reward_scale * b.reward, dtype=torch.float32)
-        discount = torch.as_tensor(cfg.gamma * (1.0 - b.terminated.astype(np.float64)), dtype=torch.float32)
+        gamma = cfg.gamma if b.steps is None else cfg.gamma ** b.steps.astype(np.float64)
+        discount = torch.as_tensor(gamma * (1.0 - b.terminated.astype(np.float64)), dtype=torch.float32)
         with torch.no_grad():
             a2, logp2 = self.actor.sample(nxt, self.torch_generator)
             t1, t2 = self._q(self.q_targets, nxt, a2)

@@ -331,3 +331,33 @@ def test_actor_q_term_is_taken_where_q_action_says(q_action: str) -> None:
 def test_bad_q_action_names_the_field() -> None:
     with pytest.raises(ValueError, match="actor.q_action"):
         _agent(actor={"q_action": "mode"})
+
+
+def test_n_step_covering_the_episode_fits_the_monte_carlo_return() -> None:
+    """critic.n_step >= the episode length: every row ends in the episode's termination, so
+    nothing is bootstrapped and Q at the stored pairs is the scaled discounted return to go
+    (closed form), whatever the actor; with one-step rows (the paper) it is not."""
+    rng = np.random.default_rng(5)
+    gamma, scale, n_ep, length = 0.7, 0.1, 6, 4
+    episodes = []
+    for _ in range(n_ep):
+        obs = rng.uniform(-1, 1, size=(length + 1, 4))
+        episodes.append((obs, rng.uniform(-1, 1, size=(length, 2)), rng.normal(size=length)))
+    crit = {"gamma": gamma, "reward_scale": scale, "data": "buffer", "ridge": 1e-10, "window": None}
+    agents = {n: _agent(critic={**crit, "n_step": n}, kernel={"sigma": 0.5, "mu": 1e-6, "max_size": 200})
+              for n in (length, 1)}
+    for agent in agents.values():
+        for obs, act, rew in episodes:
+            for t in range(length):
+                agent.buffer.add(obs[t], act[t], rew[t], obs[t + 1], t == length - 1, False)
+        agent.build_dictionary()
+    ref = np.concatenate([[scale * sum(gamma ** (k - t) * rew[k] for k in range(t, length)) for t in range(length)]
+                          for _, _, rew in episodes])
+    q = {}
+    for n, agent in agents.items():
+        assert len(agent.dictionary) == n_ep * length  # every pair is an atom: Q can fit each row
+        obs = np.concatenate([o[:length] for o, _, _ in episodes])
+        act = np.concatenate([a for _, a, _ in episodes])
+        q[n] = agent.dictionary.features(agent._sa(obs, act)) @ agent._solve_critic(0)[0]
+    np.testing.assert_allclose(q[length], ref, rtol=1e-4, atol=1e-4)
+    assert np.max(np.abs(q[1] - ref)) > 1e-2

@@ -76,3 +76,51 @@ def test_bad_transitions(kwargs: dict, match: str) -> None:
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         ReplayBuffer(3, 2, 5).add(**args)
+
+
+def _episodes_stream(rng: np.random.Generator) -> list[tuple]:
+    """Transitions in the order they are added, as ``(episode, obs, action, reward, next_obs,
+    terminated, truncated)``: episodes of 1-6 steps ending in termination, truncation, or
+    cut off without a flag (an interleaved source: the next obs does not continue it)."""
+    out: list[tuple] = []
+    for ep in range(30):
+        length, end = int(rng.integers(1, 7)), int(rng.integers(0, 3))  # 0 term, 1 trunc, 2 cut
+        obs = rng.normal(size=3)
+        for t in range(length):
+            nxt = rng.normal(size=3)
+            last = t == length - 1
+            out.append((ep, obs, rng.normal(size=2), float(rng.normal()), nxt, last and end == 0, last and end == 1))
+            obs = nxt
+    return out
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 10])
+def test_n_step_rows_equal_a_walk_over_the_episodes(n: int) -> None:
+    """Against a walk over the added stream (episode ids known, not inferred), including
+    overwritten slots, the newest transition and episodes cut without a flag."""
+    rng = np.random.default_rng(11)
+    stream = _episodes_stream(rng)
+    gamma, cap = 0.8, 40
+    buf = ReplayBuffer(3, 2, capacity=cap)
+    for _, *tr in stream:
+        buf.add(*tr)
+    first = len(stream) - cap  # stream position of the oldest stored transition
+    idx = buf.ordered_indices()
+    got = buf.n_step(idx, n, gamma)
+    for row, p in enumerate(range(first, len(stream))):
+        ep, _, _, r, nxt, te, tr = stream[p]
+        ret, m, q = r, 1, p
+        while m < n and not (stream[q][5] or stream[q][6]) and q + 1 < len(stream) and stream[q + 1][0] == ep:
+            q += 1
+            ret += gamma ** m * stream[q][3]
+            m += 1
+        assert got.steps is not None and got.steps[row] == m
+        assert got.reward[row] == pytest.approx(ret, rel=1e-12, abs=1e-12)
+        np.testing.assert_array_equal(got.next_obs[row], stream[q][4])
+        assert bool(got.terminated[row]) == stream[q][5] and bool(got.truncated[row]) == stream[q][6]
+        np.testing.assert_array_equal(got.obs[row], stream[p][1])
+        np.testing.assert_array_equal(got.action[row], stream[p][2])
+    one = buf.get(idx)
+    if n == 1:
+        for f in ("obs", "action", "reward", "next_obs", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(got, f), getattr(one, f))

@@ -543,7 +543,8 @@ class KLSAC:
                    i: int) -> tuple[np.ndarray, np.ndarray]:
         """``(M, y)`` of Eqs. (17)-(18) for twin ``i`` on the transitions ``b``."""
         cfg = self.config.critic
-        discount = cfg.gamma * (1.0 - b.terminated.astype(np.float64))  # truncation bootstraps
+        gamma = cfg.gamma if b.steps is None else cfg.gamma ** b.steps.astype(np.float64)
+        discount = gamma * (1.0 - b.terminated.astype(np.float64))  # truncation bootstraps
         reward = cfg.reward_scale * b.reward
         if cfg.form == "fixed_point":
             m, y = fixed_point_terms(phi, phi_next, reward, discount, logp, self.alpha)
@@ -561,7 +562,7 @@ class KLSAC:
         ``Phi^T M`` accumulation, which release the GIL) then runs side by side."""
         cfg = self.config.critic
         all_idx = self.critic_rows()
-        batches = [self.buffer.get(all_idx[s : s + cfg.chunk_size]) for s in range(0, all_idx.size, cfg.chunk_size)]
+        batches = [self._transitions(all_idx[s : s + cfg.chunk_size]) for s in range(0, all_idx.size, cfg.chunk_size)]
         samples = [[self._next_action_samples(b.next_obs) for b in batches] for _ in range(2)]
         phis = list(pool.map(lambda b: self.dictionary.features(self._sa(b.obs, b.action)), batches))
 
@@ -580,9 +581,15 @@ class KLSAC:
 
         return list(pool.map(twin, range(2)))
 
+    def _transitions(self, idx: np.ndarray) -> Any:
+        """The critic's rows at storage indices ``idx``: one-step transitions, or with
+        ``critic.n_step > 1`` the n-step rows of :meth:`ReplayBuffer.n_step`."""
+        cfg = self.config.critic
+        return self.buffer.get(idx) if cfg.n_step == 1 else self.buffer.n_step(idx, cfg.n_step, cfg.gamma)
+
     def _critic_terms(self, idx: np.ndarray, i: int,
                       phi: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        b = self.buffer.get(idx)
+        b = self._transitions(idx)
         if phi is None:
             phi = self.dictionary.features(self._sa(b.obs, b.action))
         phi_next, logp = self._next_action_terms(b.next_obs)

@@ -24,6 +24,7 @@ class Batch:
     next_obs: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray
+    steps: np.ndarray | None = None  # n-step rows (ReplayBuffer.n_step): steps m per row; None = 1
 
     def __len__(self) -> int:
         return int(self.reward.shape[0])
@@ -93,6 +94,38 @@ class ReplayBuffer:
     def get(self, idx: np.ndarray) -> Batch:
         return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
                      self.terminated[idx], self.truncated[idx])
+
+    def n_step(self, idx: np.ndarray, n: int, gamma: float) -> Batch:
+        """Uncorrected n-step rows from storage indices ``idx`` (``critic.n_step``).
+
+        Row ``t`` follows its episode forward through the next storage slots while the
+        transition neither terminated nor was truncated, the next slot holds the episode's
+        next step (written after it, and its ``obs`` equals this ``next_obs``) and fewer
+        than ``n`` steps are taken. It returns ``reward = sum_{k<m} gamma^k r_{t+k}`` (the
+        stored, unscaled rewards), ``next_obs`` / ``terminated`` / ``truncated`` of the
+        ``m``-th transition and ``steps = m``. ``n = 1`` gives :meth:`get` with ``steps`` 1.
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        cur = idx.copy()
+        reward = self.reward[idx].astype(np.float64).copy()
+        steps = np.ones(idx.shape[0], dtype=np.int64)
+        newest = (self._ptr - 1) % self.capacity
+        alive = ~self.terminated[cur] & ~self.truncated[cur]
+        for k in range(1, n):
+            nxt = (cur + 1) % self.capacity
+            cont = alive & (cur != newest)
+            if cont.any():
+                rows = np.flatnonzero(cont)
+                same = np.all(self.next_obs[cur[rows]] == self.obs[nxt[rows]], axis=1)
+                cont[rows[~same]] = False
+            if not cont.any():
+                break
+            cur[cont] = nxt[cont]
+            reward[cont] += gamma ** k * self.reward[cur[cont]]
+            steps[cont] += 1
+            alive = cont & ~self.terminated[cur] & ~self.truncated[cur]
+        return Batch(self.obs[idx], self.action[idx], reward, self.next_obs[cur],
+                     self.terminated[cur], self.truncated[cur], steps)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """Uniform sample with replacement drawn from the explicit ``rng``.

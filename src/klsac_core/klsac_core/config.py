@@ -153,6 +153,13 @@ class CriticConfig:
             are drawn first, in the sequential order, so the result is the same for any
             value). 1 on a machine that runs several trainings at once; 2 for one training
             on two cores.
+        n_step: uncorrected n-step returns in place of the one-step target of Eqs.
+            (17)-(18) (Hessel et al. 2018): the row of ``(s_t, a_t)`` uses
+            ``sum_{k<m} gamma^k r_{t+k}`` and bootstraps with ``gamma^m`` at ``s_{t+m}``,
+            ``m = min(n, steps to the end of the episode)`` (no bootstrap past a
+            termination; a truncation bootstraps). The stored rewards follow the policy that
+            collected them (the demonstrator, earlier actors), so ``Q`` moves towards their
+            value: less bootstrapped extrapolation, more behaviour bias. 1 = the paper.
     """
 
     gamma: float = 0.99
@@ -169,9 +176,11 @@ class CriticConfig:
     window: int | None = None
     workers: int = 1
     terminal_weight: float = 1.0
+    n_step: int = 1
 
     def __post_init__(self) -> None:
         _check_finite("critic.gamma", self.gamma)
+        _check_int("critic.n_step", self.n_step, 1)
         _check_positive("critic.terminal_weight", self.terminal_weight)
         _check_int("critic.workers", self.workers, 1)
         if self.window is not None:
