@@ -12,7 +12,7 @@ VENV_STAMP := $(VENV)/.installed-stamp
 WS := ros2_ws
 BUILD_STAMP := $(WS)/install/.build-stamp
 PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' \
-	-o -name '*.yaml' -o -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -path '*/assets/*' \
+	-o -name '*.yaml' -o -name '*.rviz' -o -name '*.cmake' -o -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -path '*/assets/*' \
 	-o -path '*/resource/*' \) 2>/dev/null)
 MYPY_PATH := src/klsac_common:src/klsac_core:src/klsac_bench:src/klsac_ros:src/ur5_sim_bridge:src/perception
 ENV_PATHS := PATH="$(abspath $(VENV))/bin:$$PATH" AMENT_PREFIX_PATH="$(abspath $(VENV))"

@@ -209,7 +209,7 @@ def latency(seconds: float) -> dict[str, Any]:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     node = subprocess.Popen(
         [sys.executable, "-m", "perception.object_localizer_node", "--ros-args",
-         "--params-file", str(ROOT / "config" / "perception.yaml"), "-p", "calibration_frames:=5"],
+         "--params-file", str(ROOT / "src" / "perception" / "config" / "perception.yaml"), "-p", "calibration_frames:=5"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, domain_id=domain)

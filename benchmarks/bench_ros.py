@@ -87,7 +87,7 @@ def bench_latency(checkpoint: Path, messages: int, logs: Path, priority: int = 0
     from ur5_sim_bridge.envs.kinematics import HOME_Q
 
     prof = load_profile(
-        ROOT / "config" / "nodes.yaml",
+        ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml",
         "sim_realtime",
         [
             ("policy_node", "checkpoint", str(checkpoint)),
@@ -171,7 +171,7 @@ def bench_lockstep(checkpoint: Path, episodes: int, profile: str, logs: Path) ->
     from klsac_ros.evaluation import EpisodeRunner
     from klsac_ros.nodes_config import load_profile
 
-    prof = load_profile(ROOT / "config" / "nodes.yaml", profile, [("policy_node", "checkpoint", str(checkpoint))])
+    prof = load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", profile, [("policy_node", "checkpoint", str(checkpoint))])
     runner = EpisodeRunner("bench_lockstep")
     ex = SingleThreadedExecutor()
     ex.add_node(runner)

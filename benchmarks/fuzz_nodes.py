@@ -49,7 +49,7 @@ for _sub in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perce
 from bench_core import machine  # noqa: E402
 from critic_quality import _atomic_write  # noqa: E402
 
-CONFIG = ROOT / "config" / "nodes.yaml"
+CONFIG = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
 
 
 def _spin(node: Any, seconds: float) -> None:

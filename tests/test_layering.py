@@ -6,9 +6,14 @@ every module of it loads none of them)."""
 from __future__ import annotations
 
 import ast
+import re
+import runpy
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "src" / "klsac_core" / "klsac_core"
@@ -91,3 +96,69 @@ def test_shared_helpers_have_one_home() -> None:
                 homes.setdefault(node.name, []).append(str(f.relative_to(ROOT)))
     assert all(len(v) == 1 and v[0].startswith("src/klsac_common/") for v in homes.values()), homes
     assert set(homes) == shared
+
+
+def _setup_arguments(setup_py: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
+    """The keyword arguments a package's ``setup.py`` gives ``setuptools.setup``, run from
+    the package's folder as colcon runs it."""
+    import setuptools
+
+    given: dict[str, Any] = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kwargs: given.update(kwargs))
+    monkeypatch.chdir(setup_py.parent)
+    runpy.run_path(str(setup_py), run_name="__main__")
+    return given
+
+
+def _files_outside(package_dir: Path, given: dict[str, Any]) -> list[str]:
+    """What ``setup()`` arguments take from outside ``package_dir``: data files, package
+    folders, package-data patterns."""
+    home = package_dir.resolve()
+    sources = [f for _dest, files in given.get("data_files", []) for f in files]
+    sources += list((given.get("package_dir") or {}).values())
+    outside = [s for s in sources if not (home / s).resolve().is_relative_to(home)]
+    outside += [pat for pats in (given.get("package_data") or {}).values() for pat in pats if ".." in Path(pat).parts]
+    return outside
+
+
+def test_setup_py_check_sees_a_file_from_outside_the_package(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "config").mkdir()
+    (tmp_path / "config" / "nodes.yaml").write_text("")
+    pkg = tmp_path / "src" / "pkg"
+    pkg.mkdir(parents=True)
+    (pkg / "setup.py").write_text(
+        "from setuptools import setup\n"
+        "setup(name='pkg', data_files=[('share/pkg/config', ['../../config/nodes.yaml', 'package.xml'])])\n")
+    assert _files_outside(pkg, _setup_arguments(pkg / "setup.py", monkeypatch)) == ["../../config/nodes.yaml"]
+
+
+@pytest.mark.parametrize("setup_py", sorted((ROOT / "src").glob("*/setup.py")), ids=lambda p: p.parent.name)
+def test_packages_install_only_their_own_files(setup_py: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 14: each package installs its own files (a node's parameter YAML is installed by
+    the package that owns the node), never a path out of the package."""
+    given = _setup_arguments(setup_py, monkeypatch)
+    assert given["name"] == setup_py.parent.name
+    assert _files_outside(setup_py.parent, given) == []
+    for _dest, files in given.get("data_files", []):
+        assert all((setup_py.parent / f).is_file() for f in files), files
+
+
+@pytest.mark.parametrize("cmake", sorted((ROOT / "src").glob("*/CMakeLists.txt")), ids=lambda p: p.parent.name)
+def test_cmake_packages_name_no_path_out_of_the_package(cmake: Path) -> None:
+    code = "\n".join(line.split("#", 1)[0] for line in cmake.read_text().splitlines())
+    assert not re.search(r"\.\./|\.\.\\|\.\.\"|\.\.\)", code), cmake
+
+
+NODE_MODULES = sorted(f for f in (ROOT / "src").glob("*/*/*_node.py") if "klsac_common" not in f.parts)
+
+
+@pytest.mark.parametrize("module", NODE_MODULES, ids=lambda p: p.stem)
+def test_every_node_enters_through_run_node(module: Path) -> None:
+    """Issue 14: one node entry (klsac_common.node_main.run_node); no node has its own
+    init/spin/shutdown sequence (trainer_node's final checkpoint is run_node's on_shutdown)."""
+    tree = ast.parse(module.read_text(), filename=str(module))
+    mains = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main"]
+    assert len(mains) == 1, module
+    calls = {c.func.id if isinstance(c.func, ast.Name) else getattr(c.func, "attr", "")
+             for c in ast.walk(mains[0]) if isinstance(c, ast.Call)}
+    assert "run_node" in calls and not calls & {"init", "spin", "try_shutdown", "signal"}, (module, calls)

@@ -1,20 +1,10 @@
 """ament_python build of klsac_ros (colcon builds it into ros2_ws/install)."""
 
-import os
 from glob import glob
-from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "klsac_ros"
-
-# The node graph and node parameter files live in the repository's top-level config/
-# (shared with bin/klsac-run and the tests); install them with the package so the launch
-# files find them in share/klsac_ros/config on a real ROS install.
-_REPO_CONFIG = Path(__file__).resolve().parent.parent.parent / "config"
-_NODE_CONFIGS = ("nodes.yaml", "sim_node.yaml", "policy_node.yaml", "gripper_node.yaml", "perception.yaml",
-                 "klsac.rviz")
-_SHARED = [os.path.relpath(_REPO_CONFIG / n) for n in _NODE_CONFIGS if (_REPO_CONFIG / n).is_file()]
 
 setup(
     name=PACKAGE,
@@ -25,7 +15,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
-        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + _SHARED),  # + klsac.rviz
+        # the node graph (nodes.yaml), this package's node parameter files and the RViz view
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + glob("config/*.rviz")),
         ("share/" + PACKAGE + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],

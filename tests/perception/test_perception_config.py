@@ -14,7 +14,7 @@ from klsac_common.geometry import pose_to_transform
 from perception.params import DYNAMIC, PARAMETERS
 
 PACKAGE_YAML = ROOT / "src" / "perception" / "config" / "object_localizer.yaml"
-WORKCELL_YAML = ROOT / "config" / "perception.yaml"
+WORKCELL_YAML = ROOT / "src" / "perception" / "config" / "perception.yaml"
 SPECS = {p.name: p for p in PARAMETERS}
 
 

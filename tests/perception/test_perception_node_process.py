@@ -32,7 +32,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 HERE = Path(__file__).resolve().parent
 PUBLISHER = HERE / "perception_frame_publisher.py"
-WORKCELL_YAML = ROOT / "config" / "perception.yaml"
+WORKCELL_YAML = ROOT / "src" / "perception" / "config" / "perception.yaml"
 
 
 def _sim_available() -> bool:

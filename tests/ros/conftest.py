@@ -6,7 +6,7 @@
   ``klsac_interfaces`` and start nodes by the ``ros2 run`` rule.
 * ``domain_id``: a random ``ROS_DOMAIN_ID`` per test module, discovery limited to
   localhost, so parallel test runs (and other developers' graphs) never see each other.
-* ``launch``: starts nodes of a ``config/nodes.yaml`` profile as processes with the
+* ``launch``: starts nodes of a profile of klsac_ros's ``config/nodes.yaml`` as processes with the
   bring-up supervisor; every process is stopped when the test ends, whatever happens.
 """
 
@@ -25,8 +25,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 VENV = ROOT / ".venv"
-PACKAGES = ("klsac_interfaces", "ur_msgs", "tf2_msgs", "klsac_common", "klsac_core", "klsac_bench", "ur5_sim_bridge", "perception", "klsac_ros")
-CONFIG = ROOT / "config" / "nodes.yaml"
+PACKAGES = ("klsac_cmake", "klsac_interfaces", "ur_msgs", "tf2_msgs", "klsac_common", "klsac_core", "klsac_bench", "ur5_sim_bridge", "perception", "klsac_ros")
+CONFIG = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
 
 
 def _stale(pkg: str) -> bool:

@@ -329,7 +329,7 @@ def test_gripper_node_yaml_keys_are_declared_with_the_right_types(workspace: Pat
     from klsac_ros.gripper_node import GRIPPER_PARAMETERS
 
     specs = {s.name: s for s in GRIPPER_PARAMETERS}
-    params = yaml.safe_load((ROOT / "config" / "gripper_node.yaml").read_text())["/**"]["ros__parameters"]
+    params = yaml.safe_load((ROOT / "src" / "klsac_ros" / "config" / "gripper_node.yaml").read_text())["/**"]["ros__parameters"]
     for key, value in params.items():
         assert key in specs, key
         assert type(value) is type(specs[key].default), key

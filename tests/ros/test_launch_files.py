@@ -1,6 +1,6 @@
 """The launch files for real ROS installs (``launch`` is not installable here, so they are
 checked statically: they parse, define generate_launch_description, and read the same
-config/nodes.yaml profiles as ``klsac_ros bringup``; real.launch.py is also run against
+klsac_ros config/nodes.yaml profiles as ``klsac_ros bringup``; real.launch.py is also run against
 stand-ins of the ``launch`` classes that record what they are given)."""
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ def test_launch_file_structure(name: str, profile: str) -> None:
     assert "generate_launch_description" in funcs
     text = (LAUNCH / name).read_text()
     assert "load_profile" in text and "nodes.yaml" in text and "Shutdown" in text
-    assert load_profile(ROOT / "config" / "nodes.yaml", profile).nodes
+    assert load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", profile).nodes
 
 
 def test_real_launch_uses_the_drivers_topics() -> None:
     text = (LAUNCH / "real.launch.py").read_text()
     assert "ur_robot_driver" in text and "ur_control.launch.py" in text and '"ur_type": "ur5"' in text
     assert "realsense2_camera" in text and '"align_depth.enable": "true"' in text
-    real = {n.key: n for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
+    real = {n.key: n for n in load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", "real").nodes}
     # the place targets and the gripper (set_io) on a cell
     assert set(real) == {"object_localizer", "policy_node", "target_node", "gripper_node"}
     assert real["policy_node"].parameters["mode"] == "realtime"
@@ -65,7 +65,7 @@ def test_real_launch_dry_run_reaches_every_node_that_moves_something(workspace: 
 
     tables = {"policy_node": POLICY_PARAMETERS, "gripper_node": GRIPPER_PARAMETERS,
               "target_node": TARGET_PARAMETERS, "object_localizer": LOCALIZER_PARAMETERS}
-    real = {n.key for n in load_profile(ROOT / "config" / "nodes.yaml", "real").nodes}
+    real = {n.key for n in load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", "real").nodes}
     movers = {k for k in real if any(spec.name == "dry_run" for spec in tables[k])}
     tree = ast.parse((LAUNCH / "real.launch.py").read_text())
     overridden = {elt.elts[0].value for elt in ast.walk(tree)
@@ -122,7 +122,7 @@ def test_real_launch_managed_argument_reaches_policy_node(monkeypatch: pytest.Mo
                 if isinstance(a, classes["DeclareLaunchArgument"])}
     assert declared["managed"]["default_value"] == "false"
     assert declared["managed"]["choices"] == ["true", "false"] and declared["managed"]["description"]
-    config = ROOT / "config" / "nodes.yaml"
+    config = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
     context = {name: kw.get("default_value") for name, kw in declared.items()}
     context |= {"robot_ip": "192.168.56.101", "checkpoint": "/cell/models/ur5_grasp", "config": str(config)}
     for managed in ("false", "true"):

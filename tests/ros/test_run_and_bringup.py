@@ -135,7 +135,7 @@ def test_bringup_cli_ctrl_c(fake_index: Path, tmp_path: Path) -> None:
 
 
 def test_nodes_yaml_profiles_resolve() -> None:
-    cfg = ROOT / "config" / "nodes.yaml"
+    cfg = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
     for name in ("sim", "sim_ground_truth", "sim_realtime", "sim_io", "real"):
         prof = load_profile(cfg, name)
         assert prof.nodes

@@ -80,7 +80,7 @@ def test_managed_copy_is_the_same_node_managed() -> None:
     from klsac_ros.nodes_config import load_profile
     from klsac_ros.security import managed_copies
 
-    real = load_profile(ROOT / "config" / "nodes.yaml", "real")
+    real = load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", "real")
     prof, copies = managed_copies(real, ["policy_node"])
     assert copies == {"policy_node_managed": "policy_node"} and prof.nodes[:len(real.nodes)] == real.nodes
     (node,) = [s for s in real.nodes if s.key == "policy_node"]
@@ -110,7 +110,7 @@ def test_committed_policy_equals_the_running_nodes_graph(workspace: Path, ros: A
         read_policy,
     )
 
-    real = load_profile(ROOT / "config" / "nodes.yaml", "real",
+    real = load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", "real",
                         [("policy_node", "checkpoint", str(ROOT / "models" / "ur5_grasp"))])
     names = [spec.name or spec.key for spec in real.nodes]
     assert names == ["object_localizer", "policy_node", "target_node", "gripper_node"]

@@ -11,7 +11,7 @@
 * ``object_localizer`` fed the simulator's frames: ``base_link -> camera_color_optical_frame``
   latched on ``/tf_static`` within the perception tolerance of the simulator's camera
   pose, the cube on ``/tf`` with the pose's stamp, its other topics unchanged;
-* ``config/klsac.rviz`` is well-formed and shows the robot, tf, image, cube and target.
+* ``src/klsac_ros/config/klsac.rviz`` is well-formed and shows the robot, tf, image, cube and target.
 """
 
 from __future__ import annotations
@@ -156,7 +156,7 @@ def test_robot_description_is_the_simulators_urdf() -> None:
 
 
 def test_rviz_config_shows_the_cell() -> None:
-    cfg = yaml.safe_load((ROOT / "config" / "klsac.rviz").read_text())
+    cfg = yaml.safe_load((ROOT / "src" / "klsac_ros" / "config" / "klsac.rviz").read_text())
     manager = cfg["Visualization Manager"]
     assert manager["Global Options"]["Fixed Frame"] == "base_link"
     displays = {d["Name"]: d for d in manager["Displays"]}
@@ -184,10 +184,10 @@ def test_no_profile_gives_a_frame_two_parents(workspace: Path) -> None:
 
     sim_default = {s.name: s.default for s in SIM_PARAMETERS}
     loc_default = {s.name: s.default for s in PARAMETERS}
-    profiles = yaml.safe_load((ROOT / "config" / "nodes.yaml").read_text())["profiles"]
+    profiles = yaml.safe_load((ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml").read_text())["profiles"]
     checked = 0
     for name in profiles:
-        nodes = {n.key: n for n in load_profile(ROOT / "config" / "nodes.yaml", name).nodes}
+        nodes = {n.key: n for n in load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", name).nodes}
         if not {"sim_node", "object_localizer"} <= set(nodes):
             continue
         sim = {**sim_default, **nodes["sim_node"].parameters}
@@ -284,7 +284,7 @@ def test_sim_node_publishes_description_and_tf_of_its_state(launch: Any, ros: An
 def _localizer_parameters(**extra: Any) -> list[Any]:
     from rclpy.parameter import Parameter
 
-    values = yaml.safe_load((ROOT / "config" / "perception.yaml").read_text())["/**"]["ros__parameters"]
+    values = yaml.safe_load((ROOT / "src" / "perception" / "config" / "perception.yaml").read_text())["/**"]["ros__parameters"]
     values.update({"calibration_frames": 3, **extra})
     return [Parameter(k, value=v) for k, v in values.items()]
 

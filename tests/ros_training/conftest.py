@@ -219,10 +219,10 @@ def sim_worker(procs: Procs, w: str, episodes: int, seed: int, actor_seed: int, 
     from klsac_ros.training.graph import worker_ros_args
 
     ns = worker_ros_args(w)
-    procs.node(f"sim_{w}", "ur5_sim_bridge", "sim_node", "--params-file", str(ROOT / "config" / "sim_node.yaml"),
+    procs.node(f"sim_{w}", "ur5_sim_bridge", "sim_node", "--params-file", str(ROOT / "src" / "ur5_sim_bridge" / "config" / "sim_node.yaml"),
                "-p", "publish_camera:=false", "-p", "lockstep:=true", "-p", f"seed:={seed}", *sim_extra, *ns)
     return procs.node(
-        f"policy_{w}", "klsac_ros", "policy_node", "--params-file", str(ROOT / "config" / "policy_node.yaml"),
+        f"policy_{w}", "klsac_ros", "policy_node", "--params-file", str(ROOT / "src" / "klsac_ros" / "config" / "policy_node.yaml"),
         "-p", "training:=true", "-p", "mode:=lockstep", "-p", "object_source:=ground_truth", "-p", "use_status:=true",
         "-p", "use_sim_time:=true", "-p", "input_timeout:=5.0", "-p", f"episodes:={episodes}",
         "-p", f"episode_seed:={seed}", "-p", f"seed:={actor_seed}", "-p", f"training_lockstep:={str(lockstep).lower()}",

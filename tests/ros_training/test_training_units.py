@@ -660,7 +660,7 @@ def test_training_profiles_of_nodes_yaml(workspace: Path) -> None:
         "trainer_node": {s.name for s in TRAINER_PARAMETERS},
     }
     for profile, workers in (("train", ["w0"]), ("train_2workers", ["w0", "w1"])):
-        prof = load_profile(ROOT / "config" / "nodes.yaml", profile)
+        prof = load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", profile)
         by_key = {n.key: n for n in prof.nodes}
         assert list(by_key["trainer_node"].parameters["workers"]) == workers
         for spec in prof.nodes:

@@ -1,8 +1,8 @@
 """Pure-Python bring-up: start a profile's nodes as processes and supervise them.
 
 ``ros2 launch`` is not available here, so ``klsac_ros bringup`` does its job for the
-profiles of ``config/nodes.yaml`` (the launch files in ``launch/`` read the same file on a
-real ROS install):
+profiles of klsac_ros's ``config/nodes.yaml`` (the launch files in ``launch/`` read the
+same file on a real ROS install):
 
 * every node runs as its own process, found by the ``ros2 run`` rule
   (:func:`klsac_ros.run.find_executable`) and started with the profile's
@@ -38,20 +38,36 @@ from typing import IO
 from klsac_ros.nodes_config import ConfigError, NodeSpec, Profile, load_profile, parse_override
 from klsac_ros.run import ExecutableNotFoundError, command_for
 
-__all__ = ["ManagedProcess", "Supervisor", "default_config_path", "main"]
+__all__ = ["CHECKOUT_CONFIG", "ManagedProcess", "Supervisor", "default_config_path", "main", "repo_root"]
+
+#: The node graph in a repository checkout (installed as ``share/klsac_ros/config/nodes.yaml``).
+CHECKOUT_CONFIG = Path("src") / "klsac_ros" / "config" / "nodes.yaml"
 
 
 def default_config_path() -> Path:
-    """``config/nodes.yaml``: the repository's (``KLSAC_REPO_ROOT``) or the installed one."""
+    """klsac_ros's ``config/nodes.yaml``: the repository's (``KLSAC_REPO_ROOT``) or the installed one."""
     root = os.environ.get("KLSAC_REPO_ROOT")
-    if root and (Path(root) / "config" / "nodes.yaml").is_file():
-        return Path(root) / "config" / "nodes.yaml"
+    if root and (Path(root) / CHECKOUT_CONFIG).is_file():
+        return Path(root) / CHECKOUT_CONFIG
     try:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory("klsac_ros")) / "config" / "nodes.yaml"
     except Exception:  # noqa: BLE001 - fall back to the working directory
-        return Path("config/nodes.yaml")
+        return CHECKOUT_CONFIG
+
+
+def repo_root(config: Path | None = None) -> Path:
+    """The folder above ``models/``, ``runs/`` and the learning ``config/`` for a nodes YAML.
+
+    The checkout's root for a checkout's ``src/klsac_ros/config/nodes.yaml``, else the
+    folder above the file's own folder. ``config`` defaults to :func:`default_config_path`.
+    """
+    path = (config or default_config_path()).resolve()
+    depth = len(CHECKOUT_CONFIG.parts)
+    if path.parts[-depth:] == CHECKOUT_CONFIG.parts:
+        return path.parents[depth - 1]
+    return path.parent.parent
 
 
 @dataclass
@@ -221,9 +237,10 @@ class Supervisor:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="klsac_ros bringup",
-        description="Start the nodes of a config/nodes.yaml profile as supervised processes.",
+        description="Start the nodes of a nodes.yaml profile as supervised processes.",
     )
-    parser.add_argument("--config", type=Path, default=None, help="nodes YAML (default: config/nodes.yaml)")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="nodes YAML (default: klsac_ros's config/nodes.yaml, the repository's or the installed one)")
     parser.add_argument("--profile", default="sim", help="profile to start (default: sim)")
     parser.add_argument(
         "-o",

@@ -9,8 +9,8 @@
    ``klsac_core`` and the default config (``KLSAC`` + ``training.train``: scripted-expert
    demonstrations, then KLSAC episodes; progress bar) into ``runs/demo/checkpoint``;
 2. brings up ``sim_node``, ``object_localizer`` and ``policy_node`` as separate processes
-   (profile ``sim`` of ``config/nodes.yaml``: lock-step, perception in the loop) through
-   the same supervisor as ``klsac_ros bringup``;
+   (profile ``sim`` of klsac_ros's ``config/nodes.yaml``: lock-step, perception in the
+   loop) through the same supervisor as ``klsac_ros bringup``;
 3. runs ``--episodes`` evaluation episodes over topics (reset service with seeds
    ``--seed``, ``--seed + 1``, ...), and the same seeds in-process with the ground-truth
    object pose for reference;
@@ -32,15 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from klsac_ros.bringup import Supervisor, default_config_path
+from klsac_ros.bringup import Supervisor, default_config_path, repo_root
 from klsac_ros.evaluation import EpisodeResult, EpisodeRunner, summarize
 from klsac_ros.nodes_config import load_profile
 
 __all__ = ["evaluate_in_process", "main", "plot_trajectory", "train_checkpoint"]
-
-
-def _repo_root() -> Path:
-    return default_config_path().resolve().parent.parent
 
 
 def _single_threaded() -> None:
@@ -213,8 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--klsac-config", type=Path, default=None, help="default <repo>/config/klsac.yaml if present")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes over topics")
     parser.add_argument("--seed", type=int, default=1000, help="seed of the first evaluation episode")
-    parser.add_argument("--profile", default="sim", help="config/nodes.yaml profile (sim, sim_ground_truth, ...)")
-    parser.add_argument("--config", type=Path, default=None, help="nodes YAML (default config/nodes.yaml)")
+    parser.add_argument("--profile", default="sim", help="nodes.yaml profile (sim, sim_ground_truth, ...)")
+    parser.add_argument("--config", type=Path, default=None, help="nodes YAML (default: klsac_ros's config/nodes.yaml)")
     parser.add_argument("--obstacles", action="store_true", help="obstacle task (21-D state)")
     parser.add_argument("--env-config", type=Path, default=None, help="ur5_sim_bridge EnvConfig YAML")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default <repo>/runs/demo)")
@@ -233,7 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     t_start = time.monotonic()
-    root = _repo_root()
+    root = repo_root()
     out = (args.out or root / "runs" / "demo").resolve()
     out.mkdir(parents=True, exist_ok=True)
     shipped = root / "models" / ("ur5_grasp_obstacles" if args.obstacles else "ur5_grasp")

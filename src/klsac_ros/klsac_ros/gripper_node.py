@@ -19,7 +19,7 @@ topic / service                                notes
 ``/diagnostics``                               diagnostic_msgs/DiagnosticArray, every ``diagnostics_period``
 =============================================  ===============================================
 
-Parameters (``GRIPPER_PARAMETERS``, file ``config/gripper_node.yaml``):
+Parameters (``GRIPPER_PARAMETERS``, file ``src/klsac_ros/config/gripper_node.yaml``):
 
 =========================  ==========================================================================
 ``env_config``             EnvConfig YAML ('' = defaults): ``grasp_radius``, ``success_tolerance``

@@ -1,4 +1,7 @@
-"""The node graph of a bring-up, read from ``config/nodes.yaml`` (pure, no ROS).
+"""The node graph of a bring-up, read from ``nodes.yaml`` (pure, no ROS).
+
+The file is klsac_ros's (``src/klsac_ros/config/nodes.yaml``, installed as
+``share/klsac_ros/config/nodes.yaml``).
 
 One YAML file describes which nodes a bring-up starts and with which parameters. Both
 ``klsac_ros bringup`` (pure-Python supervisor, works here) and the launch files in
@@ -12,7 +15,7 @@ Layout::
         package: klsac_ros
         executable: policy_node
         name: policy_node        # optional node-name override (__node:=)
-        params_files: [policy_node.yaml]     # relative to the YAML file's folder
+        params_files: [package://klsac_ros/config/policy_node.yaml]   # see below
         parameters: {mode: lockstep}         # inline overrides, after params_files
         remappings: {/from: /to}
     profiles:
@@ -23,6 +26,11 @@ Layout::
           object_localizer: [perception_sim.yaml]
         parameters:              # per-node overrides for this profile
           policy_node: {object_source: perception}
+
+A params file is ``package://PKG/PATH`` (``PATH`` inside the package's share folder, the
+ROS resource-URI form; see :func:`package_share`) or a path relative to the YAML file's
+folder. Each node's parameter file lives in the package that owns the node, and that
+package installs it.
 
 Parameter precedence (lowest first): node ``params_files``, profile ``params_files``, node
 ``parameters``, profile ``parameters``, then overrides given on the command line.
@@ -43,9 +51,14 @@ __all__ = [
     "Profile",
     "format_param_value",
     "load_profile",
+    "package_share",
     "parse_override",
     "profile_names",
+    "resolve_params_file",
 ]
+
+#: Prefix of a params file named by its package (``package://PKG/PATH``).
+PACKAGE_URI = "package://"
 
 
 class ConfigError(ValueError):
@@ -143,6 +156,56 @@ def _read(path: Path) -> dict[str, Any]:
     return data
 
 
+def _package_root(path: Path) -> Path | None:
+    """The nearest folder at or above ``path`` holding a ``package.xml``."""
+    for folder in (path, *path.parents):
+        if (folder / "package.xml").is_file():
+            return folder
+    return None
+
+
+def package_share(package: str, near: str | Path | None = None) -> Path:
+    """The folder of ``package`` that ``share/<package>`` is on an installed system.
+
+    In the tree ``near`` lies in first: next to the package holding ``near`` (``src/<package>``
+    in the repository checkout, ``share/<package>`` of a merged install), so the repository's
+    files refer to the repository's files. Otherwise the ament index's share directory
+    (``ament_index_python.get_package_share_directory``, what ``FindPackageShare`` gives).
+
+    Raises:
+        ConfigError: neither knows ``package``.
+    """
+    if near is not None:
+        home = _package_root(Path(near).resolve())
+        if home is not None and (home.parent / package / "package.xml").is_file():
+            return home.parent / package
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(package))
+    except (ImportError, LookupError, OSError, ValueError) as err:  # not found: a KeyError; no index: OSError
+        raise ConfigError(f"package {package!r} is neither next to {near} nor in the ament index ({err})") from None
+
+
+def resolve_params_file(ref: str | Path, base: str | Path) -> Path:
+    """A ``params_files`` entry of the nodes YAML ``base`` as an absolute path.
+
+    ``package://PKG/PATH`` is ``PATH`` in :func:`package_share` of ``PKG`` (looked up from
+    ``base``); any other entry is relative to ``base``'s folder. The file need not exist.
+
+    Raises:
+        ConfigError: a malformed ``package://`` entry or an unknown package.
+    """
+    base = Path(base).resolve()
+    text = str(ref)
+    if not text.startswith(PACKAGE_URI):
+        return (base.parent / text).resolve()
+    package, _, rel = text[len(PACKAGE_URI):].partition("/")
+    if not package or not rel:
+        raise ConfigError(f"{base}: params file {text!r} is not {PACKAGE_URI}PACKAGE/PATH")
+    return (package_share(package, base) / rel).resolve()
+
+
 def profile_names(path: str | Path) -> list[str]:
     """Names of the profiles in a nodes YAML file."""
     return list(_read(Path(path))["profiles"])
@@ -157,7 +220,7 @@ def load_profile(
     """Resolve one profile of a nodes YAML file.
 
     Args:
-        path: the YAML file (``config/nodes.yaml``).
+        path: the YAML file (klsac_ros's ``config/nodes.yaml``).
         profile: profile name.
         overrides: ``(node, param, value)`` applied last (see :func:`parse_override`).
         only: keep only these node keys (in profile order).
@@ -195,7 +258,7 @@ def load_profile(
             raise ConfigError(f"{path}: node {key!r} lacks {err}") from None
         files = []
         for rel in [*(raw.get("params_files") or []), *(prof_files.get(key) or [])]:
-            f = (path.parent / rel).resolve()
+            f = resolve_params_file(rel, path)
             if not f.is_file():
                 raise ConfigError(f"{path}: params file {f} of node {key!r} does not exist")
             files.append(f)

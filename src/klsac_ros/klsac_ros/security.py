@@ -1,8 +1,8 @@
 """SROS2 access-control policy of the nodes, generated from the live ROS graph.
 
 ``python -m klsac_ros.security --profile real --out config/sros2/klsac_policy.xml`` starts
-the nodes of a ``config/nodes.yaml`` profile on a private DDS domain, reads every node's
-publishers, subscriptions, services and clients from the graph, and writes an SROS2 policy
+the nodes of a profile of klsac_ros's ``config/nodes.yaml`` on a private DDS domain, reads
+every node's publishers, subscriptions, services and clients from the graph, and writes an SROS2 policy
 (the ``policy.xsd`` format of sros2 0.13, ROS 2 Jazzy): one enclave per node,
 ``/klsac/<node>``, allowing exactly what the node uses. Names are written the way
 ``ros2 security generate_policy`` writes them: ``~/x`` for the node's private names,
@@ -302,10 +302,10 @@ def generate(profile: str, config: Path, overrides: Sequence[tuple[str, str, Any
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: ``python -m klsac_ros.security``."""
-    from klsac_ros.bringup import default_config_path
+    from klsac_ros.bringup import default_config_path, repo_root
 
     parser = argparse.ArgumentParser(prog="python -m klsac_ros.security", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--profile", default="real", help="config/nodes.yaml profile (default: real)")
+    parser.add_argument("--profile", default="real", help="nodes.yaml profile (default: real)")
     parser.add_argument("--config", type=Path, default=None, help="nodes.yaml (default: the repository's)")
     parser.add_argument("--out", type=Path, required=True, help="policy file to write (atomically)")
     parser.add_argument("--checkpoint", default=None,
@@ -316,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(default: policy_node if the profile starts it; --managed alone: none)")
     args = parser.parse_args(argv)
     config = args.config or default_config_path()
-    checkpoint = args.checkpoint or str(config.resolve().parent.parent / "models" / "ur5_grasp")
+    checkpoint = args.checkpoint or str(repo_root(config) / "models" / "ur5_grasp")
     try:
         if args.managed is None:
             from klsac_ros.nodes_config import load_profile

@@ -36,26 +36,22 @@ from __future__ import annotations
 
 import math
 import os
-import signal
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gymnasium import spaces
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
+from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from klsac_core.errors import CheckpointError
 from klsac_interfaces.msg import PolicyWeights, TrainerProgress, Transition
@@ -457,41 +453,16 @@ class TrainerNode(Node):
         self._log.info(f"trainer stopped ({time.perf_counter() - t0:.2f} s): {self.loop.snapshot()['transitions']} transitions")
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> None:
-    """Console entry point ``trainer_node``.
+    """Console entry point ``trainer_node`` (:func:`klsac_common.node_main.run_node`).
 
     SIGINT and SIGTERM stop the spin with the ROS context still valid, so the trainer
     thread finishes its update, writes the final checkpoint and logs before shutdown
-    (SIGKILL skips all of that: the next start resumes from the last periodic checkpoint).
+    (:meth:`TrainerNode.shutdown`, the ``on_shutdown`` hook; SIGKILL skips all of that: the
+    next start resumes from the last periodic checkpoint).
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
-    node: TrainerNode | None = None
-    code = 0
-    executor = SingleThreadedExecutor()
-    try:
-        node = TrainerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (CheckpointError, ValueError) as err:  # a bad checkpoint or parameter: one clear line
-        print(f"trainer_node: cannot start: {err}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            node.shutdown()
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    run_node("trainer_node", TrainerNode, args, start_errors=(CheckpointError, ValueError),
+             on_shutdown=TrainerNode.shutdown)
 
 
 if __name__ == "__main__":

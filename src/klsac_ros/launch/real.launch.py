@@ -3,8 +3,8 @@
 Starts the Universal Robots ROS 2 driver (``ur_robot_driver/ur_control.launch.py``, UR5,
 scaled joint trajectory controller active), the RealSense D435i driver
 (``realsense2_camera/rs_launch.py`` with depth aligned to colour) and the ``real`` profile
-of ``config/nodes.yaml`` (object_localizer + policy_node in real time). The topic names are
-the drivers' own (``/joint_states``,
+of this package's ``config/nodes.yaml`` (object_localizer + policy_node in real time). The
+topic names are the drivers' own (``/joint_states``,
 ``/scaled_joint_trajectory_controller/joint_trajectory``,
 ``/camera/camera/color/image_raw``, ``/camera/camera/aligned_depth_to_color/image_raw``,
 ...), the same that ``ur5_sim_bridge sim_node`` publishes, so the policy and perception

@@ -1,6 +1,6 @@
 """RViz 2 on the KLSAC cell for a real ROS 2 Jazzy install (``ros2 launch klsac_ros rviz.launch.py``).
 
-Opens ``share/klsac_ros/config/klsac.rviz`` (the repository's ``config/klsac.rviz``): the
+Opens ``share/klsac_ros/config/klsac.rviz`` (the repository's ``src/klsac_ros/config/klsac.rviz``): the
 UR5 from ``/robot_description`` and ``/tf``, the tf frames (links, camera, cube, target),
 the colour image, the perceived cube (marker and pose) and the task target. Start it next
 to ``sim.launch.py`` or ``real.launch.py`` (same ``ROS_DOMAIN_ID``); on the PyPI-wheel

@@ -1,7 +1,7 @@
 """Simulation bring-up for a real ROS 2 Jazzy install (``ros2 launch klsac_ros sim.launch.py``).
 
-Starts the nodes of a ``config/nodes.yaml`` profile (default ``sim``: sim_node +
-object_localizer + policy_node, lock-step, perception in the loop) with the same
+Starts the nodes of a profile of this package's ``config/nodes.yaml`` (default ``sim``:
+sim_node + object_localizer + policy_node, lock-step, perception in the loop) with the same
 parameters as ``klsac_ros bringup`` (the pure-Python equivalent used where ``launch`` is not
 installed). When any node exits, the whole launch shuts down.
 

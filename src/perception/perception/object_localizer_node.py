@@ -1,6 +1,7 @@
 """ROS 2 node: object pose in the robot base frame from a RealSense D435i (paper Sec. 4.3).
 
-``ros2 run perception object_localizer --ros-args --params-file config/perception.yaml``
+``ros2 run perception object_localizer --ros-args --params-file src/perception/config/perception.yaml``
+(the workcell file; installed as ``share/perception/config/perception.yaml``)
 
 Subscribes (realsense-ros default names, configurable):
     ``/camera/camera/color/image_raw``, ``/camera/camera/aligned_depth_to_color/image_raw``,

@@ -18,7 +18,7 @@ __all__ = ["worker_remappings", "worker_ros_args"]
 
 
 def worker_remappings(worker: str) -> dict[str, str]:
-    """The one remapping a worker needs besides its namespace (``config/nodes.yaml``)."""
+    """The one remapping a worker needs besides its namespace (klsac_ros's ``config/nodes.yaml``)."""
     return {"/clock": f"/{worker.strip('/')}/clock"}
 
 

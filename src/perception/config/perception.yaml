@@ -1,7 +1,9 @@
 # Perception of the KLSAC workcell (paper Sec. 4.3): the simulated D435i of
-# ur5_sim_bridge (EnvConfig defaults / config/ur5_env.yaml) and the real cell share it.
-#   ros2 run perception object_localizer --ros-args --params-file config/perception.yaml
-# All parameters and their meaning: src/perception/config/object_localizer.yaml.
+# ur5_sim_bridge (EnvConfig defaults / src/ur5_sim_bridge/config/ur5_env.yaml) and the real
+# cell share it. Only what this workcell sets; every other parameter keeps its default.
+#   ros2 run perception object_localizer --ros-args --params-file src/perception/config/perception.yaml
+# (installed: share/perception/config/perception.yaml). All parameters, their meaning and
+# defaults: object_localizer.yaml next to this file.
 /**:
   ros__parameters:
     base_frame: base_link

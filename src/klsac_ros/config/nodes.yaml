@@ -3,22 +3,24 @@
 # Read by the pure-Python bring-up (`bin/klsac-run klsac_ros bringup --profile NAME`) and by
 # the launch files of src/klsac_ros/launch/ on a real ROS install, so both start the same
 # nodes with the same parameters and topic names. Format: src/klsac_ros/klsac_ros/nodes_config.py.
-# params_files are relative to this file. Precedence: node params_files < profile
-# params_files < node parameters < profile parameters < command-line overrides
-# (-o node.param:=value).
+# Each node's parameter file lives in (and is installed from) the package that owns the node:
+# package://PKG/config/FILE is src/PKG/config/FILE in the repository and
+# share/PKG/config/FILE on an installed system (a plain name is relative to this file).
+# Precedence: node params_files < profile params_files < node parameters < profile
+# parameters < command-line overrides (-o node.param:=value).
 nodes:
   sim_node:
     package: ur5_sim_bridge
     executable: sim_node
-    params_files: [sim_node.yaml]
+    params_files: [package://ur5_sim_bridge/config/sim_node.yaml]
   object_localizer:
     package: perception
     executable: object_localizer
-    params_files: [perception.yaml]   # the perception package's workcell file (sim and real)
+    params_files: [package://perception/config/perception.yaml]   # the workcell file (sim and real)
   policy_node:
     package: klsac_ros
     executable: policy_node
-    params_files: [policy_node.yaml]
+    params_files: [package://klsac_ros/config/policy_node.yaml]
   target_node:                        # the place targets on a cell (the simulator publishes its own)
     package: klsac_ros
     executable: target_node
@@ -26,7 +28,7 @@ nodes:
   gripper_node:                       # the gripper through the driver's set_io, by the simulator's grasp rule
     package: klsac_ros
     executable: gripper_node
-    params_files: [gripper_node.yaml]
+    params_files: [package://klsac_ros/config/gripper_node.yaml]
 
   # --- training over topics (klsac_ros.training): one trainer, acting workers w0, w1, each a
   # sim_node + policy_node pair in its own namespace. Their topic and service names are
@@ -40,13 +42,13 @@ nodes:
   sim_w0:
     package: ur5_sim_bridge
     executable: sim_node
-    params_files: [sim_node.yaml]
+    params_files: [package://ur5_sim_bridge/config/sim_node.yaml]
     parameters: {lockstep: true, publish_camera: false, seed: 0}
     remappings: {__ns: /w0, /clock: /w0/clock}
   policy_w0:
     package: klsac_ros
     executable: policy_node
-    params_files: [policy_node.yaml]
+    params_files: [package://klsac_ros/config/policy_node.yaml]
     parameters:
       training: true
       mode: lockstep
@@ -61,13 +63,13 @@ nodes:
   sim_w1:
     package: ur5_sim_bridge
     executable: sim_node
-    params_files: [sim_node.yaml]
+    params_files: [package://ur5_sim_bridge/config/sim_node.yaml]
     parameters: {lockstep: true, publish_camera: false, seed: 100}
     remappings: {__ns: /w1, /clock: /w1/clock}
   policy_w1:
     package: klsac_ros
     executable: policy_node
-    params_files: [policy_node.yaml]
+    params_files: [package://klsac_ros/config/policy_node.yaml]
     parameters:
       training: true
       mode: lockstep
