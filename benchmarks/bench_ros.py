@@ -93,6 +93,7 @@ def bench_latency(checkpoint: Path, messages: int, logs: Path, priority: int = 0
             ("policy_node", "checkpoint", str(checkpoint)),
             ("policy_node", "use_sim_time", False),
             ("policy_node", "use_status", False),
+            ("policy_node", "held_object", False),  # no io_states from this feeder (grasp_source)
             ("policy_node", "object_source", "ground_truth"),
             ("policy_node", "command_interface", "forward_position"),
             ("policy_node", "decision_period", 0.0),

@@ -145,7 +145,8 @@ def fuzz_policy(logs: Path, rng: np.random.Generator, states: int, checkpoint: P
 
     prof = load_profile(CONFIG, "sim_realtime", [
         ("policy_node", "checkpoint", str(checkpoint)), ("policy_node", "use_sim_time", False),
-        ("policy_node", "use_status", False), ("policy_node", "command_interface", "forward_position"),
+        ("policy_node", "use_status", False), ("policy_node", "held_object", False),  # no io_states here
+        ("policy_node", "command_interface", "forward_position"),
         ("policy_node", "decision_period", 0.0), ("policy_node", "input_timeout", 1.0),
         ("policy_node", "log_throttle", 5.0), ("policy_node", "diagnostics_period", 0.2)], only=["policy_node"])
     sup = Supervisor(prof, grace=3.0, output=None, log_dir=logs / "policy")

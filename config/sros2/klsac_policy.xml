@@ -64,6 +64,7 @@
       <profiles>
         <profile ns="/" node="policy_node">
           <topics subscribe="ALLOW">
+            <topic>io_and_status_controller/io_states</topic>
             <topic>io_and_status_controller/robot_program_running</topic>
             <topic>joint_states</topic>
             <topic>klsac/object_pose</topic>

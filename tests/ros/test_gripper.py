@@ -333,3 +333,40 @@ def test_gripper_node_yaml_keys_are_declared_with_the_right_types(workspace: Pat
     for key, value in params.items():
         assert key in specs, key
         assert type(value) is type(specs[key].default), key
+
+
+def test_io_states_report_the_gripper_output_as_set_io_left_it(workspace: Path) -> None:
+    """What policy_node reads back (``grasp_source: io_states``): the outputs of an IOStates
+    built as the driver fills it, after the SetIO requests that close / open the gripper."""
+    from ur5_sim_bridge.conversions import io_states_msg, io_states_outputs
+    from ur_msgs.msg import Analog, Digital, IOStates
+
+    for gio in (GripperIO(), GripperIO(pin=3, close_state=0.0), GripperIO(fun=3, pin=1, close_state=0.5)):
+        bank = IOBank()
+        for close in (True, False, True):
+            bank.apply(gio.fun, gio.pin, gio.state_for(close))
+            msg = io_states_msg(IOStates, Digital, Analog, bank.digital_out, bank.analog_out)
+            assert gio.closed_in(*io_states_outputs(msg)) is close, (gio, close)
+    assert GripperIO().closed_in({}, {}) is None  # the gripper's pin is not reported
+    msg = IOStates(digital_out_states=[Digital(pin=16, state=True), Digital(pin=16, state=False)])
+    with pytest.raises(ValueError, match="digital_out_states: pin 16 listed twice"):
+        io_states_outputs(msg)
+    msg = IOStates(analog_out_states=[Analog(pin=0, state=math.nan)])
+    with pytest.raises(ValueError, match="analog_out_states"):
+        io_states_outputs(msg)
+
+
+def test_policy_node_reads_the_output_gripper_node_sets() -> None:
+    """One wiring: the gripper output in policy_node.yaml (read back from io_states) is the one
+    gripper_node.yaml sets, and both nodes declare it from the same table."""
+    import yaml
+
+    from klsac_ros.gripper_node import GRIPPER_PARAMETERS
+    from klsac_ros.params import GRIPPER_IO_PARAMETERS, POLICY_PARAMETERS
+
+    cfg = ROOT / "src" / "klsac_ros" / "config"
+    policy = yaml.safe_load((cfg / "policy_node.yaml").read_text())["/**"]["ros__parameters"]
+    gripper = yaml.safe_load((cfg / "gripper_node.yaml").read_text())["/**"]["ros__parameters"]
+    for spec in GRIPPER_IO_PARAMETERS:
+        assert policy[spec.name] == gripper[spec.name], spec.name
+        assert spec in POLICY_PARAMETERS and spec in GRIPPER_PARAMETERS

@@ -39,6 +39,11 @@ class Feeder:
         self.scaling = self.node.create_publisher(Float64, "/speed_scaling_state_broadcaster/speed_scaling", 10)
         self.running.publish(Bool(data=True))
         self.js = self.node.create_publisher(JointState, "/joint_states", 10)
+        from ur_msgs.msg import IOStates
+
+        # the gripper output as the driver reports it (grasp_source io_states, use_status false)
+        self.io = self.node.create_publisher(IOStates, "/io_and_status_controller/io_states", 10)
+        self.gripper_closed = False
         self.obj = self.node.create_publisher(PoseStamped, "/klsac/object_pose", 10)
         self.target = self.node.create_publisher(PoseStamped, "/klsac/task/target_pose", 10)
         self.forward: list[Any] = []
@@ -62,6 +67,8 @@ class Feeder:
     def joints(self, q: Any = HOME_Q, names: Any = JOINT_NAMES) -> None:
         from sensor_msgs.msg import JointState
 
+        self.io_states()  # the driver reports its outputs continuously, next to the joints
+        spin_for(self.node, 0.02)  # ... so the node has a fresh one when the joints trigger it
         msg = JointState()
         msg.header.stamp = self._stamp()
         msg.name = list(names)
@@ -72,10 +79,25 @@ class Feeder:
         """The next stamp: one 24 Hz period later, and never behind the wall clock."""
         self.stamp_ns = max(self.stamp_ns + 41_666_667, time.time_ns())
 
-    def step(self, **kw: Any) -> None:
-        """Fresh poses, then joint states (the trigger)."""
+    def io_states(self) -> None:
+        """``IOStates`` with the tool output 0 (PIN_TOOL_DOUT0, the gripper) at ``gripper_closed``."""
+        from ur5_sim_bridge.conversions import io_states_msg
+        from ur_msgs.msg import Analog, Digital, IOStates
+
+        outputs = [False] * 18
+        outputs[16] = self.gripper_closed
+        self.io.publish(io_states_msg(IOStates, Digital, Analog, outputs, [0.0, 0.0]))
+
+    def step(self, object_pose: bool = True, **kw: Any) -> None:
+        """Fresh poses (only the target with ``object_pose=False``: the marker is hidden),
+        then the gripper output and the joint states (the trigger)."""
+        from ur5_sim_bridge.conversions import pose_msg
+
         self.advance()
-        self.poses()
+        if object_pose:
+            self.poses()
+        else:
+            self.target.publish(pose_msg([0.40, 0.0, 0.02], self._stamp(), "base_link"))
         spin_for(self.node, 0.05)
         self.joints(**kw)
 
@@ -225,6 +247,69 @@ def test_object_hold_acts_on_the_last_pose_then_stops(policy: Any, launch_module
     assert decisions_sent() == n_dec
     assert "stale:object" in (Path(sup.log_dir) / "policy_node.log").read_text()
     sup.shutdown()
+
+
+@pytest.mark.ros
+def test_on_a_cell_the_grasp_comes_from_the_gripper_output(policy: Any, launch_module: Any,
+                                                            checkpoint: Path) -> None:
+    """use_status false (a cell): the grasp is the gripper output in the driver's io_states
+    (``grasp_source: auto`` -> io_states, PIN_TOOL_DOUT0 high = closed). Without io_states
+    nothing is decided; open, the perceived cube is the state's; closed and the marker
+    hidden, the cube moves with the gripper centre (forward kinematics of the joints) at the
+    offset of the last sighting; opened again, it stays where it was let go."""
+    from ur5_sim_bridge.envs.kinematics import gripper_centre
+
+    feeder, _ = policy
+    sup = _observer_node(launch_module, checkpoint, "sim_realtime", input_timeout=TIMEOUT, object_hold=30.0,
+                         object_max_lag=30.0, held_object=True)
+
+    def observed(**kw: Any) -> np.ndarray:
+        """One step; the object position the observer's actor saw in its decision on it."""
+        from ur5_sim_bridge.conversions import stamp_to_ns
+
+        feeder.step(**kw)
+        stamp = feeder.stamp_ns  # the step's joint states (a late decision on an earlier one is not it)
+        assert spin_until(feeder.node, lambda: stamp in _observer_decisions(feeder), 3.0), logs_of(sup)
+        msg = next(d for d in feeder.decisions if stamp_to_ns(d.header.stamp) == stamp
+                   and d.blocked_reason == "command_interface:none")
+        return np.asarray(msg.observation[9:12])
+
+    try:
+        # up and deciding with the output open: the perceived cube
+        earlier = _observer_decisions(feeder)  # an observer of an earlier test decided too
+        assert spin_until(feeder.node, lambda: (feeder.step(), len(_observer_decisions(feeder) - earlier) >= 2)[1],
+                          60.0), logs_of(sup)
+        np.testing.assert_allclose(observed(), [0.45, 0.1, 0.02], atol=1e-9)
+        # the gripper closes at the cube (last sighting at HOME), then the arm moves with the marker hidden
+        feeder.gripper_closed = True
+        b0 = observed()
+        offset = b0 - gripper_centre(np.asarray(HOME_Q))
+        q1 = np.asarray(HOME_Q) + np.array([0.1, -0.05, 0.05, 0.0, 0.0, 0.0])
+        np.testing.assert_allclose(observed(object_pose=False, q=q1), gripper_centre(q1) + offset, atol=1e-6)
+        # released there: the cube rests where it was let go, also once the arm moves on
+        feeder.gripper_closed = False
+        np.testing.assert_allclose(observed(object_pose=False, q=q1), gripper_centre(q1) + offset, atol=1e-6)
+        np.testing.assert_allclose(observed(object_pose=False, q=HOME_Q), gripper_centre(q1) + offset, atol=1e-6)
+        # no io_states at all: the grasp is unknown, nothing is decided
+        n = len(_observer_decisions(feeder))
+        feeder.advance()
+        feeder.poses()
+        spin_for(feeder.node, TIMEOUT + 0.2)  # the last io_states is now older than input_timeout
+        feeder.advance()  # joint states of now (fresh), without io_states
+        feeder.poses()
+        spin_for(feeder.node, 0.05)
+        from sensor_msgs.msg import JointState
+
+        msg = JointState()
+        msg.header.stamp = feeder._stamp()
+        msg.name, msg.position = list(JOINT_NAMES), [float(v) for v in HOME_Q]
+        feeder.js.publish(msg)
+        spin_for(feeder.node, 0.6)
+        assert len(_observer_decisions(feeder)) == n
+        assert "stale:io_states" in (Path(sup.log_dir) / "policy_node.log").read_text()
+    finally:
+        feeder.gripper_closed = False
+        sup.shutdown()
 
 
 @pytest.mark.ros

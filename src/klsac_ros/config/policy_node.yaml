@@ -15,7 +15,12 @@
     object_max_lag: 0.5               # perception pose may lag the joint state this much [s]
     object_wait: 0.0                  # wait for a pose of the state's own stamp first [s]
     object_hold: 0.0                  # act on the last pose this long when the marker is hidden [s] (0: off)
-    held_object: true                 # grasped (task status) + marker hidden: the object moves with the gripper
+    held_object: true                 # grasped + marker hidden: the object moves with the gripper
+    grasp_source: auto                # status (sim) | io_states (cell: the gripper output) | auto (by use_status)
+    io_states_topic: io_and_status_controller/io_states
+    gripper_io_fun: 1                 # the gripper's output, as gripper_node.yaml sets it (PIN_TOOL_DOUT0)
+    gripper_io_pin: 16
+    gripper_close_state: 1.0
     object_source: perception         # perception | ground_truth
     gripper_source: fk                # fk | tcp_pose
     use_status: false                 # real robot: there is no /klsac/task/status

@@ -65,6 +65,7 @@ from sensor_msgs.msg import JointState
 from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from klsac_ros.gripper import GripperConfig, GripperRule
+from klsac_ros.params import GRIPPER_IO_PARAMETERS
 from ur5_sim_bridge.conversions import (
     diagnostics_msg,
     joint_positions_by_name,
@@ -74,17 +75,14 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.ratelimit import RateLimiter
-from ur5_sim_bridge.ur_io import FUN_SET_DIGITAL_OUT, PIN_TOOL_DOUT0, GripperIO, output_name
+from ur5_sim_bridge.ur_io import GripperIO, output_name
 from ur_msgs.srv import SetIO
 
 __all__ = ["GRIPPER_PARAMETERS", "GripperNode", "main"]
 
 GRIPPER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("env_config", "", "ur5_sim_bridge EnvConfig YAML ('' = defaults): grasp_radius, success_tolerance"),
-    ParamSpec("gripper_io_fun", FUN_SET_DIGITAL_OUT, "SetIO fun of the gripper output (1 FUN_SET_DIGITAL_OUT, "
-              "3 FUN_SET_ANALOG_OUT)", (1, 3)),
-    ParamSpec("gripper_io_pin", PIN_TOOL_DOUT0, "SetIO pin of the gripper output (16 = PIN_TOOL_DOUT0)", (0, 17)),
-    ParamSpec("gripper_close_state", 1.0, "SetIO state that closes the gripper (open: 0.0, or 1.0 when this is 0)"),
+    *GRIPPER_IO_PARAMETERS,
     ParamSpec("tcp_offset", math.nan, "flange -> gripper centre along tool z [m] (NaN: URDF)"),
     ParamSpec("input_timeout", 0.5, "joint states older than this [s]: no decision", (0.001, 3600.0)),
     ParamSpec("object_hold", 10.0, "decide on a perceived cube pose up to this old [s]", (0.001, 3600.0)),

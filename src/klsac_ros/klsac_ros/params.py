@@ -9,8 +9,18 @@ from __future__ import annotations
 import math
 
 from klsac_common.params import ParamSpec
+from ur5_sim_bridge.ur_io import FUN_SET_DIGITAL_OUT, PIN_TOOL_DOUT0
 
-__all__ = ["POLICY_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
+__all__ = ["GRIPPER_IO_PARAMETERS", "POLICY_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
+
+#: Which UR output drives the gripper (``ur5_sim_bridge.ur_io.GripperIO``): gripper_node
+#: sets it through SetIO, policy_node reads it back from ``IOStates`` (``grasp_source``).
+GRIPPER_IO_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("gripper_io_fun", FUN_SET_DIGITAL_OUT, "SetIO fun of the gripper output (1 FUN_SET_DIGITAL_OUT, "
+              "3 FUN_SET_ANALOG_OUT)", (1, 3)),
+    ParamSpec("gripper_io_pin", PIN_TOOL_DOUT0, "SetIO pin of the gripper output (16 = PIN_TOOL_DOUT0)", (0, 17)),
+    ParamSpec("gripper_close_state", 1.0, "SetIO state that closes the gripper (open: 0.0, or 1.0 when this is 0)"),
+)
 
 
 POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -70,8 +80,20 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
         True,
         "while the task status reports a grasp and the object pose is not of this state (the closed "
         "gripper hides the marker), the object moves with the gripper: the last perceived offset to "
-        "the gripper centre is kept (klsac_ros.state.HeldObject); needs use_status",
+        "the gripper centre is kept (klsac_ros.state.HeldObject); the grasp comes from grasp_source",
     ),
+    ParamSpec(
+        "grasp_source",
+        "auto",
+        "held_object: whether the gripper holds the object, from the task status (status: the "
+        "simulator's TaskStatus.grasped) or from the UR controller's io_states (io_states: the gripper "
+        "output gripper_io_fun / gripper_io_pin is at gripper_close_state; what a cell reports); auto = "
+        "status with use_status, else io_states",
+        choices=("auto", "status", "io_states"),
+    ),
+    ParamSpec("io_states_topic", "io_and_status_controller/io_states",
+              "ur_msgs/IOStates of the UR driver (grasp_source io_states)"),
+    *GRIPPER_IO_PARAMETERS,
     ParamSpec(
         "object_wait",
         0.0,

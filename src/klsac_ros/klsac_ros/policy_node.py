@@ -12,7 +12,10 @@ object ``b``                    ``/klsac/object_pose`` (perception) state
                                 or ``/klsac/sim/object_pose``
 target ``y``                    ``/klsac/task/target_pose``       state
 obstacles ``o1, o2``            ``/klsac/task/obstacles``         state (21-D task)
-task status                     ``/klsac/task/status``            stop at episode end
+task status                     ``/klsac/task/status``            stop at episode end;
+                                                                  the grasp (sim)
+gripper output                  ``/io_and_status_controller/      the grasp on a cell
+                                io_states`` (``grasp_source``)    (``held_object``)
 ==============================  ================================  ========================
 
 A ``/joint_states`` message triggers a decision (``mode=realtime``: at most every
@@ -124,6 +127,7 @@ from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inp
 from klsac_ros.training.conversions import diagnostics_msg
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
+    io_states_outputs,
     joint_positions_by_name,
     ns_to_time,
     record_qos,
@@ -133,10 +137,12 @@ from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
 from ur5_sim_bridge.ratelimit import RateLimiter
+from ur5_sim_bridge.ur_io import GripperIO
+from ur_msgs.msg import IOStates
 
 __all__ = ["PolicyNode", "load_policy", "main"]
 
-_INPUTS = ("joints", "gripper", "object", "target", "obstacles", "status")
+_INPUTS = ("joints", "gripper", "object", "target", "obstacles", "status", "io_states")
 
 
 def load_policy(checkpoint: str, seed: int = 0, signing_key_file: str = "") -> Any:
@@ -225,6 +231,13 @@ class PolicyNode(LifecycleNode):
         )
         self._action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)  # the env's
         self._lockstep = p["mode"] == "lockstep"
+        grasp = str(p["grasp_source"])
+        self._grasp_source = ("status" if p["use_status"] else "io_states") if grasp == "auto" else grasp
+        if self._grasp_source == "status" and not p["use_status"]:
+            raise ValueError("grasp_source: status needs use_status:=true (a cell has no task status: io_states)")
+        self._gripper_io = GripperIO(int(p["gripper_io_fun"]), int(p["gripper_io_pin"]),
+                                     float(p["gripper_close_state"]))
+        self._io_grasp = bool(p["held_object"]) and self._grasp_source == "io_states"
         self._joint_age_ns = int(float(p["input_timeout"]) * 1e9)  # real time: /joint_states stamp age
         self._extra_joints = frozenset(n.strip() for n in str(p["extra_joints"]).split(",") if n.strip())
         self._last_decision_ns = 0
@@ -327,6 +340,8 @@ class PolicyNode(LifecycleNode):
             sub(PoseArray, p["obstacles_topic"], self._on_obstacles, reliable)
         if p["use_status"]:
             sub(TaskStatus, p["status_topic"], self._on_status, reliable)
+        if self._io_grasp:
+            sub(IOStates, p["io_states_topic"], self._on_io_states, reliable)
         latched_in = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         sub(Bool, p["program_running_topic"], self._on_program_running, latched_in)
@@ -470,6 +485,8 @@ class PolicyNode(LifecycleNode):
             rules["obstacles"] = InputRule(exact=exact, timeout_ns=timeout_ns)
         if p["use_status"]:
             rules["status"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        if self._io_grasp:  # unstamped (IOStates has no header): its receipt age only
+            rules["io_states"] = InputRule(exact=False, timeout_ns=timeout_ns)
         return rules
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -574,7 +591,7 @@ class PolicyNode(LifecycleNode):
         lat = np.fromiter(itertools.islice(reversed(self.latencies_ms), 1000), dtype=np.float64)
         values: dict[str, Any] = {"lifecycle_state": self._lifecycle_state()} if self._managed else {}
         values |= {
-            "dry_run": self._dry_run, "program_running": self._program_running,
+            "dry_run": self._dry_run, "program_running": self._program_running, "grasp_source": self._grasp_source,
             "speed_scaling": self._speed_scaling, "decisions": self.decisions, "sent": self.sent,
             "latency_ms_p50": float(np.percentile(lat, 50)) if lat.size else math.nan,
             "latency_ms_p99": float(np.percentile(lat, 99)) if lat.size else math.nan,
@@ -591,6 +608,22 @@ class PolicyNode(LifecycleNode):
         level, message, values = self.diagnostics()
         self._diag_pub.publish(diagnostics_msg(DiagnosticArray, DiagnosticStatus, KeyValue, "policy_node: policy",
                                                "klsac_policy", values, level, message, self.get_clock().now().to_msg()))
+
+    def _on_io_states(self, msg: IOStates) -> None:
+        """The gripper output's level (``grasp_source: io_states``): the grasp on a cell."""
+        try:
+            closed = self._gripper_io.closed_in(*io_states_outputs(msg))
+            if closed is None:
+                raise ValueError(f"no output pin {self._gripper_io.pin} (gripper_io_pin) in the message")
+        except Exception as err:  # noqa: BLE001
+            self._drop("io_states", err)
+            return
+        previous = self._cache.get("io_states")
+        if previous is None or bool(previous.value[0]) != closed:
+            self._log.info(f"gripper output: {'closed' if closed else 'open'} (io_states)")
+        now_ns = time.perf_counter_ns()
+        if self._store("io_states", [float(closed)], 0, now_ns):
+            self._maybe_retry(now_ns)
 
     def _on_program_running(self, msg: Bool) -> None:
         running = bool(msg.data)
@@ -757,17 +790,24 @@ class PolicyNode(LifecycleNode):
 
     def _object_position(self, g: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The object position of the state: the perceived pose, or with ``held_object`` and
-        a grasp reported by the task status, the held object carried by the gripper
-        (:class:`~klsac_ros.state.HeldObject`) while the marker is hidden."""
-        status = values.get("status")
-        if not self._p["held_object"] or status is None or len(status) < 5:
+        a grasp (``grasp_source``: the task status, or the gripper output in io_states), the
+        held object carried by the gripper (:class:`~klsac_ros.state.HeldObject`) while the
+        marker is hidden."""
+        if not self._p["held_object"]:
             return np.asarray(values["object"], dtype=np.float64)
+        if self._io_grasp:
+            grasped = bool(values["io_states"][0] > 0)  # paired with the state (rules["io_states"])
+        else:
+            status = values.get("status")
+            if status is None or len(status) < 5:
+                return np.asarray(values["object"], dtype=np.float64)
+            grasped = bool(status[4] > 0)
         sample = self._cache.get("object")
         if self._lockstep:
             fresh = sample is not None and sample.stamp_ns == stamp_ns
         else:
             fresh = sample is not None and stamp_ns - sample.stamp_ns <= int(float(self._p["decision_period"]) * 1e9)
-        return self._held.position(bool(status[4] > 0), g, values["object"], fresh)
+        return self._held.position(grasped, g, values["object"], fresh)
 
     def _observation(self, q: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The state vector of a paired set of inputs, as ``_decide`` builds it."""

@@ -48,6 +48,7 @@ __all__ = [
     "image_msg",
     "interpolate_trajectory",
     "io_states_msg",
+    "io_states_outputs",
     "ns_to_time",
     "joint_positions_by_name",
     "joint_state_msg",
@@ -441,6 +442,29 @@ def diagnostics_msg(
         out.header.stamp = stamp
     out.status = [status]
     return out
+
+
+def io_states_outputs(msg: Any) -> tuple[dict[int, bool], dict[int, float]]:
+    """The outputs of a ``ur_msgs/msg/IOStates``: ``({pin: level}, {pin: value})`` of
+    ``digital_out_states`` and ``analog_out_states``.
+
+    Raises:
+        ValueError: a pin listed twice, or a non-finite analog value (the field is named).
+    """
+    digital: dict[int, bool] = {}
+    for d in msg.digital_out_states:
+        if int(d.pin) in digital:
+            raise ValueError(f"digital_out_states: pin {int(d.pin)} listed twice")
+        digital[int(d.pin)] = bool(d.state)
+    analog: dict[int, float] = {}
+    for a in msg.analog_out_states:
+        value = float(a.state)
+        if int(a.pin) in analog:
+            raise ValueError(f"analog_out_states: pin {int(a.pin)} listed twice")
+        if not math.isfinite(value):
+            raise ValueError(f"analog_out_states: pin {int(a.pin)} state is not finite ({value})")
+        analog[int(a.pin)] = value
+    return digital, analog
 
 
 def io_states_msg(states_type: Any, digital_type: Any, analog_type: Any, digital_out: Sequence[bool],

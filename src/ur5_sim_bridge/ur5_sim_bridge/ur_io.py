@@ -20,6 +20,7 @@ fraction of the output's range); a tool voltage other than 0, 12 or 24 V.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 __all__ = [
@@ -158,6 +159,15 @@ class GripperIO:
     def state_for(self, close: bool) -> float:
         """``close_state`` or :attr:`open_state`."""
         return float(self.close_state) if close else self.open_state
+
+    def closed_in(self, digital_out: Mapping[int, bool], analog_out: Mapping[int, float]) -> bool | None:
+        """Whether the outputs the controller reports (``IOStates``: pin -> level / value)
+        hold the gripper closed; None when they do not include the gripper's output."""
+        if self.fun == FUN_SET_DIGITAL_OUT:
+            level = digital_out.get(self.pin)
+            return None if level is None else bool(level) == (self.close_state != 0.0)
+        value = analog_out.get(self.pin)
+        return None if value is None else abs(float(value) - self.close_state) <= 1e-6
 
     def decode(self, fun: int, pin: int, state: float) -> bool | None:
         """What an accepted SetIO request asks of the gripper: True close, False open, None
