@@ -66,8 +66,7 @@ def test_dynamic_parameters() -> None:
 def test_workcell_yaml_matches_simulator() -> None:
     add_sim_path()
     envs = pytest.importorskip("ur5_sim_bridge.envs")
-    env_yaml = ROOT / "config" / "ur5_env.yaml"
-    cfg = envs.load_env_config(env_yaml) if env_yaml.exists() else envs.EnvConfig()
+    cfg = envs.load_env_config(ROOT / "src" / "ur5_sim_bridge" / "config" / "ur5_env.yaml")
     p = _params(WORKCELL_YAML)
     assert p["aruco_dictionary"] == cfg.aruco_dictionary
     assert p["object_marker_id"] == cfg.object_marker_id

@@ -97,13 +97,11 @@ def limit_blas_threads(threads: int = 1) -> bool:
 
 
 def load_env_config_or_default(path: str | Path | None) -> Any:
-    """``EnvConfig`` from ``path`` (``None``: ``config/ur5_env.yaml`` if present, else defaults)."""
+    """``EnvConfig`` from ``path`` (``None``: the defaults, which ur5_sim_bridge's
+    ``config/ur5_env.yaml`` states field for field; ``tests/sim/test_env_config.py``)."""
     from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 
-    if path is None:
-        local = Path("config") / "ur5_env.yaml"
-        return load_env_config(local) if local.is_file() else EnvConfig()
-    return load_env_config(path)
+    return EnvConfig() if path is None else load_env_config(path)
 
 
 def load_klsac_config_or_default(path: str | Path | None) -> Any:
