@@ -26,7 +26,8 @@
 #     (benchmarks/results/critic_ranking.md); at 10 it keeps the demonstrated level.
 #   * critic.window 6000: the whole-buffer solve (Eq. (19)) uses the demonstrations plus
 #     the newest 6,000 transitions, so its cost stops growing with the buffer.
-#   * From the earlier recipe (approach without demonstrations): gamma 0.7 (at 0.99 the
+#   * Kept from the approach recipe without demonstrations (config/klsac_nodemo.yaml,
+#     whose header gives each reason): gamma 0.7 (at 0.99 the
 #     positive per-step reward makes a table contact cost ~100 steps of value and the
 #     critic's gradient points away from the cube), a whole-buffer Eq. (19) solve every 50
 #     updates, wide kernels on data-fitted state bounds (sigma 4, mu 1e-3), reward_scale
@@ -34,7 +35,8 @@
 #   * critic.workers 2: the two twin solves run on two threads (bit-identical to 1; a
 #     benchmark that trains several seeds at once sets 1).
 # Unknown keys or bad values raise ValueError naming the field. Every key is documented
-# in src/klsac_core/klsac_core/config.py.
+# in src/klsac_core/klsac_core/config.py. How config/klsac.yaml, klsac_nodemo.yaml and
+# klsac_paper.yaml came to be, with dates: docs/config_history.md.
 klsac:
   kernel:
     sigma: 4.0         # Gaussian width on the [-1,1]-normalised (state, action) vector, Eq. (7)

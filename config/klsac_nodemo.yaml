@@ -1,6 +1,7 @@
-# The approach recipe WITHOUT demonstrations (config/klsac.yaml until 2026-12-18; the
-# benchmarks/results/learning_recipe*.md and critic_gradient.md runs used it). KLSAC
-# hyper-parameters (klsac_core.config.KLSACConfig) for the UR5 grasp envs
+# The approach recipe WITHOUT demonstrations, kept to reproduce the runs that used it
+# (benchmarks/results/learning_recipe*.md, critic_gradient.md; when it was the default:
+# docs/config_history.md). KLSAC hyper-parameters (klsac_core.config.KLSACConfig) for the
+# UR5 grasp envs
 # (klsac/UR5Grasp-v0: 15-D obs, klsac/UR5GraspObstacles-v0: 21-D obs; 6-D action in [-1, 1];
 # 20-step episodes; reward e1/d up to ~1000 per step). This is the recipe that learns to
 # approach the cube (tests/ros_training/test_learning.py, docs/benchmark.md); the paper's

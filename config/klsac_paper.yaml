@@ -1,9 +1,11 @@
 # KLSAC with the paper's Table 2 settings (gamma 0.99, batch-mode critic of Algorithm 2,
-# actor update delay 10) and the kernel/reward scaling this repository used until
-# 2026-12-13. Kept for reproduction: on klsac/UR5Grasp-v0 it does not learn to approach the
-# cube (benchmarks/results/critic_gradient.md: the critic's action gradient points away
-# from it). config/klsac.yaml is the recipe that does. Unknown keys or bad values raise
-# ValueError naming the field; every key: src/klsac_core/README.md.
+# actor update delay 10) and this repository's first kernel/reward scaling (sigma 1.5,
+# mu 0.2, reward_scale 1e-3; its history: docs/config_history.md). Kept for reproduction:
+# on klsac/UR5Grasp-v0 it does not learn to approach the cube
+# (benchmarks/results/critic_gradient.md: the critic's action gradient points away from
+# it). config/klsac_nodemo.yaml is the recipe that does without demonstrations;
+# config/klsac.yaml learns the whole task from demonstrations. Unknown keys or bad values
+# raise ValueError naming the field; every key: src/klsac_core/README.md.
 klsac:
   kernel:
     # Gaussian width on the [-1,1]-normalised (state, action) vector (21-D / 27-D here).

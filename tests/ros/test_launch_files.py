@@ -34,6 +34,7 @@ def test_real_launch_uses_the_drivers_topics() -> None:
     text = (LAUNCH / "real.launch.py").read_text()
     assert "ur_robot_driver" in text and "ur_control.launch.py" in text and '"ur_type": "ur5"' in text
     assert "realsense2_camera" in text and '"align_depth.enable": "true"' in text
+    assert '"publish_tf": "false"' in text  # object_localizer is the optical frame's one parent
     real = {n.key: n for n in load_profile(ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml", "real").nodes}
     # the place targets and the gripper (set_io) on a cell
     assert set(real) == {"object_localizer", "policy_node", "target_node", "gripper_node"}

@@ -103,6 +103,9 @@ def generate_launch_description():
             "enable_color": "true",
             "enable_depth": "true",
             "pointcloud.enable": "false",
+            # object_localizer owns base_link -> camera_color_optical_frame (its calibration):
+            # a tf frame has one parent, so the camera's own camera_link -> ... tree stays off
+            "publish_tf": "false",
         }.items(),
         condition=IfCondition(drivers),
     )
