@@ -206,3 +206,45 @@ def test_sim_counts_commands_replaced_before_their_control_tick(ros: Any) -> Non
         assert node.diagnostics()[2]["commands_lost"] == 0
     finally:
         node.destroy_node()
+
+
+@pytest.mark.ros
+def test_sim_applies_a_command_received_before_the_tick_in_that_tick(ros: Any) -> None:
+    """In real time a command that reached sim_node before a control tick is executed in
+    that tick, as the driver's controller takes the newest command at each cycle. rclpy's
+    executor runs a ready timer before a ready subscription, so a command that arrived while
+    the node was busy (a camera render) used to wait one more tick: in the cell test one
+    policy action was executed every 2-3 control steps. Here the message is delivered over
+    DDS while the node does not spin, then one tick runs: it must move the arm there."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from ur5_sim_bridge.conversions import JOINT_NAMES
+    from ur5_sim_bridge.sim_node import SimNode
+
+    node = SimNode(parameter_overrides=[Parameter("lockstep", value=False), Parameter("publish_camera", value=False),
+                                        Parameter("end_episodes", value=False)])
+    client = Node("jtc_client")
+    try:
+        pub = client.create_publisher(JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory", 10)
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() > 0
+        home = np.array(node.env.joint_positions())
+        goal = home + np.array([0.05, -0.03, 0.04, 0.0, 0.0, 0.02])
+        msg = JointTrajectory(joint_names=list(JOINT_NAMES))
+        msg.points = [JointTrajectoryPoint(positions=[float(v) for v in goal])]
+        msg.points[0].time_from_start.nanosec = 20_000_000  # within one 41.7 ms control period
+        pub.publish(msg)
+        time.sleep(0.5)  # delivered to the subscription's queue; the node's callback never ran
+        node._on_control_timer()
+        d = node.diagnostics()[2]
+        assert d["steps_total"] == 1, d  # not a resting tick: the command was there
+        np.testing.assert_allclose(node.env.joint_positions(), goal, atol=5e-3)
+        node._on_control_timer()  # the same command is not taken twice (holding it is a step)
+        assert node.diagnostics()[2]["commands_superseded"] == 0
+    finally:
+        client.destroy_node()
+        node.destroy_node()

@@ -152,6 +152,9 @@ from ur_msgs.srv import SetIO
 __all__ = ["SIM_PARAMETERS", "TOPICS", "SimNode", "main"]
 
 #: Topic and service names (documented in the module docstring and the README).
+#: real time: at most this many queued messages per command topic taken before a control tick
+_MAX_TAKEN_PER_TICK = 100
+
 TOPICS = {
     "joint_states": "joint_states",
     "tcp_pose": "tcp_pose_broadcaster/pose",
@@ -291,9 +294,12 @@ class SimNode(Node):
             self._color_info_pub = self.create_publisher(CameraInfo, TOPICS["color_info"], images)
             self._depth_info_pub = self.create_publisher(CameraInfo, TOPICS["depth_info"], images)
         lost = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
-        self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable, event_callbacks=lost)
-        self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable,
-                                 event_callbacks=lost)
+        self._command_subs = (
+            (self.create_subscription(Float64MultiArray, TOPICS["forward"], self._on_forward, reliable,
+                                      event_callbacks=lost), self._on_forward),
+            (self.create_subscription(JointTrajectory, TOPICS["trajectory"], self._on_trajectory, reliable,
+                                      event_callbacks=lost), self._on_trajectory),
+        )
         self.create_service(ResetEpisode, TOPICS["reset"], self._on_reset)
         self._io_pub = self.create_publisher(IOStates, TOPICS["io_states"], reliable)
         self.create_service(SetIO, TOPICS["set_io"], self._on_set_io)
@@ -569,7 +575,29 @@ class SimNode(Node):
         self._sim_ns += self._period_ns
         self._publish_state(camera=False)
 
+    def _take_pending_commands(self) -> None:
+        """Real time: every command received before this control tick is applied before it,
+        as the driver's controller applies the newest command at each cycle. rclpy's
+        executor runs a ready timer before a ready subscription, so without this a command
+        that arrived while sim_node was busy (a camera render, a set_io) missed its tick and
+        the arm stood one tick on the old one: measured in the cell test, one policy action
+        executed every 2-3 control steps instead of every step. The messages are taken
+        exactly as the executor takes them (``Subscription.handle.take_message``)."""
+        for sub, callback in self._command_subs:
+            for _ in range(_MAX_TAKEN_PER_TICK):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception as err:  # noqa: BLE001 - the executor will deliver it instead
+                    self.get_logger().warning(f"taking pending commands failed ({err!r})",
+                                              throttle_duration_sec=self._throttle)
+                    break
+                if taken is None:
+                    break
+                callback(taken[0])
+
     def _on_control_timer(self) -> None:
+        self._take_pending_commands()
         if not self._program_running:  # the program stopped: the arm stands, the commands are gone
             self._hold = self._trajectory = None
             self._stand()
