@@ -15,7 +15,7 @@ once it runs the policy commands; the program stopped mid-episode stops the comm
 ``input_timeout``; resumed, the episode goes on, the gripper closes through the tool output
 and, when the cube ends on the target, has opened through it again (the ``real`` profile's
 nodes differ only in their inputs: the task status and the target come from the simulator
-here). Placing is not reached today: an ``xfail`` with the measured distance
+here). Placing is reached in 2 of 5 runs today; otherwise an ``xfail`` with the measured distance
 (docs/real_cell.md says why).
 """
 
@@ -98,18 +98,18 @@ def test_shipped_policy_places_on_the_cell_stand_in_and_obeys_the_program_state(
         assert closed_at >= 0, sim_log
         assert "close: gripper centre" in (sup.log_dir / "gripper_node.log").read_text()
         if not final.success:
-            # Known, measured (docs/real_cell.md, "The grasp on a cell"): since sim_node
-            # executes each command in the tick after its receipt, as the driver does, the
-            # shipped policy does not place this layout on the stand-in. The grasp comes one
-            # step late (set_io answers after the next decision: the gripper is pushed on to
-            # 12 mm instead of closing at 20 mm as in training), and after it the policy sees
-            # the held cube where the rigid-carry model puts it, not where the friction grasp
-            # lets it slide; it drives away from the target. Before, the stand-in executed a
-            # command one tick late whenever a render delayed it, which hid both. The gates
-            # above are checked; placing is issue 15's open item.
-            pytest.xfail(f"placing on the cell stand-in: cube {final.object_target_distance:.3f} m from the "
-                         f"target at step {final.step} (see docs/real_cell.md)")
-        assert 0 <= closed_at < sim_log.find("PIN_TOOL_DOUT0 = 0 -> gripper open", closed_at), sim_log
+            # Known, measured (docs/real_cell.md, "The grasp on a cell"): with grasp_wait the
+            # grasp comes at the trained step, but in 3 of 5 idle runs the policy then carries
+            # the cube away from the target first and the 20 steps run out 0.066 m short (the
+            # held cube's estimate keeps the pre-close offset of 20 mm while the fingers pull
+            # it to 6 mm); without grasp_wait 0 of 7 placed. The gates and the grasp through
+            # set_io above are checked either way.
+            pytest.xfail(f"placing on the cell stand-in in real time: cube {final.object_target_distance:.3f} m "
+                         f"from the target at step {final.step} (see docs/real_cell.md)")
+        # opened through set_io at the target (gripper_node's rule can see the held cube there
+        # a little after the episode's last step)
+        assert spin_until(node, lambda: (sup.log_dir / "sim_node.log").read_text().find(
+            "PIN_TOOL_DOUT0 = 0 -> gripper open", closed_at) > closed_at, 5.0), sim_log
         assert spin_until(node, lambda: tool_out[-1] is False, 5.0)
         assert sup.exited() == []
         assert "open: held cube" in (sup.log_dir / "gripper_node.log").read_text()

@@ -313,6 +313,73 @@ def test_on_a_cell_the_grasp_comes_from_the_gripper_output(policy: Any, launch_m
 
 
 @pytest.mark.ros
+def test_real_time_waits_at_the_cube_until_the_gripper_reports_closed(policy: Any, launch_module: Any,
+                                                                       checkpoint: Path) -> None:
+    """``grasp_wait`` (klsac_ros.gripper.GraspWait): in training the state after the step
+    that brings the gripper within ``grasp_radius`` of the cube is already grasped, so on a
+    cell a state at the cube with the gripper output still open is not answered until the
+    output reports closed; at most ``grasp_wait`` seconds, then the policy acts on. Re-armed
+    only once the cube is seen away from the gripper (not after a grasp, not at the target)."""
+    from ur5_sim_bridge.conversions import pose_msg
+    from ur5_sim_bridge.envs.config import EnvConfig
+    from ur5_sim_bridge.envs.kinematics import gripper_centre
+
+    feeder, _ = policy
+    wait = 1.5
+    sup = _observer_node(launch_module, checkpoint, "sim_realtime", input_timeout=TIMEOUT, object_hold=30.0,
+                         object_max_lag=30.0, held_object=True, grasp_wait=wait)
+    g = gripper_centre(np.asarray(HOME_Q))
+    near = g + np.array([0.006, 0.0, -0.012])  # 13.4 mm from the gripper centre
+    assert np.linalg.norm(near - g) < EnvConfig().grasp_radius
+
+    def step(cube: Any) -> int:
+        feeder.advance()
+        feeder.obj.publish(pose_msg([float(v) for v in cube], feeder._stamp(), "base_link"))
+        feeder.target.publish(pose_msg([0.40, 0.0, 0.02], feeder._stamp(), "base_link"))
+        spin_for(feeder.node, 0.05)
+        feeder.joints()
+        return feeder.stamp_ns
+
+    def decided(stamp: int, timeout: float = 3.0) -> bool:
+        return spin_until(feeder.node, lambda: stamp in _observer_decisions(feeder), timeout)
+
+    far = [0.45, 0.1, 0.02]
+    try:
+        earlier = _observer_decisions(feeder)
+        assert spin_until(feeder.node, lambda: len(_observer_decisions(feeder) - earlier) >= 2
+                          or not step(far), 60.0), logs_of(sup)
+        assert decided(step(far))
+        # at the cube, the output open: nothing decided while the gripper closes ...
+        t0 = time.monotonic()
+        stamps = [step(near) for _ in range(4)]
+        spin_for(feeder.node, 0.3)
+        assert time.monotonic() - t0 < wait and not set(stamps) & _observer_decisions(feeder), logs_of(sup)
+        assert "no command: waiting:grasp" in _log(sup)
+        # ... until the output reports it closed: that state is decided
+        feeder.gripper_closed = True
+        assert decided(step(near)), logs_of(sup)
+        # released at the cube (no re-arm while it stays there): decided at once
+        feeder.gripper_closed = False
+        assert decided(step(near))
+        # seen away from the gripper: armed again; at the cube with no close, it waits
+        # grasp_wait, then acts on and says so
+        assert decided(step(far))
+        before = set(_observer_decisions(feeder))
+        t0 = time.monotonic()
+        waited: list[int] = []
+        while time.monotonic() - t0 < 3 * wait + 2.0 and not _observer_decisions(feeder) - before:
+            waited.append(step(near))
+            spin_for(feeder.node, 0.05)
+        first_decided = time.monotonic() - t0
+        assert _observer_decisions(feeder) - before, logs_of(sup)
+        assert wait - 0.2 <= first_decided <= wait + 1.0, (first_decided, logs_of(sup))
+        assert f"did not report closed within {wait:g} s; acting on" in _log(sup)
+    finally:
+        feeder.gripper_closed = False
+        sup.shutdown()
+
+
+@pytest.mark.ros
 def test_lockstep_resent_state_keeps_its_wait(policy: Any, launch_module: Any, checkpoint: Path) -> None:
     """Lock-step: the simulator re-sends an unanswered state every republish_period. While
     the marker is hidden the node waits ``object_wait`` for a same-stamp pose, then acts on

@@ -68,3 +68,52 @@ def test_no_grasp_outside_radius(grasp_env: UR5GraspEnv) -> None:
         obs, r, term, trunc, info = grasp_env.step(np.zeros(6))
     assert not info["grasped"]
     assert grasp_env.gripper_opening() == pytest.approx(grasp_env.cfg.gripper_open_width, abs=1e-3)
+
+
+def test_observe_held_object_is_the_cells_estimate() -> None:
+    """``EnvConfig.observe_held_object``: while grasped the state's cube is the gripper
+    centre plus the offset of the cube's position before the close (what policy_node
+    estimates on a cell with the marker hidden), fixed while held; otherwise, and by
+    default, the true cube position. Same actions, same seed: only the state differs."""
+    from ur5_sim_bridge.envs.config import EnvConfig
+
+    def episode(flag: bool) -> tuple[list[np.ndarray], list[np.ndarray], list[bool]]:
+        env = UR5GraspEnv(config=EnvConfig(observe_held_object=flag))
+        obs, info = env.reset(seed=7)
+        seen, true, held = [obs[6:12].astype(np.float64)], [np.array(env.object_pose()[0], dtype=np.float64)], [False]
+        for _ in range(len(actions)):
+            obs, _, term, trunc, info = env.step(actions[len(seen) - 1])
+            seen.append(obs[6:12].astype(np.float64))
+            true.append(np.array(env.object_pose()[0], dtype=np.float64))
+            held.append(bool(info["grasped"]))
+            if term or trunc:
+                break
+        env.close()
+        return seen, true, held
+
+    actions: list[np.ndarray] = []
+    env = UR5GraspEnv()  # the expert's actions of the default run, replayed with the flag
+    expert = ScriptedExpert(env.cfg)
+    obs, info = env.reset(seed=7)
+    for _ in range(env.cfg.max_episode_steps):
+        a = expert.act(obs, info)
+        actions.append(a)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            break
+    env.close()
+    seen0, true0, held0 = episode(False)
+    seen1, true1, held1 = episode(True)
+    assert held0 == held1 and any(held1) and not held1[-1]  # grasped, then released at the target
+    np.testing.assert_allclose(np.array(true0), np.array(true1), atol=1e-9)  # the same physics
+    first = held1.index(True)
+    for k, h in enumerate(held1):
+        b0, b1, g = seen0[k][3:], seen1[k][3:], seen1[k][:3]
+        np.testing.assert_allclose(b0, true0[k], atol=1e-6)  # default: the true position
+        if not h:
+            np.testing.assert_allclose(b1, true1[k], atol=1e-6)
+        else:  # the offset of the last position before the close, kept while held
+            np.testing.assert_allclose(b1 - g, seen1[first][3:] - seen1[first][:3], atol=1e-6)
+    # before the close the cube rests where the previous state saw it (the fingers have not
+    # touched it): the estimate starts from that position
+    np.testing.assert_allclose(seen1[first][3:], true1[first - 1], atol=2e-3)

@@ -17,6 +17,7 @@
     object_hold: 0.0                  # act on the last pose this long when the marker is hidden [s] (0: off)
     held_object: true                 # grasped + marker hidden: the object moves with the gripper
     grasp_source: auto                # status (sim) | io_states (cell: the gripper output) | auto (by use_status)
+    grasp_wait: 1.0                   # real time: hold the state at which the gripper closes until it reports closed [s]
     io_states_topic: io_and_status_controller/io_states
     gripper_io_fun: 1                 # the gripper's output, as gripper_node.yaml sets it (PIN_TOOL_DOUT0)
     gripper_io_pin: 16

@@ -35,7 +35,7 @@ from ur5_sim_bridge.envs.config import EnvConfig
 from ur5_sim_bridge.envs.kinematics import TCP_OFFSET
 from ur5_sim_bridge.ur_io import GripperIO
 
-__all__ = ["GripperConfig", "GripperRule"]
+__all__ = ["GraspWait", "GripperConfig", "GripperRule"]
 
 
 @dataclass(frozen=True)
@@ -163,3 +163,67 @@ class GripperRule:
                 return f"open: held cube {d * 1e3:.1f} mm from the target (success_tolerance " \
                        f"{cfg.success_tolerance * 1e3:g} mm)"
         return None
+
+
+class GraspWait:
+    """The policy's side of the grasp rule on a cell: hold still while the gripper closes.
+
+    In the environment the gripper closes *inside* the control step that brings the gripper
+    centre within ``grasp_radius`` of the cube, so the next state the policy sees is already
+    grasped. On a cell ``gripper_node`` closes it after seeing that state (a set_io call, a
+    finger motion), while ``policy_node`` answers the same state at once as not grasped: that
+    action pushes the open gripper on, and the grasp comes a step late and lower than in
+    training. Measured on the cell stand-in (docs/real_cell.md, "The grasp on a cell"): the
+    shipped policy then drives the cube away in 3 of 3 runs; waiting as this rule says, it
+    places in 3 of 3.
+
+    :meth:`update` says whether to withhold the decision on a state: the rule is armed, the
+    gripper is not reported closed and the cube is within ``grasp_radius`` (when
+    ``gripper_node`` closes). It stops waiting when the grasp is reported or after
+    ``timeout`` seconds (then it disarms: the policy acts on, as without the rule), and
+    re-arms as :class:`GripperRule` does: once the cube is seen farther than
+    ``grasp_radius`` from the gripper centre and not at the target (after a release the
+    gripper above the cube on the target must not wait again).
+    """
+
+    def __init__(self, grasp_radius: float, success_tolerance: float, timeout: float) -> None:
+        if not grasp_radius > 0 or not success_tolerance > 0 or not timeout > 0:
+            raise ValueError(f"GraspWait: grasp_radius, success_tolerance and timeout must be > 0, got "
+                             f"{grasp_radius}, {success_tolerance}, {timeout}")
+        self.grasp_radius, self.success_tolerance, self.timeout = grasp_radius, success_tolerance, timeout
+        self.armed = True
+        self.since: float | None = None  #: when the current wait began [s, the caller's clock]
+        self.timeouts = 0
+
+    def reset(self) -> None:
+        """A new episode (a new layout): armed, not waiting."""
+        self.armed, self.since = True, None
+
+    def update(self, g: ArrayLike, b: ArrayLike, y: ArrayLike, grasped: bool, now: float) -> bool:
+        """True: do not decide on this state yet (the gripper is closing).
+
+        Args:
+            g: gripper centre of the state; b: the object position of the state (not
+                grasped: the perceived cube); y: the target; grasped: the grasp source
+                reports the gripper closed; now: a monotonic time [s].
+        """
+        if grasped:
+            self.armed, self.since = False, None
+            return False
+        d = float(np.linalg.norm(np.asarray(b, dtype=np.float64) - np.asarray(g, dtype=np.float64)))
+        if not self.armed:
+            at_target = float(np.linalg.norm(np.asarray(b, dtype=np.float64) - np.asarray(y, dtype=np.float64))) \
+                <= self.success_tolerance
+            self.armed = d > self.grasp_radius and not at_target
+            return False
+        if d > self.grasp_radius:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = now
+        if now - self.since > self.timeout:
+            self.armed, self.since = False, None
+            self.timeouts += 1
+            return False
+        return True
+

@@ -91,6 +91,14 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
         "status with use_status, else io_states",
         choices=("auto", "status", "io_states"),
     ),
+    ParamSpec(
+        "grasp_wait",
+        1.0,
+        "real time with held_object: do not answer a state at which gripper_node closes the gripper "
+        "(cube within EnvConfig.grasp_radius) until grasp_source reports it closed, at most this long "
+        "[s] (0: off); in training the state after that step is already grasped (klsac_ros.gripper.GraspWait)",
+        (0.0, 60.0),
+    ),
     ParamSpec("io_states_topic", "io_and_status_controller/io_states",
               "ur_msgs/IOStates of the UR driver (grasp_source io_states)"),
     *GRIPPER_IO_PARAMETERS,

@@ -115,6 +115,7 @@ from klsac_ros.conversions import (
     tool_pose_to_gripper,
     trajectory_msg,
 )
+from klsac_ros.gripper import GraspWait
 from klsac_ros.params import POLICY_PARAMETERS
 from klsac_ros.safety import (
     PositionStreamer,
@@ -238,6 +239,10 @@ class PolicyNode(LifecycleNode):
         self._gripper_io = GripperIO(int(p["gripper_io_fun"]), int(p["gripper_io_pin"]),
                                      float(p["gripper_close_state"]))
         self._io_grasp = bool(p["held_object"]) and self._grasp_source == "io_states"
+        wait = float(p["grasp_wait"])
+        # real time with the grasp known (held_object): hold still while the gripper closes
+        self._grasp_wait = (GraspWait(cfg.grasp_radius, cfg.success_tolerance, wait)
+                            if wait > 0 and p["mode"] != "lockstep" and bool(p["held_object"]) else None)
         self._joint_age_ns = int(float(p["input_timeout"]) * 1e9)  # real time: /joint_states stamp age
         self._extra_joints = frozenset(n.strip() for n in str(p["extra_joints"]).split(",") if n.strip())
         self._last_decision_ns = 0
@@ -719,6 +724,8 @@ class PolicyNode(LifecycleNode):
                 self._episode = int(msg.episode)
                 self._cache.forget_older("object", stamp_ns)
                 self._held.reset()
+                if self._grasp_wait is not None:
+                    self._grasp_wait.reset()
             self._maybe_retry(now_ns)
 
     def _maybe_retry(self, now_ns: int) -> None:
@@ -774,6 +781,9 @@ class PolicyNode(LifecycleNode):
             if todo == "skip":
                 self._pending = None  # episode over / reset on its way: a re-sent state retries
                 return
+        if (result.verdict is Pairing.READY and result.values is not None
+                and self._closing_gripper(joints.value, result.values, now_ns)):
+            return  # stays pending: the closed gripper's re-sent state (or a newer one) decides
         self._pending = None
         self._last_decision_ns = received_ns
         if result.verdict is Pairing.STALE:
@@ -788,6 +798,33 @@ class PolicyNode(LifecycleNode):
             return
         self._decide(joints.value, values, stamp_ns, received_ns)
 
+    def _grasped(self, values: Any) -> bool | None:
+        """Whether the gripper holds the object by ``grasp_source`` (None: not known)."""
+        if self._io_grasp:
+            return bool(values["io_states"][0] > 0)
+        status = values.get("status")
+        return bool(status[4] > 0) if status is not None and len(status) >= 5 else None
+
+    def _closing_gripper(self, q: np.ndarray, values: Any, now_ns: int) -> bool:
+        """Real time: withhold the decision on a state at which gripper_node closes the
+        gripper until the grasp is reported (:class:`~klsac_ros.gripper.GraspWait`,
+        ``grasp_wait`` seconds at most), as the environment's state after that step is
+        already grasped."""
+        if self._grasp_wait is None:
+            return False
+        grasped = self._grasped(values)
+        if grasped is None:
+            return False
+        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        before = self._grasp_wait.timeouts
+        wait = self._grasp_wait.update(g, values["object"], values["target"], grasped, now_ns * 1e-9)
+        if self._grasp_wait.timeouts > before:
+            self._log.warning(f"grasp_wait: the gripper did not report closed within "
+                              f"{self._grasp_wait.timeout:g} s; acting on")
+        if wait:
+            self._block("waiting:grasp")
+        return wait
+
     def _object_position(self, g: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The object position of the state: the perceived pose, or with ``held_object`` and
         a grasp (``grasp_source``: the task status, or the gripper output in io_states), the
@@ -795,13 +832,10 @@ class PolicyNode(LifecycleNode):
         marker is hidden."""
         if not self._p["held_object"]:
             return np.asarray(values["object"], dtype=np.float64)
-        if self._io_grasp:
-            grasped = bool(values["io_states"][0] > 0)  # paired with the state (rules["io_states"])
-        else:
-            status = values.get("status")
-            if status is None or len(status) < 5:
-                return np.asarray(values["object"], dtype=np.float64)
-            grasped = bool(status[4] > 0)
+        held = self._grasped(values)  # io_states: paired with the state (rules["io_states"])
+        if held is None:
+            return np.asarray(values["object"], dtype=np.float64)
+        grasped = held
         sample = self._cache.get("object")
         if self._lockstep:
             fresh = sample is not None and sample.stamp_ns == stamp_ns

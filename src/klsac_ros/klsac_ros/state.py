@@ -27,6 +27,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from klsac_common.geometry import quaternion_to_rotation
 from ur5_sim_bridge.envs.kinematics import T_BASELINK_BASE, TCP_OFFSET
+from ur5_sim_bridge.envs.task import (
+    HeldObject,  # one home, shared with the env (observe_held_object)
+)
 
 __all__ = [
     "FrameError",
@@ -243,51 +246,3 @@ def pair_inputs(
     if wait_reason:
         return PairingResult(Pairing.WAIT, wait_reason)
     return PairingResult(Pairing.READY, "", values)
-
-
-class HeldObject:
-    """Where a grasped object is when the camera cannot see it.
-
-    The cube's marker faces up, so the closed gripper hides it: after the grasp the last
-    perceived pose stays where the cube *was*, while the cube moves with the gripper. The
-    rule: while the gripper holds the object and the perceived pose is not of this state,
-    the object is at ``g + offset``, where ``offset`` is the perceived object minus the
-    gripper centre at the first held state (the cube did not move between its last
-    sighting and the grasp; the fingers hold it rigidly after it). After the release the
-    object stays where it was let go (the gripper above it still hides the marker) until a
-    fresh perception replaces that estimate.
-    """
-
-    def __init__(self) -> None:
-        self.offset: NDArray[np.float64] | None = None
-        self.released_at: NDArray[np.float64] | None = None
-
-    def reset(self) -> None:
-        """Forget everything (a new episode: a new layout)."""
-        self.offset = None
-        self.released_at = None
-
-    def position(self, grasped: bool, gripper: ArrayLike, perceived: ArrayLike, fresh: bool) -> NDArray[np.float64]:
-        """Object position for the policy's state.
-
-        Args:
-            grasped: the gripper holds the object now (sim: ``TaskStatus.grasped``).
-            gripper: gripper centre ``g`` of this state, base_link.
-            perceived: the newest perceived object position, base_link.
-            fresh: ``perceived`` was measured in this state (not a held-over pose).
-        """
-        g = np.asarray(gripper, dtype=np.float64)
-        b = np.asarray(perceived, dtype=np.float64)
-        if fresh:
-            self.released_at = None
-            self.offset = (b - g) if grasped else None
-            return b
-        if not grasped:
-            if self.offset is not None:  # just released: the object rests where it was let go
-                self.released_at = g + self.offset
-                self.offset = None
-            return self.released_at.copy() if self.released_at is not None else b
-        if self.offset is None:
-            self.offset = b - g
-            self.released_at = None
-        return g + self.offset

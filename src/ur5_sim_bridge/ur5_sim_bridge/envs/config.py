@@ -88,6 +88,14 @@ class EnvConfig:
     #: a real cell where the gripper is an I/O call (sim_node ``gripper_mode: io``: the UR
     #: driver's ``set_io`` service; klsac_ros ``gripper_node`` applies the same rule).
     gripper_control: str = "auto"
+    #: The object position in the state while the cube is grasped. False (the paper's state,
+    #: the default): the true position. True: what a cell can estimate with the marker hidden
+    #: by the gripper, ``task.HeldObject`` (the gripper centre plus the offset of the last
+    #: position before the close), as ``policy_node`` does. In the simulator the friction
+    #: grasp lets the cube slide and press into the table after the close; a policy trained
+    #: on the true position relies on seeing that, which no camera on a cell can
+    #: (docs/real_cell.md, "The grasp on a cell").
+    observe_held_object: bool = False
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -238,7 +246,7 @@ class EnvConfig:
             if not _is_real(v) or not math.isfinite(v):
                 fail(name, f"must be a finite number, got {v!r}")
         for name in ("terminate_on_collision", "terminate_on_success", "render_in_step",
-                     "e3_without_obstacles"):
+                     "e3_without_obstacles", "observe_held_object"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, f"must be a bool, got {getattr(self, name)!r}")
 

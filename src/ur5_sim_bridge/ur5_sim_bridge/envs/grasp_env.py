@@ -129,6 +129,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._grasped = False
         self._last_distances = (0.0, 0.0)
         self._released = False
+        self._held = task.HeldObject()  # observe_held_object: the cell's estimate
         self._collision = False
         self._obstacle_collision = False
         self._success = False
@@ -169,6 +170,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._armed = True
         self._grasped = False
         self._released = False
+        self._held.reset()
         self._collision = False
         self._obstacle_collision = False
         self._pending_collision = False
@@ -421,6 +423,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         q = sc.joint_positions()
         g = gripper_centre(q)
         b, _ = sc.cube_pose()
+        b_before_close = b  # the cube's last position a camera saw before the fingers closed
         if self._update_grasp(g, b):
             collision = True
         if self._extra_physics:
@@ -449,7 +452,11 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info = self._info(d_bg, d_by)
         if cfg.render_in_step:
             info["rgbd"] = self.render_rgbd()
-        return self._observation(q, g, b), r, bool(terminated), bool(truncated), info
+        b_seen = b
+        if cfg.observe_held_object:  # what a cell estimates while the marker is hidden
+            b_seen = self._held.position(self._grasped, g, b_before_close if self._grasped else b,
+                                         fresh=not self._grasped)
+        return self._observation(q, g, b_seen), r, bool(terminated), bool(truncated), info
 
     def _hold(self, n: int) -> bool:
         """Run ``n`` physics steps with the current motor targets; True on collision."""
