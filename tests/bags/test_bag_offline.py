@@ -216,7 +216,9 @@ def test_offline_policy_beats_random_in_sim(tmp_path: Path) -> None:
     specs += [EpisodeSpec("random", seed=200 + i) for i in range(10)]
     write_rollout_bag(bag, specs, rng_seed=0)
     out = tmp_path / "agent"
-    assert main(["train", "--bag", str(bag), "--out", str(out), "--steps", "1000",
+    # 600 actor steps: trained / random mean return 2.33 here, 1.89-2.38 over bag rng and
+    # train seeds 0-4 (1000 steps: 2.41 here, 2.02-2.46), against the 1.5 required
+    assert main(["train", "--bag", str(bag), "--out", str(out), "--steps", "600",
                  "--eval-episodes", "20"]) == 0
     summary = json.loads((tmp_path / "agent_offline.json").read_text())
     trained, random = summary["evaluation"]["trained"], summary["evaluation"]["random"]

@@ -2,15 +2,44 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_critic_gradient_script_small_run(tmp_path: Path) -> None:
+def _rejected(script: str, argv: list[str], work: str, monkeypatch: pytest.MonkeyPatch,
+              capsys: pytest.CaptureFixture[str]) -> tuple[int | str | None, str]:
+    """Exit code and stderr of ``benchmarks/SCRIPT.py ARGV`` for arguments it must reject:
+    its ``main()`` run in this process (the script's ``__main__`` is ``raise
+    SystemExit(main())``), so that each bad-argument case costs no interpreter start and
+    torch import of its own; the good runs stay real subprocesses. ``work`` names the
+    module attribute where the real work starts: replaced by a failure, so arguments that
+    are wrongly accepted fail the test at once instead of starting a full-size run."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    module = importlib.import_module(script)
+
+    def accepted(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError(f"{script}.py accepted {argv}")
+
+    monkeypatch.setattr(module, work, accepted)
+    monkeypatch.setattr(sys, "argv", [str(ROOT / "benchmarks" / f"{script}.py"), *argv])
+    capsys.readouterr()
+    try:
+        code: int | str | None = module.main()
+    except SystemExit as err:
+        code = err.code
+    return code, capsys.readouterr().err
+
+
+def test_critic_gradient_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cg"
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "critic_gradient.py"), "--episodes", "12",
                            "--train-episodes", "9", "--out", str(out)],
@@ -26,12 +55,13 @@ def test_critic_gradient_script_small_run(tmp_path: Path) -> None:
         assert row["heldout_states"] > 0 and row["atoms"] > 0
     assert res["data"]["episodes"] == 12 and list(tmp_path.glob("*.tmp")) == []
     assert "| config/klsac_paper.yaml |" in Path(f"{out}.md").read_text()
-    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "critic_gradient.py"), "--episodes", "5",
-                          "--train-episodes", "5", "--out", str(out)], capture_output=True, text=True, timeout=120)
-    assert bad.returncode != 0 and "--train-episodes" in bad.stderr
+    code, err = _rejected("critic_gradient", ["--episodes", "5", "--train-episodes", "5", "--out", str(out)],
+                          "collect", monkeypatch, capsys)
+    assert code not in (0, None) and "--train-episodes" in err
 
 
-def test_learning_recipe_script_small_run(tmp_path: Path) -> None:
+def test_learning_recipe_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
     """50 episodes = the warm-up only: the script runs, writes atomically, reports the
     untrained window and rejects bad arguments by name."""
     out = tmp_path / "lr_gamma0.5"  # a dot in the name must not be taken for a suffix
@@ -47,12 +77,13 @@ def test_learning_recipe_script_small_run(tmp_path: Path) -> None:
     assert "agent.warmup_steps=900" in Path(f"{out}.md").read_text() and list(tmp_path.glob("*.tmp")) == []
     for bad, field in ((["--set", "critic.gama=1"], "critic.gama"), (["--episodes", "10"], "--episodes"),
                        (["--config", "config/nope.yaml"], "--config")):
-        r = subprocess.run([sys.executable, script, *bad, "--out", str(out)], capture_output=True, text=True,
-                           timeout=120)
-        assert r.returncode != 0 and field in r.stderr
+        code, err = _rejected("learning_recipe", [*bad, "--out", str(out)], "ProcessPoolExecutor", monkeypatch,
+                              capsys)
+        assert code not in (0, None) and field in err, (bad, code, err)
 
 
-def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
+def test_learning_success_and_critic_ranking_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
     """learning_success: demonstrations + pre-training + 2 KLSAC episodes, evaluated on 2
     held-out layouts at episodes 0 and 2, resumable rows, both files and a plot; then
     critic_ranking on the saved checkpoint (replays reproduce the recorded states)."""
@@ -79,12 +110,13 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path) -> None:
     r = json.loads(Path(f"{tmp_path / 'rank'}.json").read_text())["runs"][0]
     assert r["replay_max_state_deviation"] <= 1e-6 and r["candidates"] == 9 and r["states"] >= 1
     assert -1.0 <= r["critic"]["spearman"] <= 1.0 and "refit (same config)" in r["variants"]
-    bad = subprocess.run([sys.executable, script, "--eval-every", "0", "--out", str(out)],
-                         capture_output=True, text=True, timeout=120)
-    assert bad.returncode != 0 and "--eval-every" in bad.stderr
+    code, err = _rejected("learning_success", ["--eval-every", "0", "--out", str(out)], "ProcessPoolExecutor",
+                          monkeypatch, capsys)
+    assert code not in (0, None) and "--eval-every" in err
 
 
-def test_sim2real_script_small_run(tmp_path: Path) -> None:
+def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
     """sim2real: the expert on the true state (the ceiling row) under two conditions, 2
     episodes each; both files and the plot; a bad --only names the option."""
     out = tmp_path / "s2r"
@@ -96,6 +128,6 @@ def test_sim2real_script_small_run(tmp_path: Path) -> None:
     assert res["conditions"] == ["nominal", "object_size_scale"]
     assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
     assert Path(f"{out}.png").stat().st_size > 0 and "| nominal | 100 % (0 %) |" in Path(f"{out}.md").read_text()
-    bad = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--only", "gravity", "--out", str(out)],
-                         capture_output=True, text=True, timeout=120)
-    assert bad.returncode != 0 and "--only" in bad.stderr
+    code, err = _rejected("sim2real", ["--policy", "expert=expert", "--only", "gravity", "--out", str(out)],
+                          "load_policy", monkeypatch, capsys)
+    assert code not in (0, None) and "--only" in err

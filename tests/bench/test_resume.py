@@ -73,13 +73,16 @@ def test_crash_then_resume_reaches_same_count(tmp_path: Path, algo: str) -> None
 
 
 def test_sigkill_then_rerun_via_cli(tmp_path: Path) -> None:
-    cfg = dev_config(tmp_path, episodes=14, checkpoint_every=2,
+    # killed once 2 episodes are logged (one SAC episode and its checkpoint take far longer
+    # than the 0.05 s poll): the rerun resumes from checkpoint 2 with 6 episodes still to run
+    episodes = 8
+    cfg = dev_config(tmp_path, episodes=episodes, checkpoint_every=2,
                      transfer={"enabled": False})
     data = {
         "bench": {
             "name": "kill", "runs_dir": cfg.runs_dir, "env_imports": list(cfg.env_imports),
             "tasks": [{"name": "grasp", "env_id": "klsac_bench/PendulumGraspDev-v0"}],
-            "seeds": [0], "episodes": 14, "checkpoints": [3],
+            "seeds": [0], "episodes": episodes, "checkpoints": [3],
             "window": {"before": 1, "after": 2}, "checkpoint_every": 2, "workers": 0,
             "transfer": {"enabled": False},
             "algorithms": {"sac": {"kind": "sb3", "sb3_class": "SAC",
@@ -96,11 +99,11 @@ def test_sigkill_then_rerun_via_cli(tmp_path: Path) -> None:
     finally:
         proc.wait()
     killed = RunLog.load(log_path)
-    assert 2 <= killed.n_episodes < 14  # really interrupted
+    assert 2 <= killed.n_episodes < episodes  # really interrupted
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     final = RunLog.load(log_path)
-    assert final.column("episode").tolist() == list(range(1, 15))
+    assert final.column("episode").tolist() == list(range(1, episodes + 1))
     assert final.episodes[: killed.n_episodes] == killed.episodes
 
 

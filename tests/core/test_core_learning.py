@@ -1,8 +1,11 @@
 """KLSAC learns the point-reaching task (tests/core/point_env.py).
 
-Budget: 80 episodes = 1,600 env steps (400 warm-up). Mean deterministic return over 20
-evaluation episodes must exceed 5.0; a uniform random policy scores ~2.8, the zero action
-~3.2 and the greedy straight-line controller ~17.1. The run is deterministic (fixed seeds).
+Budget: 80 episodes = 1,600 env steps (400 warm-up), one update (critic solves + actor step)
+every 2nd env step after the warm-up. Mean deterministic return over 20 evaluation episodes
+must exceed 5.0; a uniform random policy scores ~2.8, the zero action ~3.2 and the greedy
+straight-line controller ~17.1. The run is deterministic (fixed seeds): it scores 6.45
+(agent and reset seeds 1-4 instead of 0: 6.37, 6.36, 6.03, 7.20; with an update every step,
+6.79 and 6.32-7.75, at twice the cost).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ def test_klsac_learns_point_reaching() -> None:
         "kernel": {"sigma": 1.0, "mu": 0.05, "max_size": 600, "grow_interval": 200},
         "critic": {"gamma": 0.9},
         "actor": {"update_delay": 1},
-        "agent": {"warmup_steps": 400},
+        "agent": {"warmup_steps": 400, "update_every": 2},
     })
     env = PointReachEnv()
     agent = KLSAC(env.observation_space, env.action_space, cfg, seed=0)

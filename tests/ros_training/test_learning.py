@@ -29,6 +29,8 @@
 from __future__ import annotations
 
 import math
+import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -118,29 +120,58 @@ def _z_ok(a: np.ndarray, b: np.ndarray, k: float = 3.0) -> tuple[bool, float, fl
     return diff <= k * se, diff, se
 
 
+def _renice_thread(tid: int, nice: int) -> None:
+    """Nice value of one thread of this process (Linux: ``setpriority`` on a thread id
+    applies to that thread only); a refused change (unprivileged, other OS) is ignored."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, nice)
+    except (AttributeError, OSError):
+        pass
+
+
 def test_async_learning_curve_matches_in_process(procs: Procs, tmp_path: Path) -> None:
-    cfg = with_trainer(LEARN, max_backlog=None, seed=7)
-    ckpt = tmp_path / "ckpt"
-    trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, cfg))
-    trainer.wait_for("trainer_node: run", 90)
-    out = tmp_path / "actor.json"
-    actor = procs.script("actor", "rt_actor", "--episodes", str(EPISODES), "--first-seed", str(FIRST_SEED),
-                         "--actor-seed", str(ACTOR_SEED), "--step-delay", "0.04", "--out", str(out))
-    assert actor.wait(900) == 0, actor.tail() + "\n" + trainer.tail()
-    trainer.stop()
+    from concurrent.futures import ThreadPoolExecutor
 
     from klsac_ros.training.config import load_training_config
-    from klsac_ros.training.reference import train_reference
+    from klsac_ros.training.reference import ReferenceRun, train_reference
     from klsac_ros.training.resume import load_latest
     from ur5_sim_bridge.envs import UR5GraspEnv
+
+    cfg = with_trainer(LEARN, max_backlog=None, seed=7)
+    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", cfg)
+    ckpt = tmp_path / "ckpt"
+    # The in-process reference takes nothing from the graph (its env, agent and actor draw
+    # from their own seeded generators only), so it runs in a thread of this otherwise
+    # idle process while the graph trains, not after it. While the graph runs the thread
+    # is niced: on a busy machine it must not slow the trainer, whose lag behind the actor
+    # is what this test measures; it gets its normal priority back once the graph is done.
+    thread_id: list[int] = []
+
+    def reference_run() -> ReferenceRun:
+        thread_id.append(threading.get_native_id())
+        _renice_thread(thread_id[0], 10)
+        return train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, EPISODES, FIRST_SEED, ACTOR_SEED,
+                               keep_transitions=False)
+
+    with ThreadPoolExecutor(1) as pool:
+        reference = pool.submit(reference_run)
+        try:
+            trainer = procs.node("trainer", "klsac_ros", "trainer_node", *trainer_args(ckpt, cfg))
+            trainer.wait_for("trainer_node: run", 90)
+            out = tmp_path / "actor.json"
+            actor = procs.script("actor", "rt_actor", "--episodes", str(EPISODES), "--first-seed", str(FIRST_SEED),
+                                 "--actor-seed", str(ACTOR_SEED), "--step-delay", "0.04", "--out", str(out))
+            assert actor.wait(900) == 0, actor.tail() + "\n" + trainer.tail()
+            trainer.stop()
+        finally:
+            for tid in thread_id:
+                _renice_thread(tid, os.getpriority(os.PRIO_PROCESS, 0))
+        ref = reference.result()
 
     final = load_latest(ckpt)
     assert final is not None
     ros_eps = final.state["episodes"]["history"]
     assert len(ros_eps) == EPISODES and read_json(out)["processed"] == final.agent.env_steps
-    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", cfg)
-    ref = train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, EPISODES, FIRST_SEED, ACTOR_SEED,
-                          keep_transitions=False)
 
     # identical until the first trained weights: the warm-up episodes are the same episodes
     warm = klsac_cfg.agent.warmup_steps // 20
