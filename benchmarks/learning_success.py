@@ -70,7 +70,7 @@ def discounted_returns_to_go(rewards: list[float], gamma: float) -> list[float]:
 
 
 def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED,
-                    gamma: float | None = None) -> dict[str, float]:
+                    gamma: float | None = None, more_gammas: tuple[float, ...] = ()) -> dict[str, float]:
     """Deterministic rollouts of ``agent``'s actor on layouts ``seed0 + i``.
 
     Besides the task metrics it reports the objective the learner maximises: ``return`` (the
@@ -81,9 +81,11 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED,
     place success falls optimises its objective correctly: the objective is what is wrong.
 
     An agent with ``privileged = True`` (``benchmarks/sim2real.py``'s expert) is reset at every
-    episode and acts on ``predict(obs, True, info)`` (the env's info: the true state)."""
+    episode and acts on ``predict(obs, True, info)`` (the env's info: the true state).
+    ``more_gammas``: also ``value_<g>`` for each, from the same episodes' rewards."""
     placed = grasped = contacts = obstacle_contacts = 0
     d_bg, d_by, returns, values = [], [], [], []
+    more: dict[float, list[float]] = {g: [] for g in more_gammas}
     privileged = getattr(agent, "privileged", False)
     for i in range(episodes):
         obs, info = env.reset(seed=seed0 + i)
@@ -106,12 +108,15 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED,
         returns.append(sum(rewards))
         if gamma is not None:
             values += discounted_returns_to_go(rewards, gamma)
+        for g, acc in more.items():
+            acc += discounted_returns_to_go(rewards, g)
     out = {"place_success": placed / episodes, "grasp_rate": grasped / episodes,
            "contacts": contacts / episodes, "obstacle_contacts": obstacle_contacts / episodes,
            "final_d_gripper_cube": float(np.mean(d_bg)),
            "final_d_cube_target": float(np.mean(d_by)), "return": float(np.mean(returns))}
     if gamma is not None:
         out["value_gamma"] = float(np.mean(values))
+    out |= {f"value_{g:g}": float(np.mean(acc)) for g, acc in more.items()}
     return out
 
 

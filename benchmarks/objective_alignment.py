@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_core import machine  # noqa: E402
 from critic_quality import _atomic_write  # noqa: E402
-from learning_success import EVAL_SEED, discounted_returns_to_go, evaluate_policy  # noqa: E402
+from learning_success import EVAL_SEED, evaluate_policy  # noqa: E402
 from sim2real import _ExpertPolicy, load_policy  # noqa: E402
 
 
@@ -91,32 +91,11 @@ def spearman(x: list[float], y: list[float]) -> float:
 
 
 def evaluate(env: Any, policy: Any, episodes: int, gammas: list[float]) -> dict[str, float]:
-    """``evaluate_policy`` at the first gamma, plus ``value_gamma`` at each further gamma (the
-    same deterministic episodes replayed)."""
-    row = evaluate_policy(env, policy, episodes, EVAL_SEED, gamma=gammas[0])
+    """``evaluate_policy`` with ``value_<g>`` at every gamma, all from the same deterministic
+    episodes."""
+    row = evaluate_policy(env, policy, episodes, EVAL_SEED, gamma=gammas[0], more_gammas=tuple(gammas[1:]))
     row[f"value_{gammas[0]:g}"] = row.pop("value_gamma")
-    for g in gammas[1:]:
-        if hasattr(policy, "episode"):
-            policy.episode = -1  # the noisy expert replays the same noise
-        row[f"value_{g:g}"] = _value(env, policy, episodes, g)
     return row
-
-
-def _value(env: Any, policy: Any, episodes: int, gamma: float) -> float:
-    values: list[float] = []
-    privileged = getattr(policy, "privileged", False)
-    for i in range(episodes):
-        obs, info = env.reset(seed=EVAL_SEED + i)
-        if privileged:
-            policy.reset()
-        rewards, done = [], False
-        while not done:
-            act = policy.predict(obs, True, info) if privileged else policy.predict(obs, deterministic=True)
-            obs, r, te, tr, info = env.step(act)
-            rewards.append(float(r))
-            done = te or tr
-        values += discounted_returns_to_go(rewards, gamma)
-    return float(np.mean(values))
 
 
 def policies(args: argparse.Namespace) -> list[tuple[str, Any]]:
