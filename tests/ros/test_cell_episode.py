@@ -15,7 +15,8 @@ once it runs the policy commands; the program stopped mid-episode stops the comm
 ``input_timeout``; resumed, the episode goes on, the gripper closes through the tool output
 and, when the cube ends on the target, has opened through it again (the ``real`` profile's
 nodes differ only in their inputs: the task status and the target come from the simulator
-here). Placing is reached in 2 of 5 runs today; otherwise an ``xfail`` with the measured distance
+here). On this layout placing is reached in about 2 of 5 runs (19 of 20 held-out layouts place:
+docs/real_cell.md); an unplaced episode is an ``xfail`` with the measured distance
 (docs/real_cell.md says why).
 """
 
