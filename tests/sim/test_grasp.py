@@ -91,16 +91,8 @@ def test_observe_held_object_is_the_cells_estimate() -> None:
         env.close()
         return seen, true, held
 
-    actions: list[np.ndarray] = []
     env = UR5GraspEnv()  # the expert's actions of the default run, replayed with the flag
-    expert = ScriptedExpert(env.cfg)
-    obs, info = env.reset(seed=7)
-    for _ in range(env.cfg.max_episode_steps):
-        a = expert.act(obs, info)
-        actions.append(a)
-        obs, _, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
+    _, _, actions = run_expert(env, 7)
     env.close()
     seen0, true0, held0 = episode(False)
     seen1, true1, held1 = episode(True)

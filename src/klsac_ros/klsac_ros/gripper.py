@@ -173,9 +173,8 @@ class GraspWait:
     grasped. On a cell ``gripper_node`` closes it after seeing that state (a set_io call, a
     finger motion), while ``policy_node`` answers the same state at once as not grasped: that
     action pushes the open gripper on, and the grasp comes a step late and lower than in
-    training. Measured on the cell stand-in (docs/real_cell.md, "The grasp on a cell"): the
-    shipped policy then drives the cube away in 3 of 3 runs; waiting as this rule says, it
-    places in 3 of 3.
+    training. Measured on the cell test's layout (docs/real_cell.md, "The grasp on a cell"):
+    the shipped policy placed 0 of 7 runs without this rule, 2 of 5 with it.
 
     :meth:`update` says whether to withhold the decision on a state: the rule is armed, the
     gripper is not reported closed and the cube is within ``grasp_radius`` (when
@@ -210,10 +209,10 @@ class GraspWait:
         if grasped:
             self.armed, self.since = False, None
             return False
-        d = float(np.linalg.norm(np.asarray(b, dtype=np.float64) - np.asarray(g, dtype=np.float64)))
+        b = np.asarray(b, dtype=np.float64)
+        d = float(np.linalg.norm(b - np.asarray(g, dtype=np.float64)))
         if not self.armed:
-            at_target = float(np.linalg.norm(np.asarray(b, dtype=np.float64) - np.asarray(y, dtype=np.float64))) \
-                <= self.success_tolerance
+            at_target = float(np.linalg.norm(b - np.asarray(y, dtype=np.float64))) <= self.success_tolerance
             self.armed = d > self.grasp_radius and not at_target
             return False
         if d > self.grasp_radius:
@@ -226,4 +225,3 @@ class GraspWait:
             self.timeouts += 1
             return False
         return True
-

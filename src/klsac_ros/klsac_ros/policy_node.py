@@ -832,10 +832,9 @@ class PolicyNode(LifecycleNode):
         marker is hidden."""
         if not self._p["held_object"]:
             return np.asarray(values["object"], dtype=np.float64)
-        held = self._grasped(values)  # io_states: paired with the state (rules["io_states"])
-        if held is None:
+        grasped = self._grasped(values)  # io_states: paired with the state (rules["io_states"])
+        if grasped is None:
             return np.asarray(values["object"], dtype=np.float64)
-        grasped = held
         sample = self._cache.get("object")
         if self._lockstep:
             fresh = sample is not None and sample.stamp_ns == stamp_ns
