@@ -118,19 +118,18 @@ def refit(agent: Any, sets: list[str]) -> Any:
     return new
 
 
-def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Generator,
-            variants: list[str]) -> dict[str, Any]:
-    import torch
-
-    from klsac_core.agent import KLSAC
-    from klsac_core.diagnostics import q_values, ranking_agreement
+def collect(agent: Any, obstacles: bool, layouts: int, rng: np.random.Generator,
+            ) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray, np.ndarray, float]:
+    """The candidate sets: at steps ``STEPS`` of the deterministic policy on ``layouts``
+    held-out layouts, the policy action and its perturbations, each with its Monte-Carlo
+    return (replayed from reset). Returns per state the repeated states ``(k, obs_dim)`` and
+    candidates ``(k, act_dim)``, the returns and one-step rewards ``(n_states, k)``, each
+    state's layout index, and the largest deviation of a replayed state from the recorded one."""
     from ur5_sim_bridge.envs import UR5GraspEnv
 
-    torch.set_num_threads(1)
-    agent = KLSAC.load(checkpoint)
     gamma, scale = agent.config.critic.gamma, agent.config.critic.reward_scale
     env = UR5GraspEnv(obstacles=obstacles)
-    qs, gs, r1s, cand_s, cand_a = [], [], [], [], []
+    gs, r1s, cand_s, cand_a, layout = [], [], [], [], []
     max_dev = 0.0
     for j in range(layouts):
         seed = RANK_SEED + j
@@ -149,11 +148,24 @@ def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Gene
                 r1.append(r0)
             cand_s.append(np.repeat(s_t[None], len(cands), axis=0))
             cand_a.append(np.stack(cands))
-            qs.append(q_values(agent, cand_s[-1], cand_a[-1]))
             gs.append(g)
             r1s.append(r1)
+            layout.append(j)
     env.close()
-    q, g, r1 = np.array(qs), np.array(gs), np.array(r1s)
+    return cand_s, cand_a, np.array(gs), np.array(r1s), np.array(layout), max_dev
+
+
+def measure(checkpoint: Path, layouts: int, obstacles: bool, rng: np.random.Generator,
+            variants: list[str]) -> dict[str, Any]:
+    import torch
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.diagnostics import q_values, ranking_agreement
+
+    torch.set_num_threads(1)
+    agent = KLSAC.load(checkpoint)
+    cand_s, cand_a, g, r1, _, max_dev = collect(agent, obstacles, layouts, rng)
+    q = np.stack([q_values(agent, s_, a_) for s_, a_ in zip(cand_s, cand_a)])
     out = {"checkpoint": str(checkpoint), "states": int(q.shape[0]), "candidates": int(q.shape[1]),
            "replay_max_state_deviation": max_dev, "critic": ranking_agreement(q, g),
            "one_step_reward": ranking_agreement(r1, g),

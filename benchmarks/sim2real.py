@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_core import machine  # noqa: E402
 from critic_quality import _atomic_write  # noqa: E402
-from learning_success import EVAL_SEED, evaluate_policy  # noqa: E402
+from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E402
 
 
 def conditions() -> list[tuple[str, Any]]:
@@ -98,17 +98,23 @@ def load_policy(path: str, obstacles: bool = False) -> Any:
     return KLSAC.load(p)
 
 
-def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int) -> dict[str, float]:
-    """``learning_success.evaluate_policy`` in the world perturbed by ``rnd``."""
+def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int, env_cfg: Any = None) -> dict[str, float]:
+    """``learning_success.evaluate_policy`` in the world perturbed by ``rnd`` (the env built
+    with ``env_cfg``, default ``EnvConfig()``)."""
     from ur5_sim_bridge.envs import UR5GraspEnv
     from ur5_sim_bridge.envs.randomization import RandomizedEnv
 
-    env = RandomizedEnv(UR5GraspEnv(obstacles=obstacles), rnd)
+    env = RandomizedEnv(UR5GraspEnv(env_cfg, obstacles=obstacles), rnd)
     try:
         res = evaluate_policy(env, policy, episodes, EVAL_SEED)
     finally:
         env.close()
     return {k: res[k] for k in ("place_success", "grasp_rate", "contacts", "obstacle_contacts")}
+
+
+def env_note(res: dict[str, Any]) -> str:
+    sets = res.get("env_set") or []
+    return f" Environment overrides: {', '.join(f'`{x}`' for x in sets)}." if sets else ""
 
 
 def render(res: dict[str, Any]) -> str:
@@ -117,7 +123,7 @@ def render(res: dict[str, Any]) -> str:
              f"`{res['command']}` at commit `{res['commit'][:10]}`, {res['episodes']} deterministic episodes per cell "
              f"(reset seeds {EVAL_SEED}-{EVAL_SEED + res['episodes'] - 1}, the same perturbed worlds for every "
              "policy). Perturbation ranges: `ur5_sim_bridge.envs.randomization.preset('cell')` "
-             f"({json.dumps(res['preset'])}). Cells: place success (contacts). A 100-episode rate has a "
+             f"({json.dumps(res['preset'])}).{env_note(res)} Cells: place success (contacts). A 100-episode rate has a "
              "standard error of about 2 points near 95 %.", "",
              "| condition | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for cond in res["conditions"]:
@@ -160,10 +166,17 @@ def main() -> int:
     ap.add_argument("--obstacles", action="store_true")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated conditions to run (default: all)")
+    ap.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one EnvConfig value of the evaluation env, e.g. observe_held_object=true "
+                         "(repeatable)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sim2real")
     args = ap.parse_args()
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    try:
+        env_cfg = _env_config(args.env_set)
+    except (TypeError, ValueError) as err:
+        ap.error(f"--env-set: {err}")
     import torch
 
     torch.set_num_threads(1)
@@ -185,6 +198,7 @@ def main() -> int:
     res: dict[str, Any] = {
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "episodes": args.episodes,
         "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(), "policies": [],
+        "env_set": args.env_set,
         "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
                                  check=False).stdout.strip(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
@@ -194,7 +208,7 @@ def main() -> int:
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
         for cond, rnd in conds:
             t0 = time.perf_counter()
-            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes)
+            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, env_cfg)
             print(f"{name} {cond}: {entry['results'][cond]} ({time.perf_counter() - t0:.0f} s)", flush=True)
         res["policies"].append(entry)
     args.out.parent.mkdir(parents=True, exist_ok=True)

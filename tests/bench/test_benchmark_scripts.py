@@ -110,6 +110,29 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path, monkeypat
     r = json.loads(Path(f"{tmp_path / 'rank'}.json").read_text())["runs"][0]
     assert r["replay_max_state_deviation"] <= 1e-6 and r["candidates"] == 9 and r["states"] >= 1
     assert -1.0 <= r["critic"]["spearman"] <= 1.0 and "refit (same config)" in r["variants"]
+    # critic_features on the same checkpoint, in this process; the second run reads the cached
+    # candidate sets and gives the same numbers (same seed, same result)
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    feats = importlib.import_module("critic_features")
+    argv = ["--checkpoint", str(save / "seed0" / "episode2"), "--layouts", "1", "--cache", str(tmp_path / "cache"),
+            "--features", "gauss:1", "--features", "sxpoly:1:2:10", "--features", "after:1", "--features", "lookahead:1",
+            "--features", "lookahead_critic"]
+    runs = []
+    for k in range(2):
+        monkeypatch.setattr(sys, "argv", ["critic_features.py", *argv, "--out", str(tmp_path / f"feat{k}")])
+        assert feats.main() == 0
+        runs.append(json.loads(Path(f"{tmp_path / f'feat{k}'}.json").read_text())["runs"][0])
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 1
+    assert runs[0]["candidates"] == 9 and runs[0]["states"] >= 1 and set(runs[0]["features"]) == {
+        "gauss:1", "sxpoly:1:2:10", "after:1", "lookahead:1", "lookahead_critic"}
+    assert runs[0]["features"]["sxpoly:1:2:10"]["features"] == runs[0]["features"]["sxpoly:1:2:10"]["atoms"] * 13
+    assert runs[0]["random"] == runs[1]["random"] and runs[0]["predicted_reward"] == runs[1]["predicted_reward"]
+    for name, v in runs[0]["features"].items():
+        assert -1.0 <= v["spearman"] <= 1.0
+        assert {k: x for k, x in v.items() if k != "seconds"} == {
+            k: x for k, x in runs[1]["features"][name].items() if k != "seconds"}, name
+    assert "| `gauss:1` |" in Path(f"{tmp_path / 'feat0'}.md").read_text()
     code, err = _rejected("learning_success", ["--eval-every", "0", "--out", str(out)], "ProcessPoolExecutor",
                           monkeypatch, capsys)
     assert code not in (0, None) and "--eval-every" in err
@@ -122,12 +145,43 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     out = tmp_path / "s2r"
     script = str(ROOT / "benchmarks" / "sim2real.py")
     proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--episodes", "2", "--only",
-                           "nominal,object_size_scale", "--out", str(out)], capture_output=True, text=True, timeout=300)
+                           "nominal,object_size_scale", "--env-set", "observe_held_object=true", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(Path(f"{out}.json").read_text())
-    assert res["conditions"] == ["nominal", "object_size_scale"]
+    assert res["conditions"] == ["nominal", "object_size_scale"] and res["env_set"] == ["observe_held_object=true"]
+    assert "`observe_held_object=true`" in Path(f"{out}.md").read_text()
     assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
     assert Path(f"{out}.png").stat().st_size > 0 and "| nominal | 100 % (0 %) |" in Path(f"{out}.md").read_text()
     code, err = _rejected("sim2real", ["--policy", "expert=expert", "--only", "gravity", "--out", str(out)],
                           "load_policy", monkeypatch, capsys)
     assert code not in (0, None) and "--only" in err
+    code, err = _rejected("sim2real", ["--policy", "expert=expert", "--env-set", "no_such_field=1", "--out", str(out)],
+                          "load_policy", monkeypatch, capsys)
+    assert code not in (0, None) and "--env-set" in err and "no_such_field" in err
+
+
+def test_critic_features_helpers_against_brute_force() -> None:
+    """critic_features: the action polynomial's columns are the products they name, and the
+    by-layout cross-validated fit of returns that are linear in the features ranks every
+    held-out state's candidates exactly (Spearman 1)."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    import numpy as np
+
+    feats = importlib.import_module("critic_features")
+    from klsac_core.diagnostics import ranking_agreement
+
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, size=(5, 6))
+    p3 = feats.poly_action(a, 3)
+    cross = [a[:, i] * a[:, j] for i in range(6) for j in range(i, 6)]
+    np.testing.assert_allclose(p3, np.column_stack([np.ones(5), a, *cross]))
+    np.testing.assert_allclose(feats.poly_action(a, 2), np.column_stack([np.ones(5), a, a * a]))
+    n, k, d = 40, 9, 12
+    phi = rng.normal(size=(n * k, d))
+    g = (phi @ rng.normal(size=d)).reshape(n, k)
+    layout = np.repeat(np.arange(10), 4)
+    q = feats.supervised_cv(phi, g, layout, 1e-9)
+    assert ranking_agreement(q, g)["spearman"] == pytest.approx(1.0)
+    assert ranking_agreement(feats.supervised_advantage_cv(phi, g, layout, 1e-9), g)["spearman"] == pytest.approx(1.0)

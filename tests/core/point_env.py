@@ -78,3 +78,13 @@ def predicted_goal_offset(obs: Any, action: Any) -> Any:
     import torch
 
     return obs[:, :2] + 0.15 * torch.clamp(action, -1.0, 1.0) - obs[:, 2:4]
+
+
+def lookahead_model(obs: Any, action: Any) -> Any:
+    """The point task's exact one-step model (``actor.lookahead: point_env:lookahead_model``):
+    ``(next_obs, reward)`` of :meth:`PointReachEnv.step`, in torch (differentiable)."""
+    import torch
+
+    pos = torch.clamp(obs[:, :2] + 0.15 * torch.clamp(action, -1.0, 1.0), -1.0, 1.0)
+    nxt = torch.cat([pos, obs[:, 2:4]], dim=-1)
+    return nxt, torch.exp(-3.0 * torch.linalg.norm(pos - obs[:, 2:4], dim=-1))

@@ -328,6 +328,101 @@ def test_actor_q_term_is_taken_where_q_action_says(q_action: str) -> None:
         assert abs(loss - ref) > 1e-3 * max(abs(ref), 1e-3)
 
 
+def test_lookahead_actor_term_is_the_model_reward_plus_the_critic_at_the_stepped_state() -> None:
+    """``actor.lookahead``: the Eq. (20) term is ``-(reward_scale r + gamma min Q(s', tanh(mean(s'))))``
+    where ``(s', r)`` is what the environment itself does with the action (reference: the
+    env stepped from each state, the agent's own critic and policy at the stepped state)."""
+    agent = _agent(actor={"q_action": "mean", "auto_alpha": False, "alpha": 1e-12, "update_delay": 1,
+                          "lookahead": "point_env:lookahead_model"})
+    train(PointReachEnv(), agent, 6, seed=3)
+    assert agent.critic_updates > 0
+    state = agent.rng.bit_generator.state
+    idx = agent.rng.integers(0, len(agent.buffer), size=agent.config.actor.batch_size)
+    obs = agent.buffer.obs[idx]
+    act = np.stack([agent.predict(o, deterministic=True) for o in obs])
+    env = PointReachEnv()
+    nxt, rew = [], []
+    for o, a in zip(obs, act):
+        env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
+        o2, r, *_ = env.step(a)
+        nxt.append(o2)
+        rew.append(r)
+    nxt = np.array(nxt)
+    a2 = np.stack([agent.predict(o, deterministic=True) for o in nxt])
+    with torch.no_grad():
+        q1, q2 = agent.q_values_torch(torch.as_tensor(agent.obs_normalizer.normalize(nxt), dtype=torch.float32),
+                                      torch.as_tensor(a2, dtype=torch.float32), agent.config.critic.actor_weights)
+    cfg = agent.config.critic
+    ref = -float(np.mean(cfg.reward_scale * np.array(rew) + cfg.gamma * torch.minimum(q1, q2).numpy()))
+    agent.rng.bit_generator.state = state
+    loss = agent._actor_step()[0]
+    assert loss == pytest.approx(ref, rel=1e-4, abs=1e-5)
+
+
+@pytest.mark.parametrize("next_action", ["fixed", "policy"])
+def test_lookahead_gradient_holds_the_next_action_fixed_or_follows_the_policy(next_action: str) -> None:
+    """``actor.lookahead_next``: the actor's gradient of ``-(reward_scale r + gamma min Q(s',
+    a'))`` against central finite differences in the actor's mean-head bias, with ``a'`` the
+    frozen actor's action at ``s'`` (``fixed``) or the perturbed actor's (``policy``); the
+    env itself steps ``s -> s'``. Each mode matches its own reference and not the other's."""
+    import copy
+
+    agent = _agent(actor={"q_action": "mean", "auto_alpha": False, "alpha": 1e-12, "update_delay": 1,
+                          "lookahead": "point_env:lookahead_model", "lookahead_next": next_action})
+    train(PointReachEnv(), agent, 6, seed=3)
+    obs = agent.buffer.obs[:64]
+    obs_n = torch.as_tensor(agent.obs_normalizer.normalize(obs), dtype=torch.float32)
+    cfg = agent.config.critic
+    env = PointReachEnv()
+    frozen = copy.deepcopy(agent.actor)
+
+    def objective(actor: torch.nn.Module, next_actor: torch.nn.Module) -> float:
+        with torch.no_grad():
+            act = torch.tanh(actor(obs_n)[0]).double().numpy()
+        nxt, rew = [], []
+        for o, a in zip(obs, act):
+            env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
+            o2, r, *_ = env.step(a)
+            nxt.append(o2)
+            rew.append(r)
+        nxt_n = torch.as_tensor(agent.obs_normalizer.normalize(np.array(nxt)), dtype=torch.float32)
+        with torch.no_grad():
+            a2 = torch.tanh(next_actor(nxt_n)[0])
+            q1, q2 = agent.q_values_torch(nxt_n, a2, cfg.actor_weights)
+        return -float(np.mean(cfg.reward_scale * np.array(rew) + cfg.gamma * torch.minimum(q1, q2).double().numpy()))
+
+    q1, q2, _ = agent._actor_q(obs_n, torch.tanh(agent.actor(obs_n)[0]))
+    agent.actor.zero_grad()
+    (-torch.minimum(q1, q2).mean()).backward()
+    bias = agent.actor.head.bias
+    assert bias.grad is not None
+    grad = bias.grad[: agent.act_dim].double().numpy().copy()
+    h = 1e-3
+    ref = {}
+    for mode in ("fixed", "policy"):
+        fd = []
+        for j in range(agent.act_dim):
+            vals = []
+            for sign in (1.0, -1.0):
+                pert = copy.deepcopy(agent.actor)
+                with torch.no_grad():
+                    pert.head.bias[j] += sign * h
+                vals.append(objective(pert, frozen if mode == "fixed" else pert))
+            fd.append((vals[0] - vals[1]) / (2 * h))
+        ref[mode] = np.array(fd)
+    other = "policy" if next_action == "fixed" else "fixed"
+    np.testing.assert_allclose(grad, ref[next_action], rtol=2e-2, atol=2e-4)
+    assert np.max(np.abs(ref[next_action] - ref[other])) > 10 * np.max(np.abs(grad - ref[next_action]))
+
+
+@pytest.mark.parametrize("spec,match", [("no_colon", "actor.lookahead"), ("point_env:missing", "actor.lookahead")])
+def test_bad_lookahead_names_the_field(spec: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _agent(actor={"lookahead": spec})
+    with pytest.raises(ValueError, match="actor.lookahead_next"):
+        _agent(actor={"lookahead": "point_env:lookahead_model", "lookahead_next": "sometimes"})
+
+
 def test_bad_q_action_names_the_field() -> None:
     with pytest.raises(ValueError, match="actor.q_action"):
         _agent(actor={"q_action": "mode"})

@@ -128,3 +128,44 @@ def test_progress_reward_is_potential_based_and_bounded() -> None:
             assert lo <= progress_reward(*row, g, s, c, cfg) <= hi
     with pytest.raises(ValueError, match="reward_mode"):
         replace(EnvConfig(), reward_mode="dense")
+
+
+def test_lookahead_model_is_the_commanded_step_and_eq26_at_it() -> None:
+    """``lookahead_model`` against independent references: the numpy forward kinematics of
+    the commanded joint target, ``task.reward`` of the default ``EnvConfig`` at the
+    predicted positions (cube carried when within the held radius, left otherwise), and its
+    action gradient against central finite differences."""
+    import torch
+
+    from ur5_sim_bridge.envs.kinematics import HOME_Q, gripper_centre
+
+    rng = np.random.default_rng(3)
+    cfg = EnvConfig()
+    rows, acts = [], []
+    for k in range(6):
+        q = np.asarray(HOME_Q) + rng.uniform(-0.3, 0.3, size=6)
+        g = gripper_centre(q)
+        near = k % 2 == 0  # held: the cube 1 cm from the gripper centre; else 10 cm away
+        b = g + (np.array([0.0, 0.0, -0.01]) if near else np.array([0.06, -0.08, 0.0]))
+        y = np.array([0.1, -0.5, 0.05])
+        rows.append(np.concatenate([q, g, b, y]))
+        acts.append(rng.uniform(-1.2, 1.2, size=6))
+    obs, act = np.array(rows), np.array(acts)
+    nxt, r = task.lookahead_model(torch.as_tensor(obs), torch.as_tensor(act))
+    for i in range(len(obs)):
+        q2 = obs[i, :6] + cfg.max_joint_step * np.clip(act[i], -1, 1)
+        g2 = gripper_centre(q2)
+        b2 = obs[i, 9:12] + (g2 - obs[i, 6:9]) * (i % 2 == 0)
+        np.testing.assert_allclose(nxt[i].numpy(), np.concatenate([q2, g2, b2, obs[i, 12:]]), atol=1e-9)
+        assert float(r[i]) == pytest.approx(task.reward(b2, g2, obs[i, 12:15], False, cfg), rel=1e-9)
+    # gradient in the action: central differences of the reward (away from the clip and the 1/d truncation)
+    o = torch.as_tensor(obs[1:2])
+    a = torch.as_tensor(np.clip(act[1:2], -0.9, 0.9), dtype=torch.float64).requires_grad_(True)
+    task.lookahead_model(o, a)[1].sum().backward()
+    assert a.grad is not None
+    h = 1e-6
+    for j in range(6):
+        e = torch.zeros_like(a)
+        e[0, j] = h
+        fd = (task.lookahead_model(o, a.detach() + e)[1] - task.lookahead_model(o, a.detach() - e)[1]) / (2 * h)
+        assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=1e-5, abs=1e-6)

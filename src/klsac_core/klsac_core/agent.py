@@ -47,8 +47,8 @@ _TORCH_FILE = "optim.pt"
 _PHI_CACHE_BYTES = 1 << 30
 
 
-def _resolve_input_map(spec: str | None) -> Any:
-    """The callable named by ``kernel.input_map`` (``"module:callable"``), or None.
+def _resolve_input_map(spec: str | None, field: str = "kernel.input_map") -> Any:
+    """The callable named by ``kernel.input_map`` (or ``field``; ``"module:callable"``), or None.
 
     Raises:
         ValueError: the module or attribute cannot be loaded, or is not callable.
@@ -61,9 +61,9 @@ def _resolve_input_map(spec: str | None) -> Any:
     try:
         fn = getattr(importlib.import_module(mod), attr)
     except (ImportError, AttributeError) as err:
-        raise ValueError(f"kernel.input_map: cannot load {spec!r} ({err})") from err
+        raise ValueError(f"{field}: cannot load {spec!r} ({err})") from err
     if not callable(fn):
-        raise ValueError(f"kernel.input_map: {spec!r} is not callable")
+        raise ValueError(f"{field}: {spec!r} is not callable")
     return fn
 
 
@@ -174,6 +174,7 @@ class KLSAC:
             float(cfg.actor.target_entropy) if cfg.actor.target_entropy is not None else -float(self.act_dim)
         )
         self._input_map = _resolve_input_map(cfg.kernel.input_map)
+        self._lookahead = _resolve_input_map(cfg.actor.lookahead, "actor.lookahead")
         self.dictionary = ALDDictionary(self.obs_dim + self.act_dim + self._map_dim(), cfg.kernel.sigma, cfg.kernel.mu,
                                         cfg.kernel.max_size, cfg.kernel.jitter)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg.buffer.capacity)
@@ -731,9 +732,43 @@ class KLSAC:
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The twin ``Q_i(s, a)`` the actor step ascends (Eq. (20); ``critic.actor_weights``)
         and the kernel features ``phi(c)`` they were computed from (the novelty term's)."""
+        if self._lookahead is not None:
+            return self._lookahead_q(obs_norm, action)
         phi = self.dictionary.features_torch(self.kernel_input_torch(obs_norm, action))
         q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
         return q1, q2, phi
+
+    def _lookahead_q(self, obs_norm: torch.Tensor, action: torch.Tensor,
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``actor.lookahead``: the actor's ``Q_i(s, a)`` as a one-step model lookahead,
+        ``reward_scale r^(s, a) + gamma Q_i(s^', tanh(mean(s^')))``, where
+        ``(s^', r^) = lookahead(s, a)`` is a known differentiable model (e.g. the arm's
+        kinematics and the task's reward, ``ur5_sim_bridge.envs.task:lookahead_model``) and
+        the critic values the predicted state under the current deterministic policy
+        (SVG(1)-style value expansion, Heess et al. 2015; Feinberg et al. 2018): the action's
+        immediate effect comes from the model, what follows from the critic. With
+        ``actor.lookahead_next: fixed`` the next action is held fixed in the gradient (the
+        critic acts as a state value, differentiated through ``s^'`` only); with ``policy``
+        the gradient also flows through ``tanh(mean(s^'))``, i.e. the critic's own action
+        gradient at ``s^'``. Returns the twins and the predicted next state's features."""
+        assert self._lookahead is not None
+        half = torch.as_tensor(self.obs_normalizer.half_range, dtype=obs_norm.dtype)
+        center = torch.as_tensor(self.obs_normalizer.center, dtype=obs_norm.dtype)
+        nxt, r = self._lookahead(obs_norm * half + center, action)
+        if not (isinstance(nxt, torch.Tensor) and isinstance(r, torch.Tensor)) or nxt.shape != obs_norm.shape \
+                or r.shape != obs_norm.shape[:1]:
+            raise ValueError(f"actor.lookahead: must return ((B, {self.obs_dim}), (B,)) tensors, got "
+                             f"{getattr(nxt, 'shape', type(nxt).__name__)}, {getattr(r, 'shape', type(r).__name__)}")
+        nxt_norm = torch.clamp((nxt.to(obs_norm.dtype) - center) / half, -1.0, 1.0)
+        mean, _ = self.actor(nxt_norm)
+        a_next = torch.tanh(mean)
+        if self.config.actor.lookahead_next == "fixed":
+            a_next = a_next.detach()  # the critic as a state value: no action gradient of Q at s'
+        phi = self.dictionary.features_torch(self.kernel_input_torch(nxt_norm, a_next))
+        q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
+        cfg = self.config.critic
+        r_scaled = cfg.reward_scale * r.to(q1.dtype)
+        return r_scaled + cfg.gamma * q1, r_scaled + cfg.gamma * q2, phi
 
     def _actor_step(self) -> tuple[float, float, float, float, float]:
         """Reparameterised actor step on ``J_pi`` (Eq. 20; gradient Eq. 21; Adam in place of

@@ -241,6 +241,18 @@ class ActorConfig:
             (TD3+BC: at the deterministic action ``tanh(mean)``, the one a deployed policy
             takes; the entropy term ``alpha log pi`` still acts on the sample, so it alone sets
             the exploration std).
+        lookahead: ``None`` (the paper) or ``"module:callable"``, a known model
+            ``f(obs, action) -> (next_obs, reward)`` on torch tensors (raw observations,
+            actions in [-1, 1]; differentiable in the action), e.g.
+            ``ur5_sim_bridge.envs.task:lookahead_model`` (the arm's kinematics and Eq. (26)).
+            The Eq. (20) term then ascends ``reward_scale r^ + gamma min Q(s^', tanh(mean(s^')))``
+            instead of ``min Q(s, a)``: the action's immediate effect comes from the model,
+            what follows from the critic (training only; the policy does not change shape).
+            Resolved by import when the agent is built.
+        lookahead_next: with ``lookahead``, the next action ``tanh(mean(s^'))`` is held fixed
+            in the actor's gradient (``"fixed"``: the critic enters as a state value, through
+            ``s^'`` only) or differentiated too (``"policy"``: the critic's action gradient at
+            ``s^'`` acts on the actor as well).
     """
 
     hidden_sizes: tuple[int, ...] = (128, 256, 256)
@@ -263,6 +275,8 @@ class ActorConfig:
     bc_pretrain_lr: float = 1e-3
     novelty_weight: float = 0.0
     q_action: Literal["sample", "mean"] = "sample"
+    lookahead: str | None = None
+    lookahead_next: Literal["fixed", "policy"] = "fixed"
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -300,6 +314,11 @@ class ActorConfig:
         _check_int("actor.bc_pretrain_steps", self.bc_pretrain_steps, 0)
         _check_positive("actor.bc_pretrain_lr", self.bc_pretrain_lr)
         _check_choice("actor.q_action", self.q_action, ("sample", "mean"))
+        if self.lookahead is not None:
+            mod, sep, attr = self.lookahead.partition(":") if isinstance(self.lookahead, str) else ("", "", "")
+            if not sep or not mod or not attr:
+                _fail("actor.lookahead", f"expected null or 'module:callable', got {self.lookahead!r}")
+        _check_choice("actor.lookahead_next", self.lookahead_next, ("fixed", "policy"))
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ The functions take plain arrays and a parameter object with the named attributes
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Protocol
 
@@ -313,6 +314,60 @@ def predicted_gripper_offsets(obs: Any, action: Any, max_joint_step: float = _MA
     target = obs[:, :6] + max_joint_step * torch.clamp(action, -1.0, 1.0)
     g = gripper_centre_torch(target)
     return torch.cat([g - obs[:, 9:12], g - obs[:, 12:15]], dim=-1)
+
+
+#: The model's grasp rule (:func:`lookahead_model`): the cube moves with the gripper while
+#: it lies within this distance of the gripper centre (``EnvConfig.grasp_radius`` 0.02 m
+#: triggers the grasp; the held cube slides up to ~1 cm in the fingers).
+LOOKAHEAD_HELD_RADIUS = 0.03
+
+
+def reward_from_distances_torch(d_bg: Any, d_by: Any, cfg: RewardParams) -> Any:
+    """:func:`reward_from_distances` without a collision, batched and differentiable
+    (torch tensors of distances)."""
+    import torch
+
+    return cfg.e1 / torch.clamp(d_bg, min=cfg.min_distance) + cfg.e2 / torch.clamp(d_by, min=cfg.min_distance)
+
+
+@functools.lru_cache(maxsize=1)
+def _default_env_config() -> Any:
+    from .config import EnvConfig
+
+    return EnvConfig()
+
+
+def lookahead_model(obs: Any, action: Any) -> tuple[Any, Any]:
+    """A known one-step model of the task for ``klsac_core`` (``actor.lookahead:
+    ur5_sim_bridge.envs.task:lookahead_model``): the predicted next state and Eq. (26)
+    reward of the commanded joint increment, differentiable in ``action``.
+
+    The arm reaches its commanded target ``theta + max_joint_step a`` (``EnvConfig``'s step,
+    ``a`` clipped to [-1, 1]); the gripper goes to its forward kinematics ``g'``; the cube stays where it is,
+    or moves with the gripper (``b + g' - g``) when it lies within
+    :data:`LOOKAHEAD_HELD_RADIUS` of it; the target and the obstacles stay. The reward is
+    Eq. (26) at that state with the default ``EnvConfig`` (no contact term: the model knows
+    neither the table nor the obstacles; a contact's cost is the critic's to know).
+
+    Args:
+        obs: ``(B, 15)`` or ``(B, 21)`` torch tensor of states ``[theta, g, b, y, ...]``.
+        action: ``(B, 6)`` torch tensor of actions.
+
+    Returns:
+        ``(next_obs, reward)``: ``(B, D)`` and ``(B,)`` tensors.
+    """
+    import torch
+
+    cfg = _default_env_config()
+    theta2 = obs[:, :6] + cfg.max_joint_step * torch.clamp(action, -1.0, 1.0)
+    g, b = obs[:, 6:9], obs[:, 9:12]
+    g2 = gripper_centre_torch(theta2).to(obs.dtype)
+    held = (torch.linalg.norm(g - b, dim=-1) < LOOKAHEAD_HELD_RADIUS).to(obs.dtype)[:, None]
+    b2 = b + held * (g2 - g)
+    nxt = torch.cat([theta2, g2, b2, obs[:, 12:]], dim=-1)
+    reward = reward_from_distances_torch(torch.linalg.norm(g2 - b2, dim=-1), torch.linalg.norm(b2 - obs[:, 12:15], dim=-1),
+                                         cfg)
+    return nxt, reward
 
 
 class HeldObject:
