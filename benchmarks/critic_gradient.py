@@ -188,14 +188,22 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--train-episodes", type=int, default=250)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--variants", default="", metavar="I,J,...",
+                   help=f"indices into VARIANTS (0..{len(VARIANTS) - 1}) to run (default: all)")
     p.add_argument("--out", type=Path, default=RESULTS / "critic_gradient")
     args = p.parse_args()
     if not 0 < args.train_episodes < args.episodes:
         p.error("--train-episodes: must lie strictly between 0 and --episodes")
+    try:
+        chosen = [int(x) for x in args.variants.split(",")] if args.variants else list(range(len(VARIANTS)))
+    except ValueError:
+        p.error(f"--variants: expected comma-separated integers, got {args.variants!r}")
+    if any(not 0 <= i < len(VARIANTS) for i in chosen):
+        p.error(f"--variants: indices must lie in 0..{len(VARIANTS) - 1}, got {args.variants!r}")
     torch.set_num_threads(1)
     data = collect(args.episodes, args.seed)
     rows = []
-    for label, base, over, e3, trunc in VARIANTS:
+    for label, base, over, e3, trunc in (VARIANTS[i] for i in chosen):
         row = {"label": label, **fit_and_score(data, args.train_episodes, base, over, e3, trunc, args.seed)}
         print(json.dumps(row), flush=True)
         rows.append(row)

@@ -41,15 +41,17 @@ def _rejected(script: str, argv: list[str], work: str, monkeypatch: pytest.Monke
 def test_critic_gradient_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cg"
+    # three of the variants (the paper's config, the comparison's defaults, the recipe): each
+    # of the others differs from one of these by a config value only
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "critic_gradient.py"), "--episodes", "12",
-                           "--train-episodes", "9", "--out", str(out)],
+                           "--train-episodes", "9", "--variants", "0,2,4", "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(Path(f"{out}.json").read_text())
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import critic_gradient
 
-    assert len(res["rows"]) == len(critic_gradient.VARIANTS)
+    assert [r["label"] for r in res["rows"]] == [critic_gradient.VARIANTS[i][0] for i in (0, 2, 4)]
     for row in res["rows"]:
         assert -1.0 <= row["cos_mean"] <= 1.0 and 0.0 <= row["frac_positive"] <= 1.0
         assert row["heldout_states"] > 0 and row["atoms"] > 0
@@ -58,6 +60,8 @@ def test_critic_gradient_script_small_run(tmp_path: Path, monkeypatch: pytest.Mo
     code, err = _rejected("critic_gradient", ["--episodes", "5", "--train-episodes", "5", "--out", str(out)],
                           "collect", monkeypatch, capsys)
     assert code not in (0, None) and "--train-episodes" in err
+    code, err = _rejected("critic_gradient", ["--variants", "0,99", "--out", str(out)], "collect", monkeypatch, capsys)
+    assert code not in (0, None) and "--variants" in err
 
 
 def test_learning_recipe_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

@@ -74,24 +74,48 @@ def _placed(policy: object, layouts: int, seed0: int) -> int:
 
 
 def test_lockstep_graph_learns_to_place(procs: Procs, tmp_path: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    import torch
+
+    from klsac_ros.bag.dataset import load_bag_dataset
     from klsac_ros.bag.rollouts import EpisodeSpec, write_rollout_bag
+    from klsac_ros.training.config import load_training_config
+    from klsac_ros.training.reference import ReferenceRun, train_reference
+    from klsac_ros.training.resume import load_latest
+    from klsac_ros.training.threads import limit_threads
+    from ur5_sim_bridge.envs import UR5GraspEnv
 
     bag = tmp_path / "demos"
     write_rollout_bag(bag, [EpisodeSpec("noisy", 0.1, seed=500_000 + i) for i in range(DEMO_EPISODES)], rng_seed=3)
     cfg = with_trainer({"klsac": {"agent": {"demo_episodes": DEMO_EPISODES},
                                   "actor": {"bc_pretrain_steps": PRETRAIN_STEPS}}},
                        mode="lockstep", seed=TRAINER_SEED, checkpoint_interval=120.0)
-    ckpt, sent, trainer = run_lockstep_graph(procs, tmp_path, cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
-                                             LEARN_ACTOR_SEED, 900, trainer_extra=("-p", f"demo_bags:={bag}"),
-                                             late_program=True)
-    assert f"demonstrations: {DEMO_EPISODES} episodes" in trainer.output
+    limit_threads(1, 1)
+    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", cfg)
+    demos, _ = load_bag_dataset([bag])
+    # The in-process reference takes nothing from the graph, so (as in the async test
+    # below) it trains in a niced thread of this otherwise idle process while the graph
+    # runs, not after it; lock-step results do not depend on timing.
+    thread_id: list[int] = []
 
-    from klsac_ros.bag.dataset import load_bag_dataset
-    from klsac_ros.training.config import load_training_config
-    from klsac_ros.training.reference import train_reference
-    from klsac_ros.training.resume import load_latest
-    from klsac_ros.training.threads import limit_threads
-    from ur5_sim_bridge.envs import UR5GraspEnv
+    def reference_run() -> ReferenceRun:
+        thread_id.append(threading.get_native_id())
+        _renice_thread(thread_id[0], 10)
+        return train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
+                               LEARN_ACTOR_SEED, keep_transitions=False, demonstrations=demos)
+
+    with ThreadPoolExecutor(1) as pool:
+        reference = pool.submit(reference_run)
+        try:
+            ckpt, sent, trainer = run_lockstep_graph(procs, tmp_path, cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
+                                                     LEARN_ACTOR_SEED, 900, trainer_extra=("-p", f"demo_bags:={bag}"),
+                                                     late_program=True)
+        finally:
+            for tid in thread_id:
+                _renice_thread(tid, os.getpriority(os.PRIO_PROCESS, 0))
+        ref = reference.result()
+    assert f"demonstrations: {DEMO_EPISODES} episodes" in trainer.output
 
     final = load_latest(ckpt)
     assert final is not None
@@ -104,14 +128,12 @@ def test_lockstep_graph_learns_to_place(procs: Procs, tmp_path: Path) -> None:
           f"{final.agent.actor_updates} actor steps")
     assert placed >= MIN_PLACED, f"placed {placed}/{EVAL_LAYOUTS} < {MIN_PLACED}"
 
-    limit_threads(1, 1)
-    klsac_cfg, trainer_cfg = load_training_config(ROOT / "config" / "trainer.yaml", cfg)
-    demos, _ = load_bag_dataset([bag])
-    ref = train_reference(UR5GraspEnv(), klsac_cfg, trainer_cfg, LEARN_EPISODES, LEARN_FIRST_SEED,
-                          LEARN_ACTOR_SEED, keep_transitions=False, demonstrations=demos)
     assert [e["episode_return"] for e in ros_eps] == [e.episode_return for e in ref.episodes]
     assert [e["length"] for e in ros_eps] == [e.length for e in ref.episodes]
-    assert ref.agent is not None and _placed(ref.agent.policy(), EVAL_LAYOUTS, EVAL_SEED) == placed
+    # the same final actor, bit for bit (so the same held-out placements)
+    assert ref.agent is not None and ref.agent.actor_updates == final.agent.actor_updates
+    ours, theirs = final.agent.actor.state_dict(), ref.agent.actor.state_dict()
+    assert ours.keys() == theirs.keys() and all(torch.equal(ours[k], theirs[k]) for k in ours)
 
 
 def _z_ok(a: np.ndarray, b: np.ndarray, k: float = 3.0) -> tuple[bool, float, float]:
