@@ -5,6 +5,7 @@
       <profiles>
         <profile ns="/" node="gripper_node">
           <topics subscribe="ALLOW">
+            <topic>io_and_status_controller/robot_program_running</topic>
             <topic>joint_states</topic>
             <topic>klsac/object_pose</topic>
             <topic>klsac/task/target_pose</topic>

@@ -303,6 +303,7 @@ def test_gripper_node_retries_a_failed_call(ros: Any) -> None:
     driver.create_service(SetIO, "/retry_test/set_io", on_set_io)
     node = GripperNode(parameter_overrides=[
         Parameter("set_io_service", value="/retry_test/set_io"), Parameter("retry_period", value=0.2),
+        Parameter("require_program_running", value=False),
         *(Parameter(f"{k}_topic", value=f"/retry_test/{k}") for k in ("joint_states", "object_pose", "target")),
     ])
     executor = SingleThreadedExecutor()
@@ -316,6 +317,64 @@ def test_gripper_node_retries_a_failed_call(ros: Any) -> None:
         assert [c[:3] for c in calls] == [(1, 16, 0.0)] * 3 and node.calls_ok == 1
         assert node.call_failures >= 2  # (+1 if the first try came before the service was discovered)
         assert all(b[3] - a[3] >= 0.19 for a, b in zip(calls, calls[1:]))  # retry_period apart
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        driver.destroy_node()
+
+
+def test_gripper_node_calls_set_io_only_while_the_robot_program_runs(ros: Any) -> None:
+    """``require_program_running`` (default): no set_io call before the driver's latched
+    ``robot_program_running`` says true, none while it says false, and the standing decision
+    (here open_on_start) goes out once it is true again; a client of the documented topic."""
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+
+    from klsac_ros.gripper_node import GripperNode
+    from ur_msgs.srv import SetIO
+
+    calls: list[float] = []
+
+    def on_set_io(request: Any, response: Any) -> Any:
+        calls.append(time.monotonic())
+        response.success = True
+        return response
+
+    driver = Node("fake_driver")
+    driver.create_service(SetIO, "/prog_test/set_io", on_set_io)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    running = driver.create_publisher(Bool, "/prog_test/robot_program_running", latched)
+    node = GripperNode(parameter_overrides=[
+        Parameter("set_io_service", value="/prog_test/set_io"), Parameter("retry_period", value=0.1),
+        Parameter("program_running_topic", value="/prog_test/robot_program_running"),
+        *(Parameter(f"{k}_topic", value=f"/prog_test/{k}") for k in ("joint_states", "object_pose", "target")),
+    ])
+    executor = SingleThreadedExecutor()
+    executor.add_node(driver)
+    executor.add_node(node)
+
+    def spin(seconds: float, until: Any = None) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until and until()):
+            executor.spin_once(timeout_sec=0.02)
+
+    try:
+        spin(1.5)  # the service is there; no program state yet
+        assert calls == [] and node.program_running is None and node.held_calls > 0
+        values = node.diagnostics()[2]
+        assert values["program_running"] is None and values["held_calls"] == node.held_calls
+        running.publish(Bool(data=False))
+        spin(1.0)
+        assert calls == [] and node.program_running is False and node.acknowledged is None
+        running.publish(Bool(data=True))
+        spin(5.0, until=lambda: node.acknowledged is False)
+        assert len(calls) == 1 and node.acknowledged is False  # the open of open_on_start, once
+        assert node.diagnostics()[2]["program_running"] is True
     finally:
         executor.shutdown()
         node.destroy_node()

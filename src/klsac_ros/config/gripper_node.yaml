@@ -23,4 +23,7 @@
     retry_period: 0.5
     open_on_start: true       # command open once at start
     dry_run: false
+    # set_io only while the driver's robot_program_running is true (as policy_node commands);
+    # no message yet = not running. false: bag replays, a bench without the driver
+    require_program_running: true
     log_throttle: 5.0

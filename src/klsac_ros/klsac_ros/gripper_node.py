@@ -16,6 +16,7 @@ topic / service                                notes
 ``/klsac/object_pose``                         geometry_msgs/PoseStamped in (perception), ``frame_id``
 ``/klsac/task/target_pose``                    geometry_msgs/PoseStamped in (target_node / sim)
 ``/io_and_status_controller/set_io``           ur_msgs/srv/SetIO, called
+``.../robot_program_running`` (the driver's)   std_msgs/Bool in (latched): calls only while true
 ``/diagnostics``                               diagnostic_msgs/DiagnosticArray, every ``diagnostics_period``
 =============================================  ===============================================
 
@@ -43,7 +44,11 @@ the node works with the driver's wall-clock stamps and the simulator's sim-time 
 alike. A malformed message (missing joints, non-finite values, another frame) is logged
 (throttled), counted and dropped; the node keeps running. A failed call (``success:
 false``, no answer within ``call_timeout``, no service) is retried every
-``retry_period`` while the decision stands.
+``retry_period`` while the decision stands. While the robot program does not run (the
+pendant's stop, a protective stop, the program not yet started) no call goes out: the rule
+keeps deciding from the inputs, and the gripper is brought to its decision once the program
+runs again (counted as ``held_calls`` in ``/diagnostics``); ``require_program_running:
+false`` turns the gate off (bag replays, a bench without the driver).
 """
 
 from __future__ import annotations
@@ -59,13 +64,14 @@ from geometry_msgs.msg import PoseStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from klsac_common.node_main import run_node
 from klsac_common.params import ParamSpec, declare_parameters
 from klsac_ros.gripper import GripperConfig, GripperRule
-from klsac_ros.params import GRIPPER_IO_PARAMETERS
+from klsac_ros.params import GRIPPER_IO_PARAMETERS, PROGRAM_RUNNING_PARAMETERS
 from ur5_sim_bridge.conversions import (
     diagnostics_msg,
     joint_positions_by_name,
@@ -96,6 +102,7 @@ GRIPPER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("retry_period", 0.5, "wait this long after a failed call before retrying [s]", (0.01, 60.0)),
     ParamSpec("open_on_start", True, "command the gripper open once at start"),
     ParamSpec("dry_run", False, "decide and log, call nothing"),
+    *PROGRAM_RUNNING_PARAMETERS,
     ParamSpec("joint_states_topic", "joint_states", "sensor_msgs/JointState input"),
     ParamSpec("object_pose_topic", "klsac/object_pose", "perceived cube pose (geometry_msgs/PoseStamped)"),
     ParamSpec("target_topic", "klsac/task/target_pose", "task target (geometry_msgs/PoseStamped)"),
@@ -150,11 +157,18 @@ class GripperNode(Node):
         self.call_failures = 0
         self.decisions = 0
         self.dropped: Counter[str] = Counter()
+        #: the driver's robot_program_running (None: no message yet); with
+        #: require_program_running no call goes out unless it is True
+        self.program_running: bool | None = None
+        self._require_running = bool(p["require_program_running"])
+        self.held_calls = 0  # calls the program state held back
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointState, str(p["joint_states_topic"]), self._on_joint_states, reliable)
         self.create_subscription(PoseStamped, str(p["object_pose_topic"]), self._on_object, reliable)
         self.create_subscription(PoseStamped, str(p["target_topic"]), self._on_target, reliable)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Bool, str(p["program_running_topic"]), self._on_program_running, latched)
         self._client = self.create_client(SetIO, str(p["set_io_service"]))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # timers on the steady clock: retries and timeouts go on while sim time stands still
@@ -198,6 +212,13 @@ class GripperNode(Node):
         self._history.append((stamp_to_ns(msg.header.stamp), g))
         self._evaluate()
 
+    def _on_program_running(self, msg: Bool) -> None:
+        running = bool(msg.data)
+        if running != self.program_running:
+            self.get_logger().warning(f"robot program {'running: set_io calls allowed' if running else 'stopped: no set_io calls'}")
+        self.program_running = running
+        self._send()
+
     def _on_object(self, msg: PoseStamped) -> None:
         pos = self._pose(msg, "object_pose")
         if pos is not None:
@@ -239,6 +260,13 @@ class GripperNode(Node):
         want = self.rule.closed
         now = time.monotonic()
         if self.acknowledged is want or self._pending is not None:
+            return
+        if self._require_running and self.program_running is not True:
+            # as policy_node's commands: nothing moves while the robot program does not run
+            self.held_calls += 1
+            self.get_logger().warning(f"{'close' if want else 'open'} held: robot program "
+                                      f"{'stopped' if self.program_running is False else 'state not received yet'}",
+                                      throttle_duration_sec=self._throttle)
             return
         if now - self._last_failure < self.cfg.retry_period or not self._limit.allow():
             return
@@ -303,6 +331,7 @@ class GripperNode(Node):
             "acknowledged": {None: "unknown", True: "closed", False: "open"}[self.acknowledged],
             "armed": self.rule.armed, "call_pending": self._pending is not None, "calls_ok": self.calls_ok,
             "call_failures": self.call_failures, "decisions": self.decisions, "dry_run": self.cfg.dry_run,
+            "program_running": self.program_running, "held_calls": self.held_calls,
             "joint_states_age_s": age(self._t_g), "object_age_s": age(self._t_b), "target_age_s": age(self._t_y),
             **{f"dropped_{k}": v for k, v in sorted(self.dropped.items())},
         }
@@ -310,6 +339,8 @@ class GripperNode(Node):
             return 1, "no recent joint states: no decisions", values
         if self.acknowledged is not self.rule.closed and now - self._last_failure < 5.0:
             return 2, "set_io calls failing", values
+        if self._require_running and self.program_running is not True:
+            return 1, "robot program not running: no set_io calls", values
         return 0, "dry run" if self.cfg.dry_run else "ok", values
 
     def _publish_diagnostics(self) -> None:

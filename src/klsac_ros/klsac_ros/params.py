@@ -11,7 +11,7 @@ import math
 from klsac_common.params import ParamSpec
 from ur5_sim_bridge.ur_io import FUN_SET_DIGITAL_OUT, PIN_TOOL_DOUT0
 
-__all__ = ["GRIPPER_IO_PARAMETERS", "POLICY_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
+__all__ = ["GRIPPER_IO_PARAMETERS", "POLICY_PARAMETERS", "PROGRAM_RUNNING_PARAMETERS", "UR_CONTROLLERS", "initial_joint_controller"]
 
 #: Which UR output drives the gripper (``ur5_sim_bridge.ur_io.GripperIO``): gripper_node
 #: sets it through SetIO, policy_node reads it back from ``IOStates`` (``grasp_source``).
@@ -22,6 +22,14 @@ GRIPPER_IO_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("gripper_close_state", 1.0, "SetIO state that closes the gripper (open: 0.0, or 1.0 when this is 0)"),
 )
 
+
+#: The driver's program state, read by policy_node (commands) and gripper_node (set_io calls).
+PROGRAM_RUNNING_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("program_running_topic", "io_and_status_controller/robot_program_running",
+              "std_msgs/Bool of the UR driver (latched): the External Control program runs"),
+    ParamSpec("require_program_running", True, "act (commands, set_io calls) only while program_running_topic "
+              "says true (no message yet = not running); false for bag replays without the driver's topics"),
+)
 
 POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     # policy
@@ -120,12 +128,9 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("target_topic", "klsac/task/target_pose", "geometry_msgs/PoseStamped target input"),
     ParamSpec("obstacles_topic", "klsac/task/obstacles", "geometry_msgs/PoseArray obstacles input"),
     ParamSpec("status_topic", "klsac/task/status", "klsac_interfaces/TaskStatus input"),
-    ParamSpec("program_running_topic", "io_and_status_controller/robot_program_running",
-              "std_msgs/Bool of the UR driver (latched): the External Control program runs"),
     ParamSpec("speed_scaling_topic", "speed_scaling_state_broadcaster/speed_scaling",
               "std_msgs/Float64 of the UR driver: execution speed [%] (slider x target fraction)"),
-    ParamSpec("require_program_running", True, "command only while program_running_topic says true (no "
-              "message yet = not running); false for bag replays without the driver's topics"),
+    *PROGRAM_RUNNING_PARAMETERS,
     ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", (0.05, 60.0)),
     ParamSpec("min_speed_scaling", 1.0, "no command while the reported speed scaling [%] is below this (a "
               "paused or slowed robot would queue targets it cannot follow)", (0.0, 100.0)),
