@@ -88,3 +88,11 @@ def lookahead_model(obs: Any, action: Any) -> Any:
     pos = torch.clamp(obs[:, :2] + 0.15 * torch.clamp(action, -1.0, 1.0), -1.0, 1.0)
     nxt = torch.cat([pos, obs[:, 2:4]], dim=-1)
     return nxt, torch.exp(-3.0 * torch.linalg.norm(pos - obs[:, 2:4], dim=-1))
+
+
+def lookahead_model_ending(obs: Any, action: Any) -> Any:
+    """:func:`lookahead_model` with a continuation probability of 0: every step ends."""
+    import torch
+
+    nxt, r = lookahead_model(obs, action)
+    return nxt, r, torch.zeros_like(r)

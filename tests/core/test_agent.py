@@ -359,6 +359,27 @@ def test_lookahead_actor_term_is_the_model_reward_plus_the_critic_at_the_stepped
     assert loss == pytest.approx(ref, rel=1e-4, abs=1e-5)
 
 
+def test_lookahead_continuation_discounts_the_critics_part() -> None:
+    """A model that also returns the continuation probability ``c``: the actor's term is
+    ``reward_scale r + gamma c min Q(s', a')``; with ``c = 0`` (every step ends the episode)
+    it is the scaled model reward alone (reference: the point env's own reward)."""
+    agent = _agent(actor={"q_action": "mean", "auto_alpha": False, "alpha": 1e-12, "update_delay": 1,
+                          "lookahead": "point_env:lookahead_model_ending"})
+    train(PointReachEnv(), agent, 6, seed=3)
+    obs = agent.buffer.obs[:32]
+    act = np.stack([agent.predict(o, deterministic=True) for o in obs])
+    env = PointReachEnv()
+    rew = []
+    for o, a in zip(obs, act):
+        env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
+        rew.append(env.step(a)[1])
+    obs_n = torch.as_tensor(agent.obs_normalizer.normalize(obs), dtype=torch.float32)
+    with torch.no_grad():
+        q1, q2, _ = agent._actor_q(obs_n, torch.as_tensor(act, dtype=torch.float32))
+    np.testing.assert_allclose(q1.numpy(), agent.config.critic.reward_scale * np.array(rew), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(q2.numpy(), q1.numpy())
+
+
 @pytest.mark.parametrize("next_action", ["fixed", "policy"])
 def test_lookahead_gradient_holds_the_next_action_fixed_or_follows_the_policy(next_action: str) -> None:
     """``actor.lookahead_next``: the actor's gradient of ``-(reward_scale r + gamma min Q(s',

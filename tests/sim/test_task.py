@@ -169,3 +169,33 @@ def test_lookahead_model_is_the_commanded_step_and_eq26_at_it() -> None:
         e[0, j] = h
         fd = (task.lookahead_model(o, a.detach() + e)[1] - task.lookahead_model(o, a.detach() - e)[1]) / (2 * h)
         assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=1e-5, abs=1e-6)
+
+
+def test_lookahead_model_contact_is_the_fingertips_reaching_the_table() -> None:
+    """``lookahead_model_contact``: the same step as ``lookahead_model``; the continuation is
+    0.5 with the fingertips (``FINGERTIP_BELOW_CENTRE`` under the predicted gripper centre) at
+    the table top, ~1 a centimetre above it, ~0 a centimetre into it (a closed form of the
+    predicted height, here set through the joints of the numpy inverse kinematics)."""
+    import torch
+
+    from ur5_sim_bridge.envs.kinematics import (
+        FINGERTIP_BELOW_CENTRE,
+        HOME_Q,
+        gripper_centre,
+        ik_tcp,
+    )
+
+    cfg = EnvConfig()
+    rows = []
+    for dz in (0.0, 0.01, -0.01):
+        goal = np.array([0.45, -0.1, cfg.table_top_z + FINGERTIP_BELOW_CENTRE + dz])
+        q, ok = ik_tcp(goal, None, np.asarray(HOME_Q))
+        g = gripper_centre(q)
+        assert ok and abs(g[2] - goal[2]) < 1e-4
+        rows.append(np.concatenate([q, g, g + np.array([0.1, 0.0, 0.0]), np.array([0.1, -0.5, 0.02])]))
+    obs = torch.as_tensor(np.array(rows))
+    zero = torch.zeros((3, 6), dtype=torch.float64)
+    nxt, r, cont = task.lookahead_model_contact(obs, zero)
+    nxt0, r0 = task.lookahead_model(obs, zero)
+    assert torch.equal(nxt, nxt0) and torch.equal(r, r0)
+    np.testing.assert_allclose(cont.numpy(), [0.5, 1.0, 0.0], atol=1e-2)

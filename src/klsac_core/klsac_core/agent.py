@@ -746,7 +746,10 @@ class KLSAC:
         kinematics and the task's reward, ``ur5_sim_bridge.envs.task:lookahead_model``) and
         the critic values the predicted state under the current deterministic policy
         (SVG(1)-style value expansion, Heess et al. 2015; Feinberg et al. 2018): the action's
-        immediate effect comes from the model, what follows from the critic. With
+        immediate effect comes from the model, what follows from the critic. A model that
+        returns a third tensor, the probability ``c`` that the episode goes on after the step
+        (e.g. ``lookahead_model_contact``: a table contact ends it), discounts the critic's
+        part by it: ``reward_scale r^ + gamma c min Q(...)``. With
         ``actor.lookahead_next: fixed`` the next action is held fixed in the gradient (the
         critic acts as a state value, differentiated through ``s^'`` only); with ``policy``
         the gradient also flows through ``tanh(mean(s^'))``, i.e. the critic's own action
@@ -754,11 +757,14 @@ class KLSAC:
         assert self._lookahead is not None
         half = torch.as_tensor(self.obs_normalizer.half_range, dtype=obs_norm.dtype)
         center = torch.as_tensor(self.obs_normalizer.center, dtype=obs_norm.dtype)
-        nxt, r = self._lookahead(obs_norm * half + center, action)
+        out = self._lookahead(obs_norm * half + center, action)
+        nxt, r = out[0], out[1]
+        cont = out[2] if len(out) == 3 else None
         if not (isinstance(nxt, torch.Tensor) and isinstance(r, torch.Tensor)) or nxt.shape != obs_norm.shape \
-                or r.shape != obs_norm.shape[:1]:
-            raise ValueError(f"actor.lookahead: must return ((B, {self.obs_dim}), (B,)) tensors, got "
-                             f"{getattr(nxt, 'shape', type(nxt).__name__)}, {getattr(r, 'shape', type(r).__name__)}")
+                or r.shape != obs_norm.shape[:1] or len(out) not in (2, 3) \
+                or (cont is not None and (not isinstance(cont, torch.Tensor) or cont.shape != r.shape)):
+            raise ValueError(f"actor.lookahead: must return ((B, {self.obs_dim}), (B,)[, (B,)]) tensors, got "
+                             f"{[getattr(x, 'shape', type(x).__name__) for x in out]}")
         nxt_norm = torch.clamp((nxt.to(obs_norm.dtype) - center) / half, -1.0, 1.0)
         mean, _ = self.actor(nxt_norm)
         a_next = torch.tanh(mean)
@@ -768,7 +774,8 @@ class KLSAC:
         q1, q2 = self._q_of_features(phi, self.config.critic.actor_weights)
         cfg = self.config.critic
         r_scaled = cfg.reward_scale * r.to(q1.dtype)
-        return r_scaled + cfg.gamma * q1, r_scaled + cfg.gamma * q2, phi
+        disc = cfg.gamma if cont is None else cfg.gamma * cont.to(q1.dtype)
+        return r_scaled + disc * q1, r_scaled + disc * q2, phi
 
     def _actor_step(self) -> tuple[float, float, float, float, float]:
         """Reparameterised actor step on ``J_pi`` (Eq. 20; gradient Eq. 21; Adam in place of

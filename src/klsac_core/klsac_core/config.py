@@ -242,12 +242,13 @@ class ActorConfig:
             takes; the entropy term ``alpha log pi`` still acts on the sample, so it alone sets
             the exploration std).
         lookahead: ``None`` (the paper) or ``"module:callable"``, a known model
-            ``f(obs, action) -> (next_obs, reward)`` on torch tensors (raw observations,
+            ``f(obs, action) -> (next_obs, reward[, continuation])`` on torch tensors (raw observations,
             actions in [-1, 1]; differentiable in the action), e.g.
             ``ur5_sim_bridge.envs.task:lookahead_model`` (the arm's kinematics and Eq. (26)).
             The Eq. (20) term then ascends ``reward_scale r^ + gamma min Q(s^', tanh(mean(s^')))``
             instead of ``min Q(s, a)``: the action's immediate effect comes from the model,
-            what follows from the critic (training only; the policy does not change shape).
+            what follows from the critic, times the continuation probability when the model
+            gives one (training only; the policy does not change shape).
             Resolved by import when the agent is built.
         lookahead_next: with ``lookahead``, the next action ``tanh(mean(s^'))`` is held fixed
             in the actor's gradient (``"fixed"``: the critic enters as a state value, through

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .config import EnvConfig
-from .kinematics import fk_tcp, ik_tcp, tool_down_rotation
+from .kinematics import FINGERTIP_BELOW_CENTRE, fk_tcp, ik_tcp, tool_down_rotation
 
 __all__ = ["Phase", "ScriptedExpert"]
 
@@ -172,7 +172,7 @@ class ScriptedExpert:
         if self._obstacles.size == 0:
             return True
         half = np.array([0.0475 if holding else 0.0545, 0.0225])
-        below = 0.02 + abs(self._grip_offset[2]) if holding else 0.012
+        below = 0.02 + abs(self._grip_offset[2]) if holding else FINGERTIP_BELOW_CENTRE
         ohalf = 0.5 * np.asarray(self.cfg.obstacle_size[:2])
         top = self.cfg.table_top_z + self.cfg.obstacle_size[2]
         for a, c in zip(polyline[:-1], polyline[1:]):

@@ -75,6 +75,10 @@ HOME_Q = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
 #: Distance from the tool flange (tool0) to the gripper centre along tool0's z [m]; must
 #: equal the ``tcp`` link offset in ``assets/ur5_rg2.urdf`` (tested).
 TCP_OFFSET = 0.168
+#: How far the open fingertips reach below the gripper centre [m] (the gripper pointing
+#: down): a table contact happens with the gripper centre about this high above the table
+#: (measured: contacts at a centre height of 10.5-13.1 mm, none below 13.7 mm without one).
+FINGERTIP_BELOW_CENTRE = 0.012
 
 #: base_link -> base (DH base frame): rotation by pi about z.
 T_BASELINK_BASE = np.diag([-1.0, -1.0, 1.0, 1.0])

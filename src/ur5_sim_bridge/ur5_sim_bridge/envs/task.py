@@ -21,7 +21,15 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .kinematics import DH_A, DH_D, JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre_torch
+from .kinematics import (
+    DH_A,
+    DH_D,
+    FINGERTIP_BELOW_CENTRE,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    TCP_OFFSET,
+    gripper_centre_torch,
+)
 
 __all__ = [
     "HeldObject",
@@ -368,6 +376,30 @@ def lookahead_model(obs: Any, action: Any) -> tuple[Any, Any]:
     reward = reward_from_distances_torch(torch.linalg.norm(g2 - b2, dim=-1), torch.linalg.norm(b2 - obs[:, 12:15], dim=-1),
                                          cfg)
     return nxt, reward
+
+
+#: Width [m] of the smooth table-contact edge of :func:`lookahead_model_contact`.
+LOOKAHEAD_CONTACT_WIDTH = 0.002
+
+
+def lookahead_model_contact(obs: Any, action: Any) -> tuple[Any, Any, Any]:
+    """:func:`lookahead_model` plus the probability that the episode goes on after the step
+    (``actor.lookahead: ur5_sim_bridge.envs.task:lookahead_model_contact``): the env ends an
+    episode on a table contact, which happens once the fingertips
+    (:data:`~ur5_sim_bridge.envs.kinematics.FINGERTIP_BELOW_CENTRE` below the predicted
+    gripper centre) reach the table top. Smooth, so that the actor's gradient sees it:
+    ``sigmoid((g'_z - FINGERTIP_BELOW_CENTRE - table_top_z) / LOOKAHEAD_CONTACT_WIDTH)``
+    (0.5 with the tips at the table top). The obstacles are not modelled.
+
+    Returns:
+        ``(next_obs, reward, continuation)``: ``(B, D)``, ``(B,)`` and ``(B,)`` tensors.
+    """
+    import torch
+
+    nxt, reward = lookahead_model(obs, action)
+    cfg = _default_env_config()
+    clearance = nxt[:, 8] - FINGERTIP_BELOW_CENTRE - cfg.table_top_z
+    return nxt, reward, torch.sigmoid(clearance / LOOKAHEAD_CONTACT_WIDTH)
 
 
 class HeldObject:
