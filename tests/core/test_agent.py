@@ -33,6 +33,19 @@ def _agent(seed: int = 0, **over: dict) -> KLSAC:
     return KLSAC(env.observation_space, env.action_space, config_from_dict(cfg), seed=seed)
 
 
+def _env_steps(obs: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What the point env itself does with action ``act[i]`` from state ``obs[i]``: the next
+    states and rewards (the reference of the lookahead tests)."""
+    env = PointReachEnv()
+    nxt, rew = [], []
+    for o, a in zip(obs, act):
+        env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
+        o2, r, *_ = env.step(a)
+        nxt.append(o2)
+        rew.append(r)
+    return np.array(nxt), np.array(rew)
+
+
 def _params(agent: KLSAC) -> list[np.ndarray]:
     return [p.detach().numpy().copy() for p in agent.actor.parameters()]
 
@@ -340,14 +353,7 @@ def test_lookahead_actor_term_is_the_model_reward_plus_the_critic_at_the_stepped
     idx = agent.rng.integers(0, len(agent.buffer), size=agent.config.actor.batch_size)
     obs = agent.buffer.obs[idx]
     act = np.stack([agent.predict(o, deterministic=True) for o in obs])
-    env = PointReachEnv()
-    nxt, rew = [], []
-    for o, a in zip(obs, act):
-        env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
-        o2, r, *_ = env.step(a)
-        nxt.append(o2)
-        rew.append(r)
-    nxt = np.array(nxt)
+    nxt, rew = _env_steps(obs, act)
     a2 = np.stack([agent.predict(o, deterministic=True) for o in nxt])
     with torch.no_grad():
         q1, q2 = agent.q_values_torch(torch.as_tensor(agent.obs_normalizer.normalize(nxt), dtype=torch.float32),
@@ -368,11 +374,7 @@ def test_lookahead_continuation_discounts_the_critics_part() -> None:
     train(PointReachEnv(), agent, 6, seed=3)
     obs = agent.buffer.obs[:32]
     act = np.stack([agent.predict(o, deterministic=True) for o in obs])
-    env = PointReachEnv()
-    rew = []
-    for o, a in zip(obs, act):
-        env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
-        rew.append(env.step(a)[1])
+    _, rew = _env_steps(obs, act)
     obs_n = torch.as_tensor(agent.obs_normalizer.normalize(obs), dtype=torch.float32)
     with torch.no_grad():
         q1, q2, _ = agent._actor_q(obs_n, torch.as_tensor(act, dtype=torch.float32))
@@ -394,19 +396,13 @@ def test_lookahead_gradient_holds_the_next_action_fixed_or_follows_the_policy(ne
     obs = agent.buffer.obs[:64]
     obs_n = torch.as_tensor(agent.obs_normalizer.normalize(obs), dtype=torch.float32)
     cfg = agent.config.critic
-    env = PointReachEnv()
     frozen = copy.deepcopy(agent.actor)
 
     def objective(actor: torch.nn.Module, next_actor: torch.nn.Module) -> float:
         with torch.no_grad():
             act = torch.tanh(actor(obs_n)[0]).double().numpy()
-        nxt, rew = [], []
-        for o, a in zip(obs, act):
-            env._pos, env._goal, env._t = o[:2].copy(), o[2:].copy(), 0
-            o2, r, *_ = env.step(a)
-            nxt.append(o2)
-            rew.append(r)
-        nxt_n = torch.as_tensor(agent.obs_normalizer.normalize(np.array(nxt)), dtype=torch.float32)
+        nxt, rew = _env_steps(obs, act)
+        nxt_n = torch.as_tensor(agent.obs_normalizer.normalize(nxt), dtype=torch.float32)
         with torch.no_grad():
             a2 = torch.tanh(next_actor(nxt_n)[0])
             q1, q2 = agent.q_values_torch(nxt_n, a2, cfg.actor_weights)

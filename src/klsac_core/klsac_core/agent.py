@@ -47,8 +47,9 @@ _TORCH_FILE = "optim.pt"
 _PHI_CACHE_BYTES = 1 << 30
 
 
-def _resolve_input_map(spec: str | None, field: str = "kernel.input_map") -> Any:
-    """The callable named by ``kernel.input_map`` (or ``field``; ``"module:callable"``), or None.
+def _resolve_callable(spec: str | None, field: str = "kernel.input_map") -> Any:
+    """The callable named by the ``"module:callable"`` config value of ``field``
+    (``kernel.input_map``, ``actor.lookahead``), or None.
 
     Raises:
         ValueError: the module or attribute cannot be loaded, or is not callable.
@@ -173,8 +174,8 @@ class KLSAC:
         self.target_entropy = (
             float(cfg.actor.target_entropy) if cfg.actor.target_entropy is not None else -float(self.act_dim)
         )
-        self._input_map = _resolve_input_map(cfg.kernel.input_map)
-        self._lookahead = _resolve_input_map(cfg.actor.lookahead, "actor.lookahead")
+        self._input_map = _resolve_callable(cfg.kernel.input_map)
+        self._lookahead = _resolve_callable(cfg.actor.lookahead, "actor.lookahead")
         self.dictionary = ALDDictionary(self.obs_dim + self.act_dim + self._map_dim(), cfg.kernel.sigma, cfg.kernel.mu,
                                         cfg.kernel.max_size, cfg.kernel.jitter)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg.buffer.capacity)
