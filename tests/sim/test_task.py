@@ -199,3 +199,70 @@ def test_lookahead_model_contact_is_the_fingertips_reaching_the_table() -> None:
     nxt0, r0 = task.lookahead_model(obs, zero)
     assert torch.equal(nxt, nxt0) and torch.equal(r, r0)
     np.testing.assert_allclose(cont.numpy(), [0.5, 1.0, 0.0], atol=1e-2)
+
+
+def test_lookahead_model_contact_sees_the_obstacle_boxes() -> None:
+    """The obstacle term of ``lookahead_model_contact`` (21-D states) against a closed form of
+    two boxes touching: the gripper footprint (``GRIPPER_HALF_XY_OPEN``; ``..._HOLDING`` from
+    the held cube's bottom) around the gripper centre set through the numpy inverse
+    kinematics, the obstacle ``EnvConfig.obstacle_size`` on the table. Continuation 0.5 at
+    each touching pose (from above, from the side, carrying the cube), ~1 a centimetre clear,
+    ~0 a centimetre in; the reward is Eq. (27)'s expectation ``r^ - e3 (1 - c)``; the
+    15-D state with the same gripper sees no obstacle; the action gradient is central
+    finite differences."""
+    import torch
+
+    from ur5_sim_bridge.envs.kinematics import (
+        FINGERTIP_BELOW_CENTRE,
+        GRIPPER_HALF_XY_HOLDING,
+        GRIPPER_HALF_XY_OPEN,
+        HOME_Q,
+        gripper_centre,
+        ik_tcp,
+    )
+
+    cfg = EnvConfig()
+    ox, oy = 0.50, 0.05
+    top = cfg.table_top_z + cfg.obstacle_size[2]
+    o1 = np.array([ox, oy, cfg.table_top_z + 0.5 * cfg.obstacle_size[2]])
+    o2 = np.array([0.35, 0.28, o1[2]])  # far from every pose below
+    side = GRIPPER_HALF_XY_OPEN[0] + 0.5 * cfg.obstacle_size[0]
+    side_held = GRIPPER_HALF_XY_HOLDING[0] + 0.5 * cfg.obstacle_size[0]
+    cases = [  # (gripper centre goal, holding, expected continuation)
+        ((ox, oy, top + FINGERTIP_BELOW_CENTRE), False, 0.5),
+        ((ox, oy, top + FINGERTIP_BELOW_CENTRE + 0.01), False, 1.0),
+        ((ox, oy, top + FINGERTIP_BELOW_CENTRE - 0.01), False, 0.0),
+        ((ox - side, oy, top - 0.03), False, 0.5),
+        ((ox - side - 0.01, oy, top - 0.03), False, 1.0),
+        ((ox - side + 0.01, oy, top - 0.03), False, 0.0),
+        ((ox - side_held, oy, top - 0.03), True, 0.5),
+        ((ox, oy, top + 0.5 * cfg.object_size + 0.01), True, 0.5),  # the held cube's bottom on the top
+    ]
+    rows = []
+    for goal, holding, _ in cases:
+        q, ok = ik_tcp(np.asarray(goal), None, np.asarray(HOME_Q))
+        g = gripper_centre(q)
+        assert ok and np.linalg.norm(g - goal) < 1e-4
+        b = g - np.array([0.0, 0.0, 0.01]) if holding else np.array([0.3, -0.2, cfg.target_z])
+        rows.append(np.concatenate([q, g, b, [0.1, -0.5, 0.02], o1, o2]))
+    obs = torch.as_tensor(np.array(rows))
+    zero = torch.zeros((len(rows), 6), dtype=torch.float64)
+    nxt, r, cont = task.lookahead_model_contact(obs, zero)
+    np.testing.assert_allclose(cont.numpy(), [c for *_, c in cases], atol=1e-2)
+    nxt0, r0 = task.lookahead_model(obs, zero)
+    assert torch.equal(nxt, nxt0)
+    np.testing.assert_allclose(r.numpy(), r0.numpy() - cfg.e3 * (1.0 - cont.numpy()), rtol=1e-12)
+    _, r15, c15 = task.lookahead_model_contact(obs[:, :15], zero)
+    np.testing.assert_allclose(c15.numpy(), 1.0, atol=1e-6)  # 15-D: the table only, far below
+    assert torch.equal(r15, r0)  # Eq. (26): no collision term
+    # the action gradient of the reward at the side-touching pose (steep edge: relative check)
+    o = obs[3:4]
+    a = torch.full((1, 6), 0.05, dtype=torch.float64, requires_grad=True)
+    task.lookahead_model_contact(o, a)[1].sum().backward()
+    assert a.grad is not None and float(a.grad.abs().max()) > 1.0
+    h = 1e-7
+    for j in range(6):
+        e = torch.zeros_like(a)
+        e[0, j] = h
+        fd = (task.lookahead_model_contact(o, a.detach() + e)[1] - task.lookahead_model_contact(o, a.detach() - e)[1]) / (2 * h)
+        assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=1e-4, abs=1e-4)

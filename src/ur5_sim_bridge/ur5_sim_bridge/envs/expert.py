@@ -25,7 +25,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .config import EnvConfig
-from .kinematics import FINGERTIP_BELOW_CENTRE, fk_tcp, ik_tcp, tool_down_rotation
+from .kinematics import (
+    FINGERTIP_BELOW_CENTRE,
+    GRIPPER_HALF_XY_HOLDING,
+    GRIPPER_HALF_XY_OPEN,
+    fk_tcp,
+    ik_tcp,
+    tool_down_rotation,
+)
 
 __all__ = ["Phase", "ScriptedExpert"]
 
@@ -171,7 +178,7 @@ class ScriptedExpert:
         The fingers close along base x (home yaw, kept by the IK targets)."""
         if self._obstacles.size == 0:
             return True
-        half = np.array([0.0475 if holding else 0.0545, 0.0225])
+        half = np.array(GRIPPER_HALF_XY_HOLDING if holding else GRIPPER_HALF_XY_OPEN)
         below = 0.02 + abs(self._grip_offset[2]) if holding else FINGERTIP_BELOW_CENTRE
         ohalf = 0.5 * np.asarray(self.cfg.obstacle_size[:2])
         top = self.cfg.table_top_z + self.cfg.obstacle_size[2]

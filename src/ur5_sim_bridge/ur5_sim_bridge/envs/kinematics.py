@@ -29,6 +29,9 @@ __all__ = [
     "DH_A",
     "DH_ALPHA",
     "DH_D",
+    "FINGERTIP_BELOW_CENTRE",
+    "GRIPPER_HALF_XY_HOLDING",
+    "GRIPPER_HALF_XY_OPEN",
     "HOME_Q",
     "JOINT_LOWER",
     "JOINT_NAMES",
@@ -79,6 +82,13 @@ TCP_OFFSET = 0.168
 #: down): a table contact happens with the gripper centre about this high above the table
 #: (measured: contacts at a centre height of 10.5-13.1 mm, none below 13.7 mm without one).
 FINGERTIP_BELOW_CENTRE = 0.012
+
+#: Half-extents (base x, base y) [m] of the gripper's footprint with the tool pointing down
+#: at the home yaw (the fingers close along base x): open fingers, and closed on the cube.
+#: The scripted expert's obstacle sweep and the obstacle term of the actor's lookahead model
+#: (``task.lookahead_model_contact``) use them.
+GRIPPER_HALF_XY_OPEN = (0.0545, 0.0225)
+GRIPPER_HALF_XY_HOLDING = (0.0475, 0.0225)
 
 #: base_link -> base (DH base frame): rotation by pi about z.
 T_BASELINK_BASE = np.diag([-1.0, -1.0, 1.0, 1.0])
