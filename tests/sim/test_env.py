@@ -358,3 +358,46 @@ def test_progress_reward_mode_pays_what_the_task_function_says() -> None:
         assert placed
     finally:
         env.close()
+
+
+def test_lookahead_obstacle_edge_against_the_simulated_contact(obstacle_env: UR5GraspEnv) -> None:
+    """``task.lookahead_model_contact``'s obstacle edge against pybullet's contacts: the
+    gripper (teleported through the IK, pointing down at the home yaw, fingertips below the
+    obstacle top) moves toward an obstacle along base x, the axis the open fingers span.
+    From either side the first simulated finger contact lies within 3 mm of the model's 0.5
+    edge. The model is the open fingers' outer hull: along y and from above the open fingers
+    straddle the 5 cm box, so the sim has no contact where the model has one (conservative,
+    as the expert's sweep check that uses the same hull)."""
+    import torch
+
+    ox, oy = 0.50, 0.05
+    obs0, _ = obstacle_env.reset(seed=0, options={"object": [0.36, -0.05], "target": [0.58, 0.25],
+                                                  "obstacles": [[ox, oy], [0.36, 0.27]]})
+    scene, cfg = obstacle_env._scene, obstacle_env.cfg
+    top = cfg.table_top_z + cfg.obstacle_size[2]
+    rot = tool_down_rotation(-np.pi / 2)
+
+    def sweep(goals: list[np.ndarray]) -> tuple[int | None, int | None]:
+        q = np.asarray(HOME_Q)
+        first_hit = first_edge = None
+        for i, goal in enumerate(goals):
+            q, ok = ik_tcp(goal, rot, q)
+            assert ok
+            scene.set_arm_positions(q)
+            scene.client.performCollisionDetection()
+            state = np.concatenate([q, gripper_centre(q), obs0[9:]])[None]
+            _, _, c = task.lookahead_model_contact(torch.as_tensor(state), torch.zeros((1, 6), dtype=torch.float64))
+            if first_hit is None and scene.obstacle_contact():
+                first_hit = i
+            if first_edge is None and float(c[0]) < 0.5:
+                first_edge = i
+        return first_hit, first_edge
+
+    step = 0.001
+    for sign in (1.0, -1.0):
+        hit, edge = sweep([np.array([ox + sign * d, oy, top - 0.03]) for d in np.arange(0.11, 0.05, -step)])
+        assert hit is not None and edge is not None and abs(hit - edge) * step <= 0.003, (sign, hit, edge)
+    for goals in ([np.array([ox, oy - d, top - 0.03]) for d in np.arange(0.08, 0.02, -0.002)],
+                  [np.array([ox, oy, top + z]) for z in np.arange(0.04, 0.0, -0.002)]):
+        hit, edge = sweep(goals)
+        assert hit is None and edge is not None  # conservative: the fingers pass either side
