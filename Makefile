@@ -45,8 +45,18 @@ lint: $(VENV_STAMP)
 typecheck: $(VENV_STAMP)
 	MYPYPATH=$(MYPY_PATH) $(VENV)/bin/mypy -p klsac_common -p klsac_core -p klsac_bench -p klsac_ros -p ur5_sim_bridge -p perception
 
+# The suite runs in two phases: the tests not marked `serial` on PYTEST_WORKERS pytest-xdist
+# workers (whole files per worker, one BLAS/torch thread each; every ROS graph on a domain
+# id of its worker's own: tests/ros_domains.py), then the `serial` ones alone (they measure
+# real time). Exit status 5 (a phase selected no test, e.g. with PYTEST_ARGS=tests/core)
+# counts as success.
+PYTEST_WORKERS ?= 2
 pytest: $(BUILD_STAMP)
-	$(VPY) -m pytest $(PYTEST_ARGS)
+	@rc=0; \
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 $(VPY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile \
+		-m "not serial" $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; \
+	$(VPY) -m pytest -m serial $(PYTEST_ARGS) || { s=$$?; [ $$s -eq 5 ] || rc=$$s; }; \
+	exit $$rc
 
 test: lint typecheck pytest
 

@@ -4,14 +4,13 @@ always killed, and small bags made without a ROS graph."""
 from __future__ import annotations
 
 import os
-import random
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from bag_procs import Children
+from ros_domains import domain_id
 
 REPO = Path(__file__).resolve().parents[2]
 PYTHON = sys.executable
@@ -21,8 +20,7 @@ PYTHON = sys.executable
 def ros_env() -> dict[str, str]:
     """Environment for child processes: a random domain, localhost discovery, src on path."""
     env = dict(os.environ)
-    rng = random.Random(time.time_ns() ^ os.getpid())
-    env["ROS_DOMAIN_ID"] = str(rng.randint(1, 100))
+    env["ROS_DOMAIN_ID"] = str(domain_id(1, 100))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     paths = [str(REPO / "src" / p) for p in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perception")]
     env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)

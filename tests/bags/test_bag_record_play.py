@@ -33,7 +33,7 @@ from klsac_ros.bag.errors import BagCorruptError
 from klsac_ros.bag.reader import BagReader
 from klsac_ros.bag.repair import repair, salvage
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.serial]  # replay timing is measured
 
 HERE = Path(__file__).resolve().parent
 PUBLISHER = HERE / "known_publisher.py"

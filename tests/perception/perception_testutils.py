@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import sys
 from pathlib import Path
 from typing import Any
@@ -47,7 +46,10 @@ class LegacyArucoShim:
 
 
 def random_domain_id() -> int:
-    return random.SystemRandom().randint(30, 200)
+    # imported here: child processes import this module without tests/ on their path
+    from ros_domains import domain_id
+
+    return domain_id(30, 200)
 
 
 def ros_env(domain_id: int) -> dict[str, str]:

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import filecmp
 import os
-import random
 import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from ros_domains import domain_id as _draw_domain_id
 
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
@@ -74,7 +74,7 @@ def workspace() -> Path:
 def domain_id(workspace: Path) -> Iterator[int]:
     """A random ROS domain for this module (also exported for child processes)."""
     old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    did = random.SystemRandom().randint(110, 200)
+    did = _draw_domain_id(110, 200)
     os.environ["ROS_DOMAIN_ID"] = str(did)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     yield did

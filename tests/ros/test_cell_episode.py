@@ -35,6 +35,7 @@ TOOL_OUT = 16  # ur_msgs PIN_TOOL_DOUT0: gripper_node's default pin
 
 
 @pytest.mark.ros
+@pytest.mark.serial  # a real-time episode
 def test_shipped_policy_places_on_the_cell_stand_in_and_obeys_the_program_state(ros: Any, launch: Any) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters

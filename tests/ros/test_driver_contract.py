@@ -25,6 +25,9 @@ def _reach(client: URDriverClient, target: list[float], timeout: float) -> bool:
     return client.spin_until(lambda: np.max(np.abs(np.subtract(client.joints(), target))) < TOL, timeout)
 
 
+pytestmark = pytest.mark.serial  # command rates against wall-clock time are measured
+
+
 @pytest.mark.ros
 def test_ur_driver_client_moves_simulated_arm(ros, launch) -> None:  # type: ignore[no-untyped-def]
     sup = launch(

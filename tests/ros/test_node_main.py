@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -16,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_domains import domain_id
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -61,7 +61,7 @@ def _tracebacks(stderr: str) -> int:
 def _run(tmp_path: Path, mode: str, sig: int | None) -> tuple[subprocess.CompletedProcess[str], list]:
     out = tmp_path / f"{mode}.json"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "src" / "klsac_common"), os.environ.get("PYTHONPATH", "")]),
-               ROS_DOMAIN_ID=str(random.SystemRandom().randint(201, 230)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(domain_id(1, 100)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(out), mode], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)

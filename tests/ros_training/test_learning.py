@@ -151,6 +151,7 @@ def _renice_thread(tid: int, nice: int) -> None:
         pass
 
 
+@pytest.mark.serial  # the trainer's lag behind a real-time actor is measured
 def test_async_learning_curve_matches_in_process(procs: Procs, tmp_path: Path) -> None:
     from concurrent.futures import ThreadPoolExecutor
 
