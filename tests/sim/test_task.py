@@ -199,6 +199,11 @@ def test_lookahead_model_contact_is_the_fingertips_reaching_the_table() -> None:
     nxt0, r0 = task.lookahead_model(obs, zero)
     assert torch.equal(nxt, nxt0) and torch.equal(r, r0)
     np.testing.assert_allclose(cont.numpy(), [0.5, 1.0, 0.0], atol=1e-2)
+    # the table top comes from the state (the target's height less half the cube): the same
+    # gripper over a table 1 cm higher is 1 cm lower over it
+    higher = obs.clone()
+    higher[:, 14] += 0.01
+    np.testing.assert_allclose(task.lookahead_model_contact(higher, zero)[2].numpy(), [0.0, 0.5, 0.0], atol=1e-2)
 
 
 def test_lookahead_model_contact_sees_the_obstacle_boxes() -> None:
@@ -252,6 +257,12 @@ def test_lookahead_model_contact_sees_the_obstacle_boxes() -> None:
     nxt0, r0 = task.lookahead_model(obs, zero)
     assert torch.equal(nxt, nxt0)
     np.testing.assert_allclose(r.numpy(), r0.numpy() - cfg.e3 * (1.0 - cont.numpy()), rtol=1e-12)
+    # a cell whose table (and so target and obstacles) sits 1 cm higher: the same edges
+    lift = torch.zeros(obs.shape[1], dtype=obs.dtype)
+    lift[[8, 11, 14, 17, 20]] = 0.01
+    raised = obs + lift
+    raised[:, :6] = torch.as_tensor(np.array([ik_tcp(row[6:9], None, row[:6])[0] for row in raised.numpy()]))
+    np.testing.assert_allclose(task.lookahead_model_contact(raised, zero)[2].numpy(), cont.numpy(), atol=2e-2)
     _, r15, c15 = task.lookahead_model_contact(obs[:, :15], zero)
     np.testing.assert_allclose(c15.numpy(), 1.0, atol=1e-6)  # 15-D: the table only, far below
     assert torch.equal(r15, r0)  # Eq. (26): no collision term

@@ -393,15 +393,18 @@ def lookahead_model_contact(obs: Any, action: Any) -> tuple[Any, Any, Any]:
 
     * the table: the fingertips (:data:`~ur5_sim_bridge.envs.kinematics.FINGERTIP_BELOW_CENTRE`
       below the predicted gripper centre ``g'``) above the table top,
-      ``sigmoid((g'_z - FINGERTIP_BELOW_CENTRE - table_top_z) / width)``;
+      ``sigmoid((g'_z - FINGERTIP_BELOW_CENTRE - table_top) / width)``;
     * each obstacle (21-D states): the gripper, an axis-aligned box around ``g'``
       (:data:`~ur5_sim_bridge.envs.kinematics.GRIPPER_HALF_XY_OPEN`, or ``..._HOLDING`` with
       the cube held, from the fingertips or the held cube's bottom up) against the obstacle
-      box (``EnvConfig.obstacle_size`` on the table): ``sigmoid(max(gap_x, gap_y, gap_z) /
-      width)``, the largest separating gap of the two boxes (> 0: apart).
+      box (``EnvConfig.obstacle_size`` around its centre): ``sigmoid(max(gap_x, gap_y, gap_z)
+      / width)``, the largest separating gap of the two boxes (> 0: apart).
 
-    The predicted pose is the step's end; the sweep between and the arm's other links are
-    not modelled. Where the task penalises a collision (Eq. (27): the obstacle task, or
+    The geometry comes from the state, as on a cell: the table top is the target's height
+    less half the cube (``y_z - object_size / 2``: the target is where the cube's centre
+    rests), the obstacles are their centres; only the sizes are ``EnvConfig``'s. The
+    predicted pose is the step's end; the sweep between and the arm's other links are not
+    modelled. Where the task penalises a collision (Eq. (27): the obstacle task, or
     ``EnvConfig.e3_without_obstacles``), the reward is its expectation under the edge,
     ``r^ - e3 (1 - continuation)``; Eq. (26) has no collision term, so in the task without
     obstacles the reward is :func:`lookahead_model`'s.
@@ -414,7 +417,8 @@ def lookahead_model_contact(obs: Any, action: Any) -> tuple[Any, Any, Any]:
     nxt, reward = lookahead_model(obs, action)
     cfg = _default_env_config()
     g2, b2 = nxt[:, 6:9], nxt[:, 9:12]
-    cont = torch.sigmoid((g2[:, 2] - FINGERTIP_BELOW_CENTRE - cfg.table_top_z) / LOOKAHEAD_CONTACT_WIDTH)
+    table_top = obs[:, 14] - 0.5 * cfg.object_size
+    cont = torch.sigmoid((g2[:, 2] - FINGERTIP_BELOW_CENTRE - table_top) / LOOKAHEAD_CONTACT_WIDTH)
     obstacles = obs.shape[1] == OBS_DIM_OBSTACLES
     if obstacles:
         held = (torch.linalg.norm(obs[:, 6:9] - obs[:, 9:12], dim=-1) < LOOKAHEAD_HELD_RADIUS).to(obs.dtype)
@@ -423,11 +427,11 @@ def lookahead_model_contact(obs: Any, action: Any) -> tuple[Any, Any, Any]:
         half_xy = open_xy + held[:, None] * (holding_xy - open_xy)
         bottom = (1.0 - held) * (g2[:, 2] - FINGERTIP_BELOW_CENTRE) + held * (b2[:, 2] - 0.5 * cfg.object_size)
         obstacle_half_xy = 0.5 * torch.as_tensor(cfg.obstacle_size[:2], dtype=obs.dtype)
-        obstacle_top = cfg.table_top_z + cfg.obstacle_size[2]
         for k in range(2):
             centre = obs[:, 15 + 3 * k: 18 + 3 * k]
             gap_xy = torch.abs(g2[:, :2] - centre[:, :2]) - half_xy - obstacle_half_xy
-            gap = torch.cat([gap_xy, (bottom - obstacle_top)[:, None]], dim=-1).amax(dim=-1)
+            gap_z = bottom - (centre[:, 2] + 0.5 * cfg.obstacle_size[2])
+            gap = torch.cat([gap_xy, gap_z[:, None]], dim=-1).amax(dim=-1)
             cont = cont * torch.sigmoid(gap / LOOKAHEAD_CONTACT_WIDTH)
     if obstacles or cfg.e3_without_obstacles:
         reward = reward - cfg.e3 * (1.0 - cont)
