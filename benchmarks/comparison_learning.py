@@ -59,6 +59,22 @@ def cell_path(out: Path, task: str, algo: str, seed: int) -> Path:
     return out / f"{task}_{algo}_s{seed}.json"
 
 
+def cell_command(args: argparse.Namespace, task: str, algo: str, seed: int, dest: Path) -> list[str]:
+    """The ``learning_success.py`` command of one cell; with ``args.save_dir`` the run keeps
+    its checkpoint at every evaluation in ``<save_dir>/<task>_<algo>_s<seed>/seed<seed>/...``
+    (``benchmarks/export_models.py`` ships a policy from one)."""
+    _, obstacles, _, _ = TASKS[task]
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "learning_success.py"), "--algo", algo,
+           "--seeds", str(seed), "--episodes", str(args.episodes), "--eval-every", str(args.eval_every),
+           "--eval-episodes", str(args.eval_episodes), "--workers", "1", "--json-only",
+           "--set", "critic.workers=1", "--out", str(dest.with_suffix(""))]
+    if obstacles:
+        cmd.append("--obstacles")
+    if getattr(args, "save_dir", None):
+        cmd += ["--save-dir", str(Path(args.save_dir) / dest.stem)]
+    return cmd
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -66,14 +82,8 @@ def run(args: argparse.Namespace) -> int:
     todo = [c for c in cells if not cell_path(out, *c).exists()]
     print(f"{len(cells) - len(todo)} of {len(cells)} cells done; {len(todo)} to run", flush=True)
     for n, (task, algo, seed) in enumerate(todo[: args.max_cells] if args.max_cells else todo):
-        _, obstacles, _, _ = TASKS[task]
         dest = cell_path(out, task, algo, seed)
-        cmd = [sys.executable, str(ROOT / "benchmarks" / "learning_success.py"), "--algo", algo,
-               "--seeds", str(seed), "--episodes", str(args.episodes), "--eval-every", str(args.eval_every),
-               "--eval-episodes", str(args.eval_episodes), "--workers", "1", "--json-only",
-               "--set", "critic.workers=1", "--out", str(dest.with_suffix(""))]
-        if obstacles:
-            cmd.append("--obstacles")
+        cmd = cell_command(args, task, algo, seed, dest)
         t0 = time.perf_counter()
         print(f"[{n + 1}/{len(todo)}] {task} {algo} seed {seed}: {' '.join(cmd[1:])}", flush=True)
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
@@ -371,6 +381,8 @@ def main() -> int:
     r.add_argument("--eval-episodes", type=int, default=100)
     r.add_argument("--max-cells", type=int, default=0, help="stop after this many cells (0: all)")
     r.add_argument("--out", default=str(OUT))
+    r.add_argument("--save-dir", default=None,
+                   help="keep each cell's checkpoints under SAVE_DIR/<task>_<algo>_s<seed> (runs/, not committed)")
     rep = sub.add_parser("report", help="results.{json,md} and figures from the cells present")
     rep.add_argument("--out", default=str(OUT))
     rep.add_argument("--paper", default=str(PAPER))

@@ -86,3 +86,22 @@ def test_ranking_needs_separated_intervals() -> None:
     sentence = cl.ranking_sentence(task)
     assert "KLSAC > TD3, TD3 ~ SAC" in sentence and "KLSAC first, as the paper claims" in sentence
     assert "established" not in sentence
+
+
+def test_cell_command_is_a_learning_success_run_and_keeps_checkpoints_only_when_asked(tmp_path: Path) -> None:
+    import argparse
+    import subprocess
+
+    args = argparse.Namespace(episodes=1600, eval_every=200, eval_episodes=100, save_dir=None)
+    dest = cl.cell_path(tmp_path, "obstacles", "klsac", 3)
+    cmd = cl.cell_command(args, "obstacles", "klsac", 3, dest)
+    assert cmd[1].endswith("learning_success.py") and "--save-dir" not in cmd
+    assert cmd[cmd.index("--seeds") + 1] == "3" and "--obstacles" in cmd
+    assert cmd[cmd.index("--out") + 1] == str(tmp_path / "obstacles_klsac_s3")
+    args.save_dir = str(tmp_path / "ck")
+    cmd = cl.cell_command(args, "grasp", "sac", 0, cl.cell_path(tmp_path, "grasp", "sac", 0))
+    assert cmd[cmd.index("--save-dir") + 1] == str(tmp_path / "ck" / "grasp_sac_s0") and "--obstacles" not in cmd
+    # learning_success itself accepts every option the harness passes
+    helptext = subprocess.run([sys.executable, cmd[1], "--help"], capture_output=True, text=True, check=True).stdout
+    for opt in [c for c in cmd[2:] if c.startswith("--")]:
+        assert opt in helptext, opt
