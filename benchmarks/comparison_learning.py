@@ -302,7 +302,9 @@ def render(res: dict[str, Any]) -> str:
         "",
         "KLSAC with `config/klsac.yaml`; SB3 SAC, TD3 and DDPG with SB3's defaults plus the same training aids "
         "(`benchmarks/sb3_aids.py`: the same 400 DART demonstrations in the replay buffer, the same BC "
-        "pre-training, the same normalised actor loss with its BC term). The 400 demonstration episodes count in "
+        "pre-training, the same normalised actor loss with its BC term). KLSAC's actor also values its actions "
+        "through the UR5's kinematics (`actor.lookahead`, the config's header); the baselines have no such model: "
+        "their critics are trained and used as SB3 does. The 400 demonstration episodes count in "
         "the budget: 1,600 training episodes make the paper's 2,000. *Final distance / reward*: the paper's "
         f"Tables 3-4 metrics, the mean of the last {WINDOW} training episodes (stochastic actions), mean ± std "
         "over seeds. *Place success*: deterministic evaluation on 100 held-out layouts, mean ± 95 % CI over seeds "

@@ -21,6 +21,11 @@ buffer starts with the demonstrations. One departure: SB3's TD3/DDPG explore wit
 action noise unless given one; they get Gaussian noise of std 0.1 (in [-1, 1] action
 units; the TD3 paper's and SB3's documented example setting), without which a
 deterministic actor never leaves its clone.
+
+Not an aid given to the baselines: KLSAC's ``actor.lookahead`` (its actor's Q term through
+the UR5's forward kinematics, ``ur5_sim_bridge.envs.task.lookahead_model_contact``) and
+``actor.q_action``; the SB3 critics are trained and used as SB3 does (a comparison row of
+KLSAC's critic without the model: ``benchmarks/results/comparison_learning/before_lookahead/``).
 """
 
 from __future__ import annotations

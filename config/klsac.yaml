@@ -24,6 +24,24 @@
 #     critic's action gradient takes the policy away from what works (place success 95 % ->
 #     41 % in 750 episodes): the LS2BR critic ranks candidate actions at chance
 #     (benchmarks/results/critic_ranking.md); at 10 it keeps the demonstrated level.
+#   * The actor's Q term through a known one-step model (actor.lookahead:
+#     ur5_sim_bridge.envs.task:lookahead_model_contact, actor.q_action: mean): Eq. (20)'s
+#     min Q(s, a) becomes reward_scale r^ + gamma c min Q(s^', tanh(mean(s^'))), taken at
+#     the deterministic action tanh(mean(s)). The UR5's forward kinematics give the state
+#     s^' the commanded joint step leads to, Eq. (26)/(27) its reward r^, and c the
+#     probability that the step ends on no table or obstacle contact (a 2 mm smooth edge;
+#     table and obstacles read from the state). Training only: the policy keeps its shape.
+#     Why: the LS2BR critic cannot rank candidate actions at a state (no linear feature
+#     class tried can, benchmarks/results/ablations/critic_features_std01.md), so its action
+#     gradient wears the clone down; the kinematics know an action's immediate effect, the
+#     critic values where it leads. Measured (docs/learning.md, 2026-12-20): from 100
+#     demonstrations, 4 seeds, a 90 % clone -> 96.8-97.0 % at episodes 500-750 (cloning
+#     alone 84-94 %, the Q term on (s, a) 43-72 %); from 400 (seed 0 of each task to
+#     episode 1,600, the comparison's cells s0) it keeps 99-100 % where the critic on (s, a)
+#     slid to 95 % (grasp) and 92 % (obstacles) late in training
+#     (benchmarks/results/comparison_learning/before_lookahead/). The model assumes the
+#     UR5's kinematics and the gripper and obstacle sizes of ur5_sim_bridge.envs
+#     (EnvConfig); for another arm set actor.lookahead: null (the critic on (s, a)).
 #   * critic.window 6000: the whole-buffer solve (Eq. (19)) uses the demonstrations plus
 #     the newest 6,000 transitions, so its cost stops growing with the buffer.
 #   * Kept from the approach recipe without demonstrations (config/klsac_nodemo.yaml,
@@ -78,6 +96,9 @@ klsac:
     bc_weight: 10.0    # + 10 ||tanh(mean(s)) - a_E||^2 on demonstration states
     bc_pretrain_steps: 8000  # behaviour cloning alone before the first critic solve
     bc_pretrain_lr: 1.0e-3
+    q_action: mean     # the Eq. (20) term at tanh(mean(s)) (TD3+BC) ...
+    lookahead: ur5_sim_bridge.envs.task:lookahead_model_contact  # ... through the kinematics (see above)
+    lookahead_next: fixed
   buffer:
     capacity: 200000
   agent:
