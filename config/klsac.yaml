@@ -37,11 +37,11 @@
 #     critic values where it leads. Measured (docs/learning.md, 2026-12-20): from 100
 #     demonstrations, 4 seeds, a 90 % clone -> 96.8-97.0 % at episodes 500-750 (cloning
 #     alone 84-94 %, the Q term on (s, a) 43-72 %); from 400 (seed 0 of each task to
-#     episode 1,600, the comparison's cells s0) it keeps 99-100 % where the critic on (s, a)
-#     slid to 95 % (grasp) and 92 % (obstacles) late in training
-#     (benchmarks/results/comparison_learning/before_lookahead/). The model assumes the
-#     UR5's kinematics and the gripper and obstacle sizes of ur5_sim_bridge.envs
-#     (EnvConfig); for another arm set actor.lookahead: null (the critic on (s, a)).
+#     episode 1,600, the comparison's cells s0): grasp 100 % at every checkpoint from
+#     episode 200 (before: 95-100 %, 98 % at the end), obstacles 96-100 %, 96 % at the end
+#     (before: 92 %; benchmarks/results/comparison_learning/before_lookahead/). The model
+#     assumes the UR5's kinematics and the gripper and obstacle sizes of
+#     ur5_sim_bridge.envs (EnvConfig); for another arm set actor.lookahead: null.
 #   * critic.window 6000: the whole-buffer solve (Eq. (19)) uses the demonstrations plus
 #     the newest 6,000 transitions, so its cost stops growing with the buffer.
 #   * Kept from the approach recipe without demonstrations (config/klsac_nodemo.yaml,
