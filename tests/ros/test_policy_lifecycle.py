@@ -214,9 +214,12 @@ def test_configure_activate_commands_and_deactivate_stops_them(managed: Any, che
     assert lifecycle.state() == "unconfigured"
     assert spin_until(feeder.node, lambda: feeder.node.count_subscribers("/joint_states") == 0
                       and feeder.node.count_publishers(CONTROLLER) == 0, 20.0)
+    lines = ("lifecycle CONFIGURED", "lifecycle ACTIVE: ARMED", "lifecycle INACTIVE: DISARMED",
+             "lifecycle UNCONFIGURED (cleanup)")
+    # the node's log file can lag the transitions' service replies on a loaded machine
+    assert spin_until(feeder.node, lambda: all(line in _log(sup) for line in lines), 10.0), _log(sup)[-3000:]
     log = _log(sup)
-    for line in ("lifecycle CONFIGURED", "lifecycle ACTIVE: ARMED", "lifecycle INACTIVE: DISARMED",
-                 "lifecycle UNCONFIGURED (cleanup)"):
+    for line in lines:
         assert "[WARN]" in next(x for x in log.splitlines() if line in x), line
     assert sup.exited() == []
 

@@ -61,6 +61,7 @@ def test_short_training_run(procs: Procs, tmp_path: Path) -> None:
     assert resumed.state["worker_next_seq"] == {"w0": sent}
 
 
+@pytest.mark.serial  # the worker must still be acting when the restarted trainer is up
 def test_sigkill_and_resume(procs: Procs, tmp_path: Path) -> None:
     ckpt = tmp_path / "ckpt"
     interval = 1.5
