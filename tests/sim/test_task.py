@@ -130,6 +130,21 @@ def test_progress_reward_is_potential_based_and_bounded() -> None:
         replace(EnvConfig(), reward_mode="dense")
 
 
+def _assert_reward_gradient_is_central_differences(model, o, a, h: float, rel: float, abs_: float):  # type: ignore[no-untyped-def]
+    """The autograd action gradient of ``model(o, a)[1]`` (one row) against central
+    differences of step ``h``; returns the gradient."""
+    import torch
+
+    model(o, a)[1].sum().backward()
+    assert a.grad is not None
+    for j in range(a.shape[1]):
+        e = torch.zeros_like(a)
+        e[0, j] = h
+        fd = (model(o, a.detach() + e)[1] - model(o, a.detach() - e)[1]) / (2 * h)
+        assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=rel, abs=abs_)
+    return a.grad
+
+
 def test_lookahead_model_is_the_commanded_step_and_eq26_at_it() -> None:
     """``lookahead_model`` against independent references: the numpy forward kinematics of
     the commanded joint target, ``task.reward`` of the default ``EnvConfig`` at the
@@ -161,14 +176,7 @@ def test_lookahead_model_is_the_commanded_step_and_eq26_at_it() -> None:
     # gradient in the action: central differences of the reward (away from the clip and the 1/d truncation)
     o = torch.as_tensor(obs[1:2])
     a = torch.as_tensor(np.clip(act[1:2], -0.9, 0.9), dtype=torch.float64).requires_grad_(True)
-    task.lookahead_model(o, a)[1].sum().backward()
-    assert a.grad is not None
-    h = 1e-6
-    for j in range(6):
-        e = torch.zeros_like(a)
-        e[0, j] = h
-        fd = (task.lookahead_model(o, a.detach() + e)[1] - task.lookahead_model(o, a.detach() - e)[1]) / (2 * h)
-        assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=1e-5, abs=1e-6)
+    _assert_reward_gradient_is_central_differences(task.lookahead_model, o, a, 1e-6, rel=1e-5, abs_=1e-6)
 
 
 def test_lookahead_model_contact_is_the_fingertips_reaching_the_table() -> None:
@@ -269,11 +277,5 @@ def test_lookahead_model_contact_sees_the_obstacle_boxes() -> None:
     # the action gradient of the reward at the side-touching pose (steep edge: relative check)
     o = obs[3:4]
     a = torch.full((1, 6), 0.05, dtype=torch.float64, requires_grad=True)
-    task.lookahead_model_contact(o, a)[1].sum().backward()
-    assert a.grad is not None and float(a.grad.abs().max()) > 1.0
-    h = 1e-7
-    for j in range(6):
-        e = torch.zeros_like(a)
-        e[0, j] = h
-        fd = (task.lookahead_model_contact(o, a.detach() + e)[1] - task.lookahead_model_contact(o, a.detach() - e)[1]) / (2 * h)
-        assert float(a.grad[0, j]) == pytest.approx(float(fd[0]), rel=1e-4, abs=1e-4)
+    grad = _assert_reward_gradient_is_central_differences(task.lookahead_model_contact, o, a, 1e-7, rel=1e-4, abs_=1e-4)
+    assert float(grad.abs().max()) > 1.0
