@@ -80,10 +80,15 @@ def main() -> int:
     ap.add_argument("--wait", type=float, default=0.0, help="extra seconds to wait before publishing")
     ap.add_argument("--wait-subscribers", type=float, default=30.0,
                     help="wait up to this long until every topic has a subscriber")
+    ap.add_argument("--first-until", default="",
+                    help="hold the first pose until a PoseStamped arrives on this topic (at most "
+                         "--wait-subscribers s), then --hold s more: the node's start-up (discovery, "
+                         "calibration frames) under load no longer eats the first pose's window")
     ap.add_argument("--gt", type=Path, required=True)
     args = ap.parse_args()
 
     import rclpy
+    from geometry_msgs.msg import PoseStamped
     from perception_testutils import camera_info_msg, image_msg
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import CameraInfo, Image
@@ -96,6 +101,9 @@ def main() -> int:
     pub_d = node.create_publisher(Image, "/camera/camera/aligned_depth_to_color/image_raw", qos)
     pub_i = node.create_publisher(CameraInfo, "/camera/camera/color/camera_info", qos)
     records: list[dict[str, Any]] = []
+    outputs: list[Any] = []
+    if args.first_until:
+        node.create_subscription(PoseStamped, args.first_until, outputs.append, 10)
     try:
         deadline = time.monotonic() + args.wait_subscribers
         while time.monotonic() < deadline and min(
@@ -108,9 +116,13 @@ def main() -> int:
             h, w = depth_mm.shape
             t_start = None
             end = time.monotonic() + args.hold
+            first_until = time.monotonic() + args.wait_subscribers if k == 0 and args.first_until else 0.0
             period = 1.0 / args.rate
             next_t = time.monotonic()
-            while time.monotonic() < end:
+            while time.monotonic() < end or (not outputs and time.monotonic() < first_until):
+                if first_until and not outputs:
+                    rclpy.spin_once(node, timeout_sec=0.0)
+                    end = time.monotonic() + args.hold
                 now = node.get_clock().now()
                 stamp_s = now.nanoseconds * 1e-9
                 t_start = stamp_s if t_start is None else t_start

@@ -101,7 +101,7 @@ def _run(domain_id: int, tmp_path: Path, source: str, node_args: list[str], pose
     try:
         pub = subprocess.Popen(
             [sys.executable, str(PUBLISHER), "--source", source, "--poses", str(poses), "--hold", str(hold),
-             "--rate", "10", "--wait", "0.5", "--gt", str(gt_path)],
+             "--rate", "10", "--wait", "0.5", "--first-until", "/klsac/object_pose", "--gt", str(gt_path)],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )
         listener.spin_while(lambda: pub.poll() is None, timeout=60.0 + poses * hold)

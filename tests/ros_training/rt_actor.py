@@ -41,6 +41,9 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--actor-seed", type=int, default=0)
     ap.add_argument("--lockstep", action="store_true")
+    ap.add_argument("--until-trained", type=int, default=0, metavar="MAX",
+                    help="after --episodes, keep acting (at most MAX episodes in all) until one step used a "
+                         "trained version (> 0): the check no longer races the trainer's first update under load")
     ap.add_argument("--out", required=True)
     ap.add_argument("--step-delay", type=float, default=0.0, help="sleep per control step [s]")
     ap.add_argument("--timeout", type=float, default=600.0)
@@ -84,7 +87,8 @@ def main() -> None:
     versions_used: list[int] = []
     waited = 0.0
     t0 = time.monotonic()
-    for ep in range(args.episodes):
+    ep = 0
+    while ep < args.episodes or (ep < args.until_trained and max(versions_used, default=0) == 0):
         seed = reset_seed(ep, args.first_seed)
         obs, _ = env.reset(seed=seed if seed >= 0 else None)
         step, ret, success, done = 0, 0.0, False, False
@@ -111,6 +115,7 @@ def main() -> None:
                 time.sleep(args.step_delay)
         episodes.append({"episode": ep + 1, "return": ret, "length": step, "success": success})
         print(f"rt_actor {args.worker}: episode {ep + 1} return {ret:.1f} v{holder.version}", flush=True)
+        ep += 1
     acting_s = time.monotonic() - t0
     sent = asm.next_seq
     t_end = time.monotonic() + args.wait_processed

@@ -122,7 +122,8 @@ def test_two_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
     procs.script("monitor", "rt_monitor", "--out", str(mon))
     actors = {
         w: procs.script(f"actor_{w}", "rt_actor", "--worker", w, "--episodes", "6", "--first-seed", str(10 * i),
-                        "--actor-seed", str(i), "--step-delay", "0.03", "--out", str(tmp_path / f"{w}.json"))
+                        "--actor-seed", str(i), "--step-delay", "0.03", "--until-trained", "40",
+                        "--out", str(tmp_path / f"{w}.json"))
         for i, w in enumerate(("w0", "w1"))
     }
     for a in actors.values():
@@ -134,7 +135,8 @@ def test_two_workers_feed_one_trainer(procs: Procs, tmp_path: Path) -> None:
     for w, r in res.items():
         assert d[f"received_{w}"] == str(r["sent"]) and r["processed"] == r["sent"]
         assert max(r["versions_used"]) > 0  # both workers act with trained versions
-    assert d["episodes"] == "12" and d["lost"] == "0" and d["rejected"] == "0"
+    assert d["episodes"] == str(sum(len(r["episodes"]) for r in res.values()))
+    assert d["lost"] == "0" and d["rejected"] == "0"
     assert int(d["critic_updates"]) == total - 100 + 1
 
 

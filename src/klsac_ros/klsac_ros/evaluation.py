@@ -120,7 +120,7 @@ class EpisodeRunner(Node):
         self._perceived: dict[int, np.ndarray] = {}
         self._targets: dict[int, np.ndarray] = {}
         self.camera_calibrated = False
-        records = record_qos()  # every per-step record must arrive (see its docstring)
+        records = record_qos(history=True)  # every per-step record must arrive (see its docstring)
         self._status_sub = self.create_subscription(TaskStatus, "/klsac/task/status", self._status.append, records)
         self._command_sub = self.create_subscription(
             JointIncrement, "/klsac/policy/command", self._commands.append, records

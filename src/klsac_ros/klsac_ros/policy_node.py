@@ -131,7 +131,7 @@ from ur5_sim_bridge.conversions import (
     io_states_outputs,
     joint_positions_by_name,
     ns_to_time,
-    record_qos,
+    record_writer_qos,
     stamp_to_ns,
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
@@ -326,7 +326,7 @@ class PolicyNode(LifecycleNode):
             self._subs.append(self.create_subscription(msg_type, str(topic), callback, qos))
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._cmd_pub = pub(JointIncrement, p["command_topic"], record_qos())
+        self._cmd_pub = pub(JointIncrement, p["command_topic"], record_writer_qos())
         if p["command_interface"] == "trajectory":
             self._traj_pub = pub(JointTrajectory, p["trajectory_topic"], reliable, managed=True)
         elif p["command_interface"] == "forward_position":

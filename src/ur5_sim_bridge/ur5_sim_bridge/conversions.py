@@ -96,11 +96,26 @@ def sec_to_time(sec: float) -> Time:
 RECORD_DEPTH = 1000
 
 
-def record_qos() -> Any:
-    """Reliable KEEP_LAST(:data:`RECORD_DEPTH`) QoS of the per-step record topics (writers and readers)."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+def record_qos(history: bool = False) -> Any:
+    """Reliable KEEP_LAST(:data:`RECORD_DEPTH`) QoS of the per-step record topics.
 
-    return QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    Writers (:func:`record_writer_qos`) keep their last :data:`RECORD_DEPTH` records
+    TRANSIENT_LOCAL: DDS discovery is not symmetric, and a writer that matches a reader a
+    second after the reader matched it would otherwise drop that second's records for the
+    reader (an evaluator under load lost the first 9 of 20 steps of its first episode that
+    way). ``history=True`` is for readers that pair records by stamp and want that history
+    (the evaluator); the default VOLATILE reader sees only what is written after it joined,
+    and matches either writer.
+    """
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if history else DurabilityPolicy.VOLATILE
+    return QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def record_writer_qos() -> Any:
+    """The writers' side of :func:`record_qos`: TRANSIENT_LOCAL, so both kinds of reader match."""
+    return record_qos(history=True)
 
 
 def ns_to_time(ns: int) -> Time:

@@ -121,7 +121,7 @@ from ur5_sim_bridge.conversions import (
     ns_to_time,
     pose_array_msg,
     pose_msg,
-    record_qos,
+    record_writer_qos,
     rgb_image_msg,
     stamp_to_ns,
     trajectory_points,
@@ -284,7 +284,7 @@ class SimNode(Node):
         self._speed_pub = self.create_publisher(Float64, TOPICS["speed_scaling"], latched)
         self._target_pub = self.create_publisher(PoseStamped, TOPICS["target"], reliable)
         self._obstacles_pub = self.create_publisher(PoseArray, TOPICS["obstacles"], reliable)
-        self._status_pub = self.create_publisher(TaskStatus, TOPICS["status"], record_qos())
+        self._status_pub = self.create_publisher(TaskStatus, TOPICS["status"], record_writer_qos())
         self._gt_pub = self.create_publisher(PoseStamped, TOPICS["object_gt"], reliable)
         self._clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10) if p["publish_clock"] else None
         self._camera = bool(p["publish_camera"])
