@@ -7,7 +7,7 @@ import torch
 from torch.distributions import Normal, TransformedDistribution
 from torch.distributions.transforms import TanhTransform
 
-from klsac_core.actor import SquashedGaussianActor, squashed_gaussian_log_prob
+from klsac_core.actor import SquashedGaussianActor, gaussian_log_prob, squashed_gaussian_log_prob
 
 
 def test_log_prob_matches_torch_distributions() -> None:
@@ -17,6 +17,23 @@ def test_log_prob_matches_torch_distributions() -> None:
     u = mean + torch.randn(50, 3, generator=g, dtype=torch.float64) * log_std.exp()
     ref = TransformedDistribution(Normal(mean, log_std.exp()), [TanhTransform()]).log_prob(torch.tanh(u)).sum(-1)
     np.testing.assert_allclose(squashed_gaussian_log_prob(u, mean, log_std).numpy(), ref.numpy(), rtol=1e-9, atol=1e-9)
+
+
+def test_gaussian_log_prob_matches_torch_normal() -> None:
+    g = torch.Generator().manual_seed(1)
+    mean = torch.randn(50, 3, generator=g, dtype=torch.float64) * 3.0  # saturated means too
+    log_std = torch.randn(50, 3, generator=g, dtype=torch.float64) * 0.5
+    u = mean + torch.randn(50, 3, generator=g, dtype=torch.float64) * log_std.exp()
+    ref = Normal(mean, log_std.exp()).log_prob(u).sum(-1)
+    np.testing.assert_allclose(gaussian_log_prob(u, mean, log_std).numpy(), ref.numpy(), rtol=1e-12, atol=1e-12)
+
+
+def test_sample_pre_tanh_is_the_draw_of_sample() -> None:
+    actor = _actor(0)
+    obs = torch.rand(16, 4) * 2 - 1
+    a, logp = actor.sample(obs, torch.Generator().manual_seed(5))
+    u, mean, log_std = actor.sample_pre_tanh(obs, torch.Generator().manual_seed(5))
+    assert torch.equal(torch.tanh(u), a) and torch.equal(squashed_gaussian_log_prob(u, mean, log_std), logp)
 
 
 def test_log_prob_is_a_density_1d() -> None:

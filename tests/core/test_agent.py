@@ -341,6 +341,42 @@ def test_actor_q_term_is_taken_where_q_action_says(q_action: str) -> None:
         assert abs(loss - ref) > 1e-3 * max(abs(ref), 1e-3)
 
 
+@pytest.mark.parametrize("entropy", ["squashed", "gaussian"])
+def test_entropy_mode_sets_the_entropy_and_the_temperature_direction(entropy: str) -> None:
+    """An actor whose means saturate the tanh (|mean| = 4) with std 1: its squashed entropy is
+    far below the target -|A| = -2, its Gaussian entropy (2 (log 1 + 0.5 log(2 pi e)) = 2.84)
+    far above. ``_actor_step`` reports the mode's entropy (closed form for ``gaussian``,
+    Monte Carlo of torch's TransformedDistribution for ``squashed``) and the temperature
+    moves the way that entropy says: up for ``squashed``, down for ``gaussian``."""
+    from torch.distributions import Normal, TransformedDistribution
+    from torch.distributions.transforms import TanhTransform
+
+    agent = _agent(actor={"entropy": entropy, "batch_size": 4096, "update_delay": 1})
+    train(PointReachEnv(), agent, 4, seed=3)
+    with torch.no_grad():  # mean +-4, log std 0 everywhere
+        agent.actor.head.weight.zero_()
+        agent.actor.head.bias.copy_(torch.tensor([4.0, -4.0, 0.0, 0.0]))
+    agent.actor_optimizer = torch.optim.SGD(agent.actor.parameters(), lr=0.0)  # isolate the temperature
+    agent.alpha_optimizer = torch.optim.SGD([agent.log_alpha], lr=1e-3)  # no momentum from the training
+    before = agent.alpha
+    reported = agent._actor_step()[2]
+    if entropy == "gaussian":
+        assert reported == pytest.approx(2 * 0.5 * np.log(2 * np.pi * np.e), abs=0.05)
+        assert agent.alpha < before
+    else:
+        dist = TransformedDistribution(Normal(torch.tensor([4.0, -4.0]), torch.ones(2)), [TanhTransform()])
+        x = dist.sample((200_000,)).clamp(-1 + 1e-7, 1 - 1e-7)
+        ref = float(-dist.log_prob(x).sum(-1).mean())
+        assert ref < -2 - 4  # far below the target
+        assert reported == pytest.approx(ref, abs=0.3)
+        assert agent.alpha > before
+
+
+def test_bad_entropy_mode_names_the_field() -> None:
+    with pytest.raises(ValueError, match="actor.entropy"):
+        _agent(actor={"entropy": "tanh"})
+
+
 def test_lookahead_actor_term_is_the_model_reward_plus_the_critic_at_the_stepped_state() -> None:
     """``actor.lookahead``: the Eq. (20) term is ``-(reward_scale r + gamma min Q(s', tanh(mean(s'))))``
     where ``(s', r)`` is what the environment itself does with the action (reference: the

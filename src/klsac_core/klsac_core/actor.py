@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["SquashedGaussianActor", "actor_shapes", "init_linear_", "squashed_gaussian_log_prob"]
+__all__ = ["SquashedGaussianActor", "actor_shapes", "gaussian_log_prob", "init_linear_", "squashed_gaussian_log_prob"]
 
 _LOG_2 = math.log(2.0)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -27,6 +27,13 @@ def init_linear_(layer: nn.Linear, generator: torch.Generator) -> None:
             layer.bias.copy_(
                 (torch.rand(layer.bias.shape, generator=generator, dtype=layer.bias.dtype) * 2 - 1) * bound
             )
+
+
+def gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """``log N(u; mean, std)`` of the pre-tanh sample, summed over the action dimensions:
+    the first term of :func:`squashed_gaussian_log_prob` without the tanh correction."""
+    z = (u - mean) * torch.exp(-log_std)
+    return (-0.5 * z * z - log_std - _LOG_SQRT_2PI).sum(-1)
 
 
 def squashed_gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -96,13 +103,18 @@ class SquashedGaussianActor(nn.Module):
         ``deterministic=True`` returns ``tanh(mean)`` (log-prob then refers to ``u = mean``).
         Gradients flow through ``mean`` and ``std`` (Eq. (21)).
         """
+        u, mean, log_std = self.sample_pre_tanh(obs, generator, deterministic)
+        return torch.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
+
+    def sample_pre_tanh(
+        self, obs: torch.Tensor, generator: torch.Generator | None, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(u, mean, log_std)`` with ``u = mean + eps std`` (the same draw as :meth:`sample`)."""
         mean, log_std = self(obs)
         if deterministic:
-            u = mean
-        else:
-            eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
-            u = mean + eps * torch.exp(log_std)
-        return torch.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
+            return mean, mean, log_std
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        return mean + eps * torch.exp(log_std), mean, log_std
 
     def config_dict(self) -> dict[str, object]:
         return {

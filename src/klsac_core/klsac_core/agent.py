@@ -17,7 +17,12 @@ from safetensors.numpy import load as np_load
 from safetensors.numpy import save as np_save
 
 from . import __version__
-from .actor import SquashedGaussianActor, actor_shapes
+from .actor import (
+    SquashedGaussianActor,
+    actor_shapes,
+    gaussian_log_prob,
+    squashed_gaussian_log_prob,
+)
 from .buffer import ReplayBuffer
 from .checkpoint import read_checkpoint, write_checkpoint
 from .config import KLSACConfig, config_from_dict, config_to_dict
@@ -521,13 +526,19 @@ class KLSAC:
 
     def _next_action_samples(self, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """K samples ``a' ~ pi(.|s')`` (the torch generator): kernel inputs ``c'`` of the
-        ``n K`` pairs and ``log pi(a'|s')`` averaged over the K samples."""
+        ``n K`` pairs and ``log pi(a'|s')`` averaged over the K samples (the entropy the
+        actor uses, ``actor.entropy``, so Eq. (14)'s soft value and Eq. (20) agree)."""
         k = self.config.critic.n_action_samples
         n = next_obs.shape[0]
         s_norm = self._norm_obs(next_obs)
         with torch.no_grad():
             t = torch.as_tensor(np.repeat(s_norm, k, axis=0), dtype=torch.float32)
-            a, logp = self.actor.sample(t, self.torch_generator)
+            u, mean, log_std = self.actor.sample_pre_tanh(t, self.torch_generator)
+            a = torch.tanh(u)
+            if self.config.actor.entropy == "gaussian":
+                logp = gaussian_log_prob(u, mean, log_std)
+            else:
+                logp = squashed_gaussian_log_prob(u, mean, log_std)
         a_np = a.numpy().astype(np.float64)
         c_next = self._c(np.repeat(s_norm, k, axis=0), a_np)
         return c_next, logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
@@ -784,7 +795,8 @@ class KLSAC:
 
         ``actor.q_weight`` scales the Eq. (20) term (divided by ``mean |min Q|`` with
         ``actor.q_normalize``); with ``actor.q_action: mean`` its ``Q`` is taken at the
-        deterministic ``tanh(mean(s))`` (TD3+BC) and ``alpha log pi`` at the sample; with
+        deterministic ``tanh(mean(s))`` (TD3+BC) and ``alpha log pi`` at the sample (the
+        squashed density, or the pre-tanh Gaussian's with ``actor.entropy: gaussian``); with
         demonstrations stored, ``actor.bc_weight`` adds the behaviour-cloning term of
         :meth:`_bc_loss`.
 
@@ -794,7 +806,12 @@ class KLSAC:
         cfg = self.config.actor
         idx = self.rng.integers(0, len(self.buffer), size=cfg.batch_size)
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
-        action, logp = self.actor.sample(obs, self.torch_generator)
+        u, mean_u, log_std = self.actor.sample_pre_tanh(obs, self.torch_generator)
+        action = torch.tanh(u)
+        if cfg.entropy == "gaussian":
+            logp = gaussian_log_prob(u, mean_u, log_std)
+        else:
+            logp = squashed_gaussian_log_prob(u, mean_u, log_std)
         if cfg.q_action == "mean":
             mean, _ = self.actor(obs)
             q1, q2, phi = self._actor_q(obs, torch.tanh(mean))

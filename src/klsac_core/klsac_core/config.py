@@ -250,6 +250,16 @@ class ActorConfig:
             what follows from the critic, times the continuation probability when the model
             gives one (training only; the policy does not change shape).
             Resolved by import when the agent is built.
+        entropy: which ``log pi`` the entropy term and the temperature use: ``"squashed"``
+            (the paper, SAC: the density of the tanh-squashed action, Eq. (23)) or
+            ``"gaussian"`` (the pre-tanh Gaussian's, without the tanh correction). A policy
+            whose means saturate the tanh has a squashed entropy far below any target
+            (measured: -59 against -6 with 35 % of components saturated,
+            ``benchmarks/exploration_std.py``); the automatic temperature then rises while
+            the bonus keeps widening the pre-tanh std (its gradient is about ``-1`` per
+            dimension in ``log std`` there). The Gaussian entropy is ``sum log std`` plus a
+            constant, so the target ``-|A|`` holds the std near ``exp(-1 - 0.5 log(2 pi e))``
+            = 0.089 per dimension whatever the mean.
         lookahead_next: with ``lookahead``, the next action ``tanh(mean(s^'))`` is held fixed
             in the actor's gradient (``"fixed"``: the critic enters as a state value, through
             ``s^'`` only) or differentiated too (``"policy"``: the critic's action gradient at
@@ -278,6 +288,7 @@ class ActorConfig:
     q_action: Literal["sample", "mean"] = "sample"
     lookahead: str | None = None
     lookahead_next: Literal["fixed", "policy"] = "fixed"
+    entropy: Literal["squashed", "gaussian"] = "squashed"
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -320,6 +331,7 @@ class ActorConfig:
             if not sep or not mod or not attr:
                 _fail("actor.lookahead", f"expected null or 'module:callable', got {self.lookahead!r}")
         _check_choice("actor.lookahead_next", self.lookahead_next, ("fixed", "policy"))
+        _check_choice("actor.entropy", self.entropy, ("squashed", "gaussian"))
 
 
 @dataclass(frozen=True)
