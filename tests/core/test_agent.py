@@ -372,6 +372,18 @@ def test_entropy_mode_sets_the_entropy_and_the_temperature_direction(entropy: st
         assert agent.alpha > before
 
 
+def test_init_std_starts_every_state_there_and_keeps_the_mean() -> None:
+    ref, agent = _agent(seed=4), _agent(seed=4, actor={"init_std": 0.1})
+    obs = torch.rand(64, agent.obs_dim) * 2 - 1
+    with torch.no_grad():
+        m_ref, _ = ref.actor(obs)
+        mean, log_std = agent.actor(obs)
+    assert torch.equal(mean, m_ref)  # the mean rows keep the seeded initialisation
+    np.testing.assert_allclose(log_std.exp().numpy(), 0.1, rtol=1e-6)
+    with pytest.raises(ValueError, match="actor.init_std"):
+        _agent(actor={"init_std": 0.0})
+
+
 def test_bad_entropy_mode_names_the_field() -> None:
     with pytest.raises(ValueError, match="actor.entropy"):
         _agent(actor={"entropy": "tanh"})

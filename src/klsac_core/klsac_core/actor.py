@@ -89,6 +89,17 @@ class SquashedGaussianActor(nn.Module):
         self.head = nn.Linear(width, 2 * self.act_dim)
         init_linear_(self.head, generator)
 
+    def set_initial_std(self, std: float) -> None:
+        """Start every state's pre-tanh std at ``std``: the head's log-std rows get zero
+        weights and bias ``log std`` (the mean rows keep their initialisation). Behaviour
+        cloning fits the mean only, so the std stays there until the Eq. (20) step moves it."""
+        if not std > 0:
+            raise ValueError(f"actor.init_std: must be > 0, got {std!r}")
+        log_std = min(max(math.log(std), self.log_std_min), self.log_std_max)
+        with torch.no_grad():
+            self.head.weight[self.act_dim:].zero_()
+            self.head.bias[self.act_dim:].fill_(log_std)
+
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the pre-tanh Gaussian ``(mean, log_std)`` for normalised ``obs``."""
         out = self.head(self.body(obs))

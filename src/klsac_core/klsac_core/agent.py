@@ -171,6 +171,8 @@ class KLSAC:
         self.act_normalizer = BoxNormalizer(self.action_space.low, self.action_space.high, "action")
         self.actor = SquashedGaussianActor(self.obs_dim, self.act_dim, cfg.actor.hidden_sizes,
                                            cfg.actor.log_std_min, cfg.actor.log_std_max, init_gen)
+        if cfg.actor.init_std is not None:
+            self.actor.set_initial_std(cfg.actor.init_std)
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor.lr)
         self.log_alpha = torch.tensor(float(np.log(cfg.actor.alpha)), requires_grad=cfg.actor.auto_alpha)
         self.alpha_optimizer = (

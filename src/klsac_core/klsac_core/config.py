@@ -260,6 +260,12 @@ class ActorConfig:
             dimension in ``log std`` there). The Gaussian entropy is ``sum log std`` plus a
             constant, so the target ``-|A|`` holds the std near ``exp(-1 - 0.5 log(2 pi e))``
             = 0.089 per dimension whatever the mean.
+        init_std: ``None`` (PyTorch's default head initialisation: a pre-tanh std near 1 at
+            every state) or the pre-tanh std every state starts with
+            (:meth:`SquashedGaussianActor.set_initial_std`); e.g. 0.1, the demonstrations'
+            noise (``agent.demo_noise``). Nothing else shrinks the std quickly: behaviour
+            cloning fits the mean only, and the Eq. (20) term acts on the std only through
+            the critic's curvature.
         lookahead_next: with ``lookahead``, the next action ``tanh(mean(s^'))`` is held fixed
             in the actor's gradient (``"fixed"``: the critic enters as a state value, through
             ``s^'`` only) or differentiated too (``"policy"``: the critic's action gradient at
@@ -289,6 +295,7 @@ class ActorConfig:
     lookahead: str | None = None
     lookahead_next: Literal["fixed", "policy"] = "fixed"
     entropy: Literal["squashed", "gaussian"] = "squashed"
+    init_std: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden_sizes, list):
@@ -332,6 +339,8 @@ class ActorConfig:
                 _fail("actor.lookahead", f"expected null or 'module:callable', got {self.lookahead!r}")
         _check_choice("actor.lookahead_next", self.lookahead_next, ("fixed", "policy"))
         _check_choice("actor.entropy", self.entropy, ("squashed", "gaussian"))
+        if self.init_std is not None:
+            _check_positive("actor.init_std", self.init_std)
 
 
 @dataclass(frozen=True)
