@@ -25,9 +25,9 @@
 #     41 % in 750 episodes): the LS2BR critic ranks candidate actions at chance
 #     (benchmarks/results/critic_ranking.md); at 10 it keeps the demonstrated level.
 #   * The actor's Q term through a known one-step model (actor.lookahead:
-#     ur5_sim_bridge.envs.task:lookahead_model_contact, actor.q_action: mean): Eq. (20)'s
-#     min Q(s, a) becomes reward_scale r^ + gamma c min Q(s^', tanh(mean(s^'))), taken at
-#     the deterministic action tanh(mean(s)). The UR5's forward kinematics give the state
+#     ur5_sim_bridge.envs.task:lookahead_model_contact): Eq. (20)'s min Q(s, a) becomes
+#     reward_scale r^ + gamma c min Q(s^', tanh(mean(s^'))), taken at the reparameterised
+#     sample a (q_action: sample, as the paper). The UR5's forward kinematics give the state
 #     s^' the commanded joint step leads to, Eq. (26)/(27) its reward r^, and c the
 #     probability that the step ends on no table or obstacle contact (a 2 mm smooth edge;
 #     table and obstacles read from the state). Training only: the policy keeps its shape.
@@ -42,6 +42,16 @@
 #     (before: 92 %; benchmarks/results/comparison_learning/before_lookahead/). The model
 #     assumes the UR5's kinematics and the gripper and obstacle sizes of
 #     ur5_sim_bridge.envs (EnvConfig); for another arm set actor.lookahead: null.
+#   * The exploration std (actor.entropy: gaussian, actor.init_std 0.1, q_action: sample;
+#     since 2026-12-23, docs/learning.md "Session 2026-12-23"): the policy's actions
+#     saturate the tanh, so its squashed entropy (-62 measured) can never reach the target
+#     -|A| and auto-alpha rose 0.2 -> 0.46, widening the std (training episodes placed
+#     95 % -> 35 %). The pre-tanh Gaussian's entropy meets the target at std 0.089; the std
+#     starts at the demonstrations' noise (behaviour cloning fits the mean only). From 100
+#     demonstrations, seeds 0-3: mean place success 99.5 / 98.5 / 97.0 / 94.8 % at
+#     episodes 250 / 500 / 750 / 1,000 (q_action: mean before: 95.5 / 96.8 / 97.0 / 94.8 %),
+#     training episodes placing 21-42 % at the end instead of 0-1 %. Seeds 0 and 2 still
+#     erode late (91 / 91 % at 1,000 with 4-6 % table contacts).
 #   * critic.window 6000: the whole-buffer solve (Eq. (19)) uses the demonstrations plus
 #     the newest 6,000 transitions, so its cost stops growing with the buffer.
 #   * Kept from the approach recipe without demonstrations (config/klsac_nodemo.yaml,
@@ -96,9 +106,11 @@ klsac:
     bc_weight: 10.0    # + 10 ||tanh(mean(s)) - a_E||^2 on demonstration states
     bc_pretrain_steps: 8000  # behaviour cloning alone before the first critic solve
     bc_pretrain_lr: 1.0e-3
-    q_action: mean     # the Eq. (20) term at tanh(mean(s)) (TD3+BC) ...
+    q_action: sample   # the Eq. (20) term at the reparameterised sample (Eq. (23)) ...
     lookahead: ur5_sim_bridge.envs.task:lookahead_model_contact  # ... through the kinematics (see above)
     lookahead_next: fixed
+    entropy: gaussian  # the pre-tanh Gaussian's entropy in Eq. (20), the temperature and Eq. (14) (see above)
+    init_std: 0.1      # every state starts at the demonstrations' noise (see above)
   buffer:
     capacity: 200000
   agent:
