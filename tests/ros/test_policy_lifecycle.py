@@ -163,8 +163,9 @@ def test_configure_with_a_broken_checkpoint_fails_and_the_node_stays_unconfigure
     (checkpoint_dir / "manifest.json").write_text("{not json")
     assert not lifecycle.change(Transition.TRANSITION_CONFIGURE)  # corrupted
     assert lifecycle.state() == "unconfigured" and sup.exited() == []
-    log = _log(sup)
-    assert log.count("lifecycle configure FAILED, still unconfigured: CheckpointError") == 2, log[-2000:]
+    failed = "lifecycle configure FAILED, still unconfigured: CheckpointError"
+    # the node's log lines lag its service replies under load
+    assert spin_until(feeder.node, lambda: _log(sup).count(failed) == 2, 10.0), _log(sup)[-2000:]
     assert feeder.node.count_publishers(CONTROLLER) == 0
     _feed(feeder, 0.5)
     assert feeder.forward == []
@@ -239,5 +240,5 @@ def test_shutdown_from_active_stops_the_commands(managed: Any) -> None:
     n = len(feeder.forward)
     _feed(feeder, 1.0)
     assert len(feeder.forward) == n
-    assert "lifecycle FINALIZED (shutdown from active)" in _log(sup)
+    assert spin_until(feeder.node, lambda: "lifecycle FINALIZED (shutdown from active)" in _log(sup), 10.0)
     assert sup.exited() == []
