@@ -4,7 +4,7 @@ manifest), e.g. ``models/ur5_grasp``.
 
 Run::
 
-    .venv/bin/python benchmarks/export_models.py --results benchmarks/results/learning_success.json \\
+    bin/klsac-run --exec .venv/bin/python benchmarks/export_models.py --results benchmarks/results/learning_success.json \\
         --save-dir runs/ls_grasp --seed 0 --episode 500 --out models/ur5_grasp
 
 The provenance records the training command (from the results file), the commit, the seed,
