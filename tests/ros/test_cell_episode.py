@@ -15,9 +15,9 @@ once it runs the policy commands; the program stopped mid-episode stops the comm
 ``input_timeout``; resumed, the episode goes on, the gripper closes through the tool output
 and, when the cube ends on the target, has opened through it again (the ``real`` profile's
 nodes differ only in their inputs: the task status and the target come from the simulator
-here). On this layout placing is reached in about 2 of 5 runs (19 of 20 held-out layouts place:
-docs/real_cell.md); an unplaced episode is an ``xfail`` with the measured distance
-(docs/real_cell.md says why).
+here), and the cube ends on the target (docs/real_cell.md has the measurements: the policies
+before 2026-12-23 placed this layout in about 2 of 5 runs, and the test reported that as an
+expected failure).
 """
 
 from __future__ import annotations
@@ -99,15 +99,11 @@ def test_shipped_policy_places_on_the_cell_stand_in_and_obeys_the_program_state(
         closed_at = sim_log.find("PIN_TOOL_DOUT0 = 1 -> gripper closed, cube grasped")
         assert closed_at >= 0, sim_log
         assert "close: gripper centre" in (sup.log_dir / "gripper_node.log").read_text()
-        if not final.success:
-            # Known, measured (docs/real_cell.md, "The grasp on a cell"): with grasp_wait the
-            # grasp comes at the trained step, but in 3 of 5 idle runs the policy then carries
-            # the cube away from the target first and the 20 steps run out 0.066 m short (the
-            # held cube's estimate keeps the pre-close offset of 20 mm while the fingers pull
-            # it to 6 mm); without grasp_wait 0 of 7 placed. The gates and the grasp through
-            # set_io above are checked either way.
-            pytest.xfail(f"placing on the cell stand-in in real time: cube {final.object_target_distance:.3f} m "
-                         f"from the target at step {final.step} (see docs/real_cell.md)")
+        # the shipped policy places this layout on the stand-in (6 of 6 runs since the
+        # 2026-12-23 models, with two training jobs beside it; before: about 2 of 5, see
+        # docs/real_cell.md)
+        assert final.success, (f"not placed on the cell stand-in: cube {final.object_target_distance:.3f} m from "
+                               f"the target at step {final.step}", logs_of(sup))
         # opened through set_io at the target (gripper_node's rule can see the held cube there
         # a little after the episode's last step)
         assert spin_until(node, lambda: (sup.log_dir / "sim_node.log").read_text().find(
