@@ -17,10 +17,9 @@ import argparse
 
 import numpy as np
 import torch
-import yaml
+from learning_recipe import _config
 
 from klsac_core.agent import KLSAC
-from klsac_core.config import config_from_dict, config_to_dict, load_config
 from klsac_core.training import train
 from ur5_sim_bridge.envs import UR5GraspEnv, make_demonstrator
 
@@ -31,15 +30,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=60)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    d = config_to_dict(load_config("config/klsac.yaml"))
-    d["agent"]["demo_episodes"] = 30
-    d["critic"]["workers"] = 1
-    for item in args.set:
-        key, value = item.split("=", 1)
-        section, name = key.split(".", 1)
-        d[section][name] = yaml.safe_load(value)
+    cfg = _config("config/klsac.yaml", ["agent.demo_episodes=30", "critic.workers=1", *args.set])
     env = UR5GraspEnv()
-    agent = KLSAC(env.observation_space, env.action_space, config_from_dict(d), seed=0)
+    agent = KLSAC(env.observation_space, env.action_space, cfg, seed=0)
 
     def report(when: str) -> None:
         obs = torch.as_tensor(agent._norm_obs(agent.buffer.obs[: len(agent.buffer)]), dtype=torch.float32)

@@ -382,6 +382,8 @@ def test_init_std_starts_every_state_there_and_keeps_the_mean() -> None:
     np.testing.assert_allclose(log_std.exp().numpy(), 0.1, rtol=1e-6)
     with pytest.raises(ValueError, match="actor.init_std"):
         _agent(actor={"init_std": 0.0})
+    with pytest.raises(ValueError, match="actor.init_std"):  # outside the log-std clamp: no silent clip
+        _agent(actor={"init_std": 100.0})
 
 
 def test_bad_entropy_mode_names_the_field() -> None:

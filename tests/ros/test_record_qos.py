@@ -8,52 +8,34 @@ record written before the match; a default reader gets only what comes after it 
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import pytest
+from ros_helpers import spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 
 
-def _spin(executor: Any, done: Any, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if done():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return bool(done())
-
-
 def test_a_reader_matched_late_gets_the_records_written_before(ros: Any) -> None:
-    from rclpy.executors import SingleThreadedExecutor
-
     from klsac_interfaces.msg import TaskStatus
     from ur5_sim_bridge.conversions import record_qos, record_writer_qos
 
-    writer_node = ros.create_node("record_writer")
-    reader_node = ros.create_node("record_reader")
-    executor = SingleThreadedExecutor()
-    executor.add_node(writer_node)
-    executor.add_node(reader_node)
+    node = ros.create_node("record_qos_check")
     try:
-        pub = writer_node.create_publisher(TaskStatus, "/klsac/test/records", record_writer_qos())
+        pub = node.create_publisher(TaskStatus, "/klsac/test/records", record_writer_qos())
         for step in range(5):  # nobody listens yet
             pub.publish(TaskStatus(episode=1, step=step))
         history: list[int] = []
         volatile: list[int] = []
-        reader_node.create_subscription(TaskStatus, "/klsac/test/records", lambda m: history.append(m.step),
-                                        record_qos(history=True))
-        reader_node.create_subscription(TaskStatus, "/klsac/test/records", lambda m: volatile.append(m.step),
-                                        record_qos())
-        assert _spin(executor, lambda: pub.get_subscription_count() == 2, 10.0)
-        assert _spin(executor, lambda: len(history) == 5, 10.0), history
+        node.create_subscription(TaskStatus, "/klsac/test/records", lambda m: history.append(m.step),
+                                 record_qos(history=True))
+        node.create_subscription(TaskStatus, "/klsac/test/records", lambda m: volatile.append(m.step), record_qos())
+        assert spin_until(node, lambda: pub.get_subscription_count() == 2, 10.0)
+        assert spin_until(node, lambda: len(history) == 5, 10.0), history
         pub.publish(TaskStatus(episode=1, step=5))
-        assert _spin(executor, lambda: len(history) == 6 and len(volatile) == 1, 10.0), (history, volatile)
-        _spin(executor, lambda: False, 0.3)  # nothing else arrives
+        assert spin_until(node, lambda: len(history) == 6 and len(volatile) == 1, 10.0), (history, volatile)
+        spin_for(node, 0.3)  # nothing else arrives
         assert history == [0, 1, 2, 3, 4, 5]
         assert volatile == [5]
     finally:
-        executor.shutdown()
-        writer_node.destroy_node()
-        reader_node.destroy_node()
+        node.destroy_node()

@@ -9,7 +9,14 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["SquashedGaussianActor", "actor_shapes", "gaussian_log_prob", "init_linear_", "squashed_gaussian_log_prob"]
+__all__ = [
+    "SquashedGaussianActor",
+    "actor_shapes",
+    "entropy_log_prob",
+    "gaussian_log_prob",
+    "init_linear_",
+    "squashed_gaussian_log_prob",
+]
 
 _LOG_2 = math.log(2.0)
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -29,11 +36,16 @@ def init_linear_(layer: nn.Linear, generator: torch.Generator) -> None:
             )
 
 
+def _gaussian_terms(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """Per-dimension ``log N(u_i; mean_i, std_i)``."""
+    z = (u - mean) * torch.exp(-log_std)
+    return -0.5 * z * z - log_std - _LOG_SQRT_2PI
+
+
 def gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
     """``log N(u; mean, std)`` of the pre-tanh sample, summed over the action dimensions:
     the first term of :func:`squashed_gaussian_log_prob` without the tanh correction."""
-    z = (u - mean) * torch.exp(-log_std)
-    return (-0.5 * z * z - log_std - _LOG_SQRT_2PI).sum(-1)
+    return _gaussian_terms(u, mean, log_std).sum(-1)
 
 
 def squashed_gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -42,10 +54,16 @@ def squashed_gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: tor
     ``log pi(a|s) = sum_i [log N(u_i; mean_i, std_i) - log(1 - tanh(u_i)^2)]`` with the
     numerically stable ``log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u))``.
     """
-    z = (u - mean) * torch.exp(-log_std)
-    gauss = -0.5 * z * z - log_std - _LOG_SQRT_2PI
     correction = 2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))
-    return (gauss - correction).sum(-1)
+    return (_gaussian_terms(u, mean, log_std) - correction).sum(-1)
+
+
+def entropy_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor, entropy: str) -> torch.Tensor:
+    """The ``log pi`` of ``actor.entropy``: :func:`squashed_gaussian_log_prob` (``"squashed"``)
+    or :func:`gaussian_log_prob` (``"gaussian"``)."""
+    if entropy == "gaussian":
+        return gaussian_log_prob(u, mean, log_std)
+    return squashed_gaussian_log_prob(u, mean, log_std)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -93,12 +111,11 @@ class SquashedGaussianActor(nn.Module):
         """Start every state's pre-tanh std at ``std``: the head's log-std rows get zero
         weights and bias ``log std`` (the mean rows keep their initialisation). Behaviour
         cloning fits the mean only, so the std stays there until the Eq. (20) step moves it."""
-        if not std > 0:
-            raise ValueError(f"actor.init_std: must be > 0, got {std!r}")
-        log_std = min(max(math.log(std), self.log_std_min), self.log_std_max)
+        if not std > 0 or not self.log_std_min <= math.log(std) <= self.log_std_max:
+            raise ValueError(f"actor.init_std: must be in [exp(log_std_min), exp(log_std_max)], got {std!r}")
         with torch.no_grad():
             self.head.weight[self.act_dim:].zero_()
-            self.head.bias[self.act_dim:].fill_(log_std)
+            self.head.bias[self.act_dim:].fill_(math.log(std))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the pre-tanh Gaussian ``(mean, log_std)`` for normalised ``obs``."""

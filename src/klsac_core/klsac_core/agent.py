@@ -17,12 +17,7 @@ from safetensors.numpy import load as np_load
 from safetensors.numpy import save as np_save
 
 from . import __version__
-from .actor import (
-    SquashedGaussianActor,
-    actor_shapes,
-    gaussian_log_prob,
-    squashed_gaussian_log_prob,
-)
+from .actor import SquashedGaussianActor, actor_shapes, entropy_log_prob
 from .buffer import ReplayBuffer
 from .checkpoint import read_checkpoint, write_checkpoint
 from .config import KLSACConfig, config_from_dict, config_to_dict
@@ -537,10 +532,7 @@ class KLSAC:
             t = torch.as_tensor(np.repeat(s_norm, k, axis=0), dtype=torch.float32)
             u, mean, log_std = self.actor.sample_pre_tanh(t, self.torch_generator)
             a = torch.tanh(u)
-            if self.config.actor.entropy == "gaussian":
-                logp = gaussian_log_prob(u, mean, log_std)
-            else:
-                logp = squashed_gaussian_log_prob(u, mean, log_std)
+            logp = entropy_log_prob(u, mean, log_std, self.config.actor.entropy)
         a_np = a.numpy().astype(np.float64)
         c_next = self._c(np.repeat(s_norm, k, axis=0), a_np)
         return c_next, logp.numpy().astype(np.float64).reshape(n, k).mean(axis=1)
@@ -810,10 +802,7 @@ class KLSAC:
         obs = torch.as_tensor(self._norm_obs(self.buffer.obs[idx]), dtype=torch.float32)
         u, mean_u, log_std = self.actor.sample_pre_tanh(obs, self.torch_generator)
         action = torch.tanh(u)
-        if cfg.entropy == "gaussian":
-            logp = gaussian_log_prob(u, mean_u, log_std)
-        else:
-            logp = squashed_gaussian_log_prob(u, mean_u, log_std)
+        logp = entropy_log_prob(u, mean_u, log_std, cfg.entropy)
         if cfg.q_action == "mean":
             mean, _ = self.actor(obs)
             q1, q2, phi = self._actor_q(obs, torch.tanh(mean))

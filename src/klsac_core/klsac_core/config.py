@@ -341,6 +341,9 @@ class ActorConfig:
         _check_choice("actor.entropy", self.entropy, ("squashed", "gaussian"))
         if self.init_std is not None:
             _check_positive("actor.init_std", self.init_std)
+            if not self.log_std_min <= math.log(self.init_std) <= self.log_std_max:
+                _fail("actor.init_std", f"must be in [exp(log_std_min), exp(log_std_max)] = "
+                      f"[{math.exp(self.log_std_min):.3g}, {math.exp(self.log_std_max):.3g}], got {self.init_std!r}")
 
 
 @dataclass(frozen=True)
