@@ -4,7 +4,8 @@
 
 A grid of cells (task, algorithm, seed), each one ``benchmarks/learning_success.py`` run
 written to ``OUT/<task>_<algo>_s<seed>.json``. ``run`` trains the cells that have no file
-yet, in order (resumable: a finished cell is never re-run, an interrupted one restarts), so
+yet, in order (resumable: a finished cell is never re-run; an interrupted one restarts, or, for
+KLSAC with ``--save-dir``, continues from its last checkpoint as if never stopped), so
 the grid can be split across sessions and partial results committed as cells complete;
 ``report`` writes ``OUT/results.{json,md}`` and the figures from whatever cells exist
 (missing cells are marked) and adds the paper-settings rows of the earlier comparison

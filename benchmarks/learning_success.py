@@ -3,6 +3,9 @@ seeds, deterministic evaluation on held-out layouts at fixed checkpoints.
 
 Writes ``OUT.json``, ``OUT.md`` and ``OUT.png`` (default ``benchmarks/results/learning_success``;
 ``--json-only``: the JSON alone) and, while running, one resumable JSON line per finished (seed, checkpoint) to ``OUT.partial.jsonl``.
+Run again with the same arguments, it keeps the seeds that are done; an interrupted KLSAC seed whose
+checkpoints ``--save-dir`` kept continues from its last one exactly as if never stopped (the agent
+checkpoint plus the env's generators in ``episodeN.run.json``); any other interrupted seed restarts.
 
 Run::
 
@@ -170,14 +173,67 @@ def _demonstrator(env_cfg: Any, obstacles: bool, randomize: str) -> Any:
     return PrivilegedExpert(expert) if randomization(randomize).enabled else expert
 
 
+def _env_rng_state(env: Any) -> dict[str, Any]:
+    """The training env's random state between two episodes: the layout generator
+    (``np_random`` of the base env) and, under ``--randomize``, the perturbation generator."""
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv
+
+    state: dict[str, Any] = {"layout": env.unwrapped.np_random.bit_generator.state}
+    if isinstance(env, RandomizedEnv):
+        state["randomization"] = env._rng.bit_generator.state
+    return state
+
+
+def _set_env_rng_state(env: Any, state: dict[str, Any]) -> None:
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv
+
+    env.unwrapped.np_random.bit_generator.state = state["layout"]
+    if isinstance(env, RandomizedEnv):
+        env._rng.bit_generator.state = state["randomization"]
+
+
+def _run_state_path(save_dir: str | Path, seed: int, episode: int) -> Path:
+    """What a KLSAC checkpoint of ``--save-dir`` does not hold and a resumed seed needs."""
+    return Path(save_dir) / f"seed{seed}" / f"episode{episode}.run.json"
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    """A config as flat ``section.key`` items, without the fields that do not change a
+    result (``critic.workers``: the solve's threads, bit-identical)."""
+    flat = {f"{sec}.{k}": v for sec, body in config.items() if isinstance(body, dict) for k, v in body.items()}
+    flat.pop("critic.workers", None)
+    return flat
+
+
+def resumable(save_dir: str | None, seed: int, rows: list[dict[str, Any]], randomize: str) -> bool:
+    """Can an interrupted seed continue from its last checkpoint rather than restart? It can
+    when ``--save-dir`` holds the agent checkpoint of its last written row and either that
+    checkpoint's run state (the env's generators, written since 2026-12-24) or, for older
+    checkpoints of nominal training, nothing more: the nominal env draws from its generator
+    only at reset, so replaying the resets restores it (:func:`run_seed`)."""
+    if not save_dir or not rows:
+        return False
+    last = max(r["episode"] for r in rows)
+    ckpt = Path(save_dir) / f"seed{seed}" / f"episode{last}"
+    return (ckpt / "manifest.json").is_file() and (
+        _run_state_path(save_dir, seed, last).is_file() or not randomization(randomize).enabled)
+
+
 def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every: int, eval_episodes: int,
              obstacles: bool, partial: str, save_dir: str | None = None, threads: int = 1,
-             env_sets: list[str] | None = None, randomize: str = "", critic: str = "kernel") -> list[dict[str, Any]]:
+             env_sets: list[str] | None = None, randomize: str = "", critic: str = "kernel",
+             resume: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """One KLSAC seed; ``critic="mlp"``: the diagnostic arm of ``benchmarks/neural_critic.py``
-    (KLSAC's loop with a neural critic in place of the kernel solve)."""
+    (KLSAC's loop with a neural critic in place of the kernel solve).
+
+    ``resume``: the rows this seed already wrote (:func:`resumable`); training continues from
+    the checkpoint of the last one, with the env's generators restored, so the rows that
+    follow are the ones the uninterrupted run writes (tested). The checkpoint must hold the
+    same config (``critic.workers`` aside: it does not change a result)."""
     import torch
 
     from klsac_core.agent import KLSAC
+    from klsac_core.config import config_to_dict
     from klsac_core.training import train
     from ur5_sim_bridge.envs import UR5GraspEnv
 
@@ -213,16 +269,38 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
         rows.append(row)
         if save_dir:
             agent.save(Path(save_dir) / f"seed{seed}" / f"episode{done}")
+            _atomic_write(_run_state_path(save_dir, seed, done), json.dumps(_env_rng_state(env)))
         with open(partial, "a", encoding="utf-8") as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row), flush=True)
 
-    # demonstrations + pre-training (train with 0 episodes), then the checkpoint at episode 0
-    train(env, agent, 0, seed=seed, demonstrator=demonstrator)
-    t_pre = time.perf_counter()
-    checkpoint(0)
-    t0 += time.perf_counter() - t_pre  # evaluation time is not training time
-    done = 0
+    if resume:
+        rows += sorted(resume, key=lambda r: r["episode"])
+        done = rows[-1]["episode"]
+        assert save_dir is not None
+        agent = KLSAC.load(Path(save_dir) / f"seed{seed}" / f"episode{done}")
+        want, have = (_comparable(config_to_dict(c)) for c in (cfg, agent.config))
+        if want != have:
+            diff = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
+            raise ValueError(f"seed {seed}: the checkpoint at episode {done} was trained with another config "
+                             f"({', '.join(diff)}); remove its rows from {partial} to restart the seed")
+        state_file = _run_state_path(save_dir, seed, done)
+        if state_file.is_file():
+            _set_env_rng_state(env, json.loads(state_file.read_text(encoding="utf-8")))
+        else:  # an older checkpoint of nominal training: replay the resets (resumable())
+            env.reset(seed=seed)
+            for _ in range(agent.demo_episodes + done - 1):
+                env.reset()
+        prev[0] = done
+        t0 -= rows[-1]["train_wall_s"]
+        print(f"seed {seed}: resumed at episode {done}", flush=True)
+    else:
+        # demonstrations + pre-training (train with 0 episodes), then the checkpoint at episode 0
+        train(env, agent, 0, seed=seed, demonstrator=demonstrator)
+        t_pre = time.perf_counter()
+        checkpoint(0)
+        t0 += time.perf_counter() - t_pre  # evaluation time is not training time
+        done = 0
     while done < episodes:
         n = min(eval_every, episodes - done)
         train_stats += train(env, agent, n, seed=seed if done == 0 and agent.demo_episodes == 0 else None)
@@ -492,8 +570,12 @@ def main() -> int:
             done.setdefault(r["seed"], []).append(r)
     complete = {s for s, rs in done.items() if max(r["episode"] for r in rs) >= args.episodes}
     todo = [s for s in seeds if s not in complete]
-    if todo:  # an interrupted seed restarts from scratch: drop its rows
-        keep = [r for s in complete for r in done[s]]
+    # an interrupted KLSAC seed continues from its last checkpoint when --save-dir kept it
+    # (resumable()); any other restarts from scratch: drop its rows
+    resume = {s: done[s] for s in todo if args.algo == "klsac" and s in done
+              and resumable(args.save_dir, s, done[s], args.randomize)}
+    if todo:
+        keep = [r for s in complete for r in done[s]] + [r for s in todo if s in resume for r in resume[s]]
         _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
     n = len(todo)
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
@@ -502,7 +584,8 @@ def main() -> int:
         new = list(pool.map(fn, [args.config] * n, [args.set] * n, todo, [args.episodes] * n,
                             [args.eval_every] * n, [args.eval_episodes] * n, [args.obstacles] * n,
                             [str(partial)] * n, [args.save_dir] * n, [args.threads] * n,
-                            [args.env_set] * n, [args.randomize] * n))
+                            [args.env_set] * n, [args.randomize] * n,
+                            *([["kernel"] * n, [resume.get(s) for s in todo]] if args.algo == "klsac" else [])))
     rows = [r for s in seeds if s in complete for r in done[s]] + [r for rs in new for r in rs]
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
     res = {"config": args.config, "set": args.set, "env": env_id, "algo": args.algo, "commit": commit,

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -140,6 +141,60 @@ def test_learning_success_and_critic_ranking_small_run(tmp_path: Path, monkeypat
     code, err = _rejected("learning_success", ["--eval-every", "0", "--out", str(out)], "ProcessPoolExecutor",
                           monkeypatch, capsys)
     assert code not in (0, None) and "--eval-every" in err
+
+
+def _safetensors(path: Path) -> tuple[dict[str, str] | None, dict[str, np.ndarray]]:
+    """A safetensors file's metadata and arrays (the header's key order is not part of it)."""
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="numpy") as f:
+        return f.metadata(), {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+
+
+def test_learning_success_resumes_an_interrupted_seed_as_if_never_stopped(tmp_path: Path) -> None:
+    """A KLSAC seed stopped after its episode-2 checkpoint and run again to episode 4
+    writes the rows and the checkpoint the uninterrupted run writes, both from the saved
+    run state and, for a checkpoint without one, by replaying the env's resets; a resume
+    under another config is refused naming the field and keeps the rows written so far."""
+    import shutil
+
+    script = str(ROOT / "benchmarks" / "learning_success.py")
+    sets = ["--set", "agent.demo_episodes=3", "--set", "agent.warmup_steps=40", "--set", "actor.bc_pretrain_steps=10",
+            "--set", "kernel.max_size=40", "--set", "kernel.grow_interval=20", "--set", "critic.buffer_solve_interval=5"]
+
+    def run(name: str, episodes: int, *extra: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, script, "--seeds", "1", "--episodes", str(episodes), "--eval-every", "2",
+                               "--eval-episodes", "1", "--workers", "1", "--json-only", *sets, *extra,
+                               "--save-dir", str(tmp_path / f"{name}_ck"), "--out", str(tmp_path / name)],
+                              capture_output=True, text=True, timeout=300)
+
+    def rows(name: str) -> list[dict[str, object]]:
+        res = json.loads((tmp_path / f"{name}.json").read_text())
+        return [{k: v for k, v in r.items() if k != "train_wall_s"} for r in res["rows"]]
+
+    whole = run("whole", 4)
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    first = run("a", 2)
+    assert first.returncode == 0, first.stderr[-2000:]
+    for copy in ("b", "m"):  # the same interrupted seed, twice more
+        shutil.copy(tmp_path / "a.partial.jsonl", tmp_path / f"{copy}.partial.jsonl")
+        shutil.copytree(tmp_path / "a_ck", tmp_path / f"{copy}_ck")
+    run_state = tmp_path / "b_ck" / "seed1" / "episode2.run.json"
+    assert run_state.is_file()
+    run_state.unlink()  # a checkpoint written before the run state existed
+    for name in ("a", "b"):
+        proc = run(name, 4)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert "seed 1: resumed at episode 2" in proc.stdout
+        assert [r["episode"] for r in rows(name)] == [0, 2, 4] and rows(name) == rows("whole"), name
+        for f in ("policy.safetensors", "arrays.safetensors", "buffer.safetensors"):
+            got, want = (_safetensors(tmp_path / d / "seed1" / "episode4" / f) for d in (f"{name}_ck", "whole_ck"))
+            assert got[0] == want[0] and got[1].keys() == want[1].keys(), (name, f)  # metadata, names
+            for k, v in want[1].items():
+                assert got[1][k].dtype == v.dtype and np.array_equal(got[1][k], v), (name, f, k)
+    other = run("m", 4, "--set", "actor.lr=0.0001")
+    assert other.returncode != 0 and "actor.lr" in other.stderr and "another config" in other.stderr
+    assert [json.loads(x)["episode"] for x in (tmp_path / "m.partial.jsonl").read_text().splitlines()] == [0, 2]
 
 
 def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
