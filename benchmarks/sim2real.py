@@ -50,15 +50,21 @@ def conditions() -> list[tuple[str, Any]]:
 
 class _ExpertPolicy:
     """The scripted expert acting on the true state (``PrivilegedExpert``): how much of each
-    perturbation any policy could survive (the ceiling of the table, not a learned policy)."""
+    perturbation any policy could survive (the ceiling of the table, not a learned policy).
+
+    ``observed=True`` (policy path ``expert_observed``): the same expert acting on what a
+    policy observes (the perturbed state; the gripper's grasped/released flags as on a cell):
+    how much of each perturbation the sensors' error costs a controller that trusts them.
+    Not a bound on a learned policy, which may learn to correct for the error."""
 
     privileged = True
 
-    def __init__(self, obstacles: bool) -> None:
+    def __init__(self, obstacles: bool, observed: bool = False) -> None:
         from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert
         from ur5_sim_bridge.envs.randomization import PrivilegedExpert
 
-        self.expert = PrivilegedExpert(ScriptedExpert(EnvConfig(), obstacles=obstacles))
+        expert = ScriptedExpert(EnvConfig(), obstacles=obstacles)
+        self.expert = expert if observed else PrivilegedExpert(expert)
 
     def reset(self) -> None:
         self.expert.reset()
@@ -70,9 +76,10 @@ class _ExpertPolicy:
 def load_policy(path: str, obstacles: bool = False) -> Any:
     """``predict(obs, deterministic=True)`` of a KLSAC checkpoint, an exported model directory
     (``models/...``) or an SB3 ``.zip``; the
-    path ``expert``: the scripted expert on the true state (:class:`_ExpertPolicy`)."""
-    if path == "expert":
-        return _ExpertPolicy(obstacles)
+    path ``expert``: the scripted expert on the true state, ``expert_observed``: on the
+    perturbed observation (:class:`_ExpertPolicy`)."""
+    if path in ("expert", "expert_observed"):
+        return _ExpertPolicy(obstacles, observed=path == "expert_observed")
     p = Path(path)
     if p.suffix == ".zip":
         import stable_baselines3 as sb3
@@ -161,8 +168,9 @@ def plot(res: dict[str, Any], path: Path) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", action="append", required=True, metavar="NAME=PATH",
-                    help="a KLSAC checkpoint directory, an SB3 .zip, or 'expert' (the scripted expert on the "
-                         "true state: the ceiling) (repeatable)")
+                    help="a KLSAC checkpoint directory, an SB3 .zip, 'expert' (the scripted expert on the "
+                         "true state: the ceiling) or 'expert_observed' (the expert on the perturbed observation: "
+                         "what trusting the sensors costs) (repeatable)")
     ap.add_argument("--obstacles", action="store_true")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated conditions to run (default: all)")
@@ -183,8 +191,9 @@ def main() -> int:
     pols = []
     for item in args.policy:
         name, sep, path = item.partition("=")
-        if not sep or not (path == "expert" or Path(path).exists()):
-            ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert), got {item!r}")
+        if not sep or not (path in ("expert", "expert_observed") or Path(path).exists()):
+            ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert, "
+                     f"NAME=expert_observed), got {item!r}")
         pols.append((name, path))
     conds = conditions()
     if args.only:

@@ -203,7 +203,8 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     episodes each; both files and the plot; a bad --only names the option."""
     out = tmp_path / "s2r"
     script = str(ROOT / "benchmarks" / "sim2real.py")
-    proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--episodes", "2", "--only",
+    proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--policy", "observed=expert_observed",
+                           "--episodes", "2", "--only",
                            "nominal,object_size_scale", "--env-set", "observe_held_object=true", "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -211,6 +212,7 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert res["conditions"] == ["nominal", "object_size_scale"] and res["env_set"] == ["observe_held_object=true"]
     assert "`observe_held_object=true`" in Path(f"{out}.md").read_text()
     assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
+    assert res["policies"][1]["results"]["nominal"] == res["policies"][0]["results"]["nominal"]  # obs = truth
     assert Path(f"{out}.png").stat().st_size > 0 and "| nominal | 100 % (0 %) |" in Path(f"{out}.md").read_text()
     code, err = _rejected("sim2real", ["--policy", "expert=expert", "--only", "gravity", "--out", str(out)],
                           "load_policy", monkeypatch, capsys)
@@ -218,6 +220,31 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     code, err = _rejected("sim2real", ["--policy", "expert=expert", "--env-set", "no_such_field=1", "--out", str(out)],
                           "load_policy", monkeypatch, capsys)
     assert code not in (0, None) and "--env-set" in err and "no_such_field" in err
+
+
+def test_sim2real_observed_expert_acts_on_the_perturbed_state() -> None:
+    """``expert_observed`` is the scripted expert fed the perturbed observation, ``expert``
+    the same expert fed the true state; under a cube-position bias the two act differently."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    sim2real = importlib.import_module("sim2real")
+    from ur5_sim_bridge.envs import EnvConfig, ScriptedExpert, UR5GraspEnv
+    from ur5_sim_bridge.envs.randomization import RandomizationConfig, RandomizedEnv
+
+    env = RandomizedEnv(UR5GraspEnv(EnvConfig()), RandomizationConfig(object_position_bias=0.01))
+    try:
+        obs, info = env.reset(seed=5)
+        assert not np.allclose(obs, info["true_obs"])
+        observed, privileged = (sim2real.load_policy(p) for p in ("expert_observed", "expert"))
+        for pol in (observed, privileged):
+            pol.reset()
+        got_obs, got_true = observed.predict(obs, True, info), privileged.predict(obs, True, info)
+        want_obs = ScriptedExpert(EnvConfig()).act(obs, info)
+        want_true = ScriptedExpert(EnvConfig()).act(info["true_obs"], info)
+    finally:
+        env.close()
+    assert np.array_equal(got_obs, want_obs) and np.array_equal(got_true, want_true)
+    assert not np.allclose(got_obs, got_true)
 
 
 def test_critic_features_helpers_against_brute_force() -> None:
