@@ -247,6 +247,48 @@ def test_sim2real_observed_expert_acts_on_the_perturbed_state() -> None:
     assert not np.allclose(got_obs, got_true)
 
 
+def test_exploration_per_joint_reads_each_joints_std(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """exploration_per_joint on a checkpoint whose actor has a known std per action component
+    (zero log-std weights, bias log std): the closed forms of the mean/median std, the share
+    above --wide, the summed log std and the Gaussian target's sum."""
+    import math
+
+    import torch
+
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "tests" / "core"))
+    from point_env import PointReachEnv
+
+    from klsac_core.agent import KLSAC
+    from klsac_core.config import config_from_dict
+
+    env = PointReachEnv()
+    agent = KLSAC(env.observation_space, env.action_space, config_from_dict(
+        {"kernel": {"max_size": 50}, "actor": {"hidden_sizes": [16, 16]}, "agent": {"warmup_steps": 1000}}), seed=0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        a = env.action_space.sample()
+        obs2, r, te, tr, _ = env.step(a)
+        agent.observe(obs, a, float(r), obs2, te, tr)
+        obs = obs2
+    stds = [0.1, 0.8]
+    with torch.no_grad():
+        agent.actor.head.weight[2:].zero_()
+        agent.actor.head.bias[2:] = torch.log(torch.tensor(stds))
+    agent.save(tmp_path / "ck")
+    monkeypatch.setattr(sys, "argv", ["exploration_per_joint.py", "--checkpoint", str(tmp_path / "ck"), "--states", "20",
+                                      "--wide", "0.5", "--out", str(tmp_path / "e")])
+    assert importlib.import_module("exploration_per_joint").main() == 0
+    r = json.loads((tmp_path / "e.json").read_text())["runs"][0]
+    assert r["states"] == 20
+    assert np.allclose(r["mean_std"], stds, rtol=1e-6) and np.allclose(r["median_std"], stds, rtol=1e-6)
+    assert r["share_wide"] == [0.0, 1.0]
+    assert math.isclose(r["sum_log_std"], math.log(0.1) + math.log(0.8), rel_tol=1e-6)
+    assert math.isclose(r["target_sum_log_std"], -2.0 - (1.0 + math.log(2.0 * math.pi)), rel_tol=1e-12)
+    assert "| 0.10, 0.80 |" in (tmp_path / "e.md").read_text()
+
+
 def test_critic_features_helpers_against_brute_force() -> None:
     """critic_features: the action polynomial's columns are the products they name, and the
     by-layout cross-validated fit of returns that are linear in the features ranks every
