@@ -350,7 +350,30 @@ def render(res: dict[str, Any]) -> str:
         lines += ["", ranking_sentence(t), ""]
     lines += ["Figures (Figs. 2-5 of the paper and the evaluation curve): " +
               ", ".join(f"`{f}`" for f in res["figures"]), ""]
+    if res.get("checkpoint_tables"):
+        lines += ["Every checkpoint of each algorithm over its seeds (place success, worst seed, grasp, contacts, "
+                  "final distances, env steps, wall-clock), with a plot of the same name: " +
+                  ", ".join(f"`{f}`" for f in res["checkpoint_tables"]), ""]
     return "\n".join(lines)
+
+
+def checkpoint_tables(cells: dict[tuple[str, str], list[dict[str, Any]]], out: Path) -> list[str]:
+    """One ``learning_success`` table and plot per (task, algorithm) over its seeds'
+    cells, ``OUT/<task>_<algo>.{md,png}``: every checkpoint's place success (mean, std,
+    worst seed), grasp rate, contacts, final distances, env steps and wall-clock."""
+    import learning_success
+    from critic_quality import _atomic_write
+
+    names = []
+    for (task, algo), runs in sorted(cells.items()):
+        seeds = sorted(r["rows"][0]["seed"] for r in runs if r["rows"])
+        merged = {**runs[0], "rows": [row for r in runs for row in r["rows"]],
+                  "command": (".venv/bin/python benchmarks/comparison_learning.py run --algos "
+                              f"{algo} --tasks {task} --seeds {','.join(map(str, seeds))}")}
+        _atomic_write(out / f"{task}_{algo}.md", learning_success.render(merged))
+        learning_success.plot(merged, out / f"{task}_{algo}.png")
+        names.append(f"{task}_{algo}.md")
+    return names
 
 
 def report(args: argparse.Namespace) -> int:
@@ -367,6 +390,7 @@ def report(args: argparse.Namespace) -> int:
            "machine": machine(), "command": ".venv/bin/python benchmarks/comparison_learning.py report",
            "cells": sorted(p.name for p in out.glob("*_s*.json"))}
     res["figures"] = plot(cells, tasks, out)
+    res["checkpoint_tables"] = checkpoint_tables(cells, out)
     _atomic_write(out / "results.json", json.dumps(res, indent=1, allow_nan=True, default=str))
     _atomic_write(out / "results.md", render(res))
     print(out / "results.md")

@@ -44,8 +44,12 @@ def _cell(seed: int, successes: list[float], algo: str = "td3") -> dict:
         curve = [[float(10 * (ep + i)), 0.01 * i, float(i % 2)] for i in range(200)] if k else []
         rows.append({"seed": seed, "algo": algo, "episode": ep, "demo_episodes": 400, "total_episodes": 400 + ep,
                      "env_steps": 20 * (400 + ep), "train_wall_s": 10.0 * ep, "place_success": ps,
-                     "contacts": 0.1, "obstacle_contacts": 0.0, "train_curve": curve})
-    return {"rows": rows, "algo": algo}
+                     "grasp_rate": 1.0, "contacts": 0.1, "obstacle_contacts": 0.0, "final_d_gripper_cube": 0.07,
+                     "final_d_cube_target": 0.01 * (seed + 1), "train_curve": curve})
+    # the keys of a learning_success.py --json-only file that the report reads
+    return {"rows": rows, "algo": algo, "config": "config/klsac.yaml", "set": ["critic.workers=1"],
+            "env": "klsac/UR5Grasp-v0", "eval_episodes": 100, "threads": 1,
+            "machine": {"cpu": "test", "cores": 2, "python": "3", "torch": "2", "numpy": "2", "date": "today"}}
 
 
 def test_seed_summary_by_hand() -> None:
@@ -74,6 +78,13 @@ def test_report_of_a_partial_grid(tmp_path: Path) -> None:
     td3 = res["tasks"]["grasp"]["algorithms"]["td3"]
     assert td3["episodes_to_threshold"] == [800, 800] and td3["core_hours"] == pytest.approx(2 * 4000 / 3600)
     assert {"distance_grasp.png", "reward_grasp.png", "success_grasp.png"} <= set(res["figures"])
+    # every checkpoint over the seeds, one table per algorithm: TD3's two seeds at episode 200
+    # both place 90 %; their final cube-target distances are 0.01 and 0.02 m
+    assert res["checkpoint_tables"] == ["grasp_klsac.md", "grasp_td3.md"] and "`grasp_td3.md`" in md
+    td3_md = (tmp_path / "grasp_td3.md").read_text()
+    assert "--algos td3 --tasks grasp --seeds 0,1" in td3_md
+    assert "| 200 | 600 | 12000 | 0.90 ± 0.00 | 0.90 | 1.00 ± 0.00 | 0.10 ± 0.00 | 0.00 ± 0.00 | 0.070 | 0.015 | 2000 |" in td3_md
+    assert "- seed 1: 0: 0.80, 200: 0.90, 400: 0.97" in td3_md and (tmp_path / "grasp_td3.png").stat().st_size > 0
 
 
 def test_ranking_needs_separated_intervals() -> None:
