@@ -180,7 +180,7 @@ def _env_rng_state(env: Any) -> dict[str, Any]:
 
     state: dict[str, Any] = {"layout": env.unwrapped.np_random.bit_generator.state}
     if isinstance(env, RandomizedEnv):
-        state["randomization"] = env._rng.bit_generator.state
+        state["randomization"] = env.perturbation_rng.bit_generator.state
     return state
 
 
@@ -189,7 +189,7 @@ def _set_env_rng_state(env: Any, state: dict[str, Any]) -> None:
 
     env.unwrapped.np_random.bit_generator.state = state["layout"]
     if isinstance(env, RandomizedEnv):
-        env._rng.bit_generator.state = state["randomization"]
+        env.perturbation_rng.bit_generator.state = state["randomization"]
 
 
 def _run_state_path(save_dir: str | Path, seed: int, episode: int) -> Path:

@@ -73,12 +73,16 @@ class _ExpertPolicy:
         return np.asarray(self.expert.act(obs, info))
 
 
+#: The policy paths that name the scripted expert rather than a file (:class:`_ExpertPolicy`).
+EXPERTS = ("expert", "expert_observed")
+
+
 def load_policy(path: str, obstacles: bool = False) -> Any:
     """``predict(obs, deterministic=True)`` of a KLSAC checkpoint, an exported model directory
     (``models/...``) or an SB3 ``.zip``; the
     path ``expert``: the scripted expert on the true state, ``expert_observed``: on the
     perturbed observation (:class:`_ExpertPolicy`)."""
-    if path in ("expert", "expert_observed"):
+    if path in EXPERTS:
         return _ExpertPolicy(obstacles, observed=path == "expert_observed")
     p = Path(path)
     if p.suffix == ".zip":
@@ -191,7 +195,7 @@ def main() -> int:
     pols = []
     for item in args.policy:
         name, sep, path = item.partition("=")
-        if not sep or not (path in ("expert", "expert_observed") or Path(path).exists()):
+        if not sep or not (path in EXPERTS or Path(path).exists()):
             ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert, "
                      f"NAME=expert_observed), got {item!r}")
         pols.append((name, path))

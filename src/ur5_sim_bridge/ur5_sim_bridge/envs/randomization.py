@@ -173,6 +173,12 @@ class RandomizedEnv(gym.Wrapper):
     def base(self) -> Any:
         return self.env.unwrapped
 
+    @property
+    def perturbation_rng(self) -> np.random.Generator:
+        """The generator of the perturbations (reseeded by a seeded reset); its
+        ``bit_generator.state`` is what a resumed training run restores."""
+        return self._rng
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         cfg = self.config
         if seed is not None:  # the same reset seed: the same perturbation
