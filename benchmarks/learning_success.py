@@ -143,14 +143,9 @@ def _env_config(env_sets: list[str]) -> Any:
 def randomization(spec: str) -> Any:
     """``--randomize``: a preset name of ``ur5_sim_bridge.envs.randomization`` (none, cell) or a
     YAML file (relative to the repo) with a ``randomization:`` mapping."""
-    import yaml
+    from ur5_sim_bridge.envs.randomization import load_randomization
 
-    from ur5_sim_bridge.envs.randomization import RandomizationConfig, preset
-
-    if not spec or spec in ("none", "cell"):
-        return preset(spec or "none")
-    data = yaml.safe_load((ROOT / spec).read_text(encoding="utf-8")) or {}
-    return RandomizationConfig.from_dict(data.get("randomization", data))
+    return load_randomization(spec, ROOT)
 
 
 def _training_env(env_cfg: Any, obstacles: bool, randomize: str, seed: int) -> Any:

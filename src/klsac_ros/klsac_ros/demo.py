@@ -13,7 +13,10 @@
    loop) through the same supervisor as ``klsac_ros bringup``;
 3. runs ``--episodes`` evaluation episodes over topics (reset service with seeds
    ``--seed``, ``--seed + 1``, ...), and the same seeds in-process with the ground-truth
-   object pose for reference;
+   object pose for reference; with ``--randomize cell`` sim_node perturbs every episode
+   (issue 17: physics, latency, joint calibration offset, drawn from the reset seed) and the
+   in-process reference runs in the same worlds, so the gap between the two is what the
+   perception on rendered frames costs;
 4. prints a summary (grasp and place success, mean final distances, per-step policy
    latency), writes ``<out>/summary.json`` and a picture of one trajectory,
    ``<out>/trajectory.png``. The nodes' logs are in ``<out>/logs/``.
@@ -117,19 +120,23 @@ def train_checkpoint(
 
 
 def evaluate_in_process(
-    checkpoint: Path, seeds: Sequence[int], obstacles: bool = False, env_config: Path | None = None
+    checkpoint: Path, seeds: Sequence[int], obstacles: bool = False, env_config: Path | None = None,
+    randomization: Any = None,
 ) -> list[dict[str, Any]]:
     """Run the checkpoint's actor in-process (ground truth) on ``seeds`` with
-    ``klsac_core.training.evaluate``; one dict per episode."""
+    ``klsac_core.training.evaluate``; one dict per episode. ``randomization`` (a
+    ``RandomizationConfig``): the episodes in the worlds ``sim_node`` draws for those seeds."""
     import torch
 
     from klsac_core.policy import ActorPolicy
     from klsac_core.training import evaluate
     from ur5_sim_bridge.envs import UR5GraspEnv
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv
 
     torch.set_num_threads(1)
     policy = ActorPolicy.from_checkpoint(checkpoint)
-    env = UR5GraspEnv(str(env_config) if env_config else None, obstacles=obstacles)
+    base = UR5GraspEnv(str(env_config) if env_config else None, obstacles=obstacles)
+    env: Any = RandomizedEnv(base, randomization) if randomization is not None and randomization.enabled else base
     out = []
     try:
         for s in seeds:
@@ -139,7 +146,7 @@ def evaluate_in_process(
                     "seed": int(s),
                     "success": bool(st.success),
                     "final_success": bool(st.final_distances.get("dist_object_target", math.inf)
-                                          <= env.cfg.success_tolerance),
+                                          <= base.cfg.success_tolerance),
                     "length": st.length,
                     "episode_return": st.episode_return,
                     "final_gripper_object_distance": st.final_distances.get("dist_object_gripper", math.nan),
@@ -149,6 +156,21 @@ def evaluate_in_process(
     finally:
         env.close()
     return out
+
+
+def fixed_extrinsic_overrides(env_config: Path | None = None) -> list[tuple[str, str, Any]]:
+    """``object_localizer`` on the simulated camera's true extrinsic (``calibration_mode:
+    fixed``), for randomised worlds: the calibration marker lies on the table, so a
+    perturbed table height would shift a marker calibration; a cell's hand-eye calibration
+    is done once, on the real table."""
+    from klsac_common.geometry import transform_to_pose
+    from ur5_sim_bridge.envs.camera import look_at
+    from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+
+    cfg = load_env_config(str(env_config)) if env_config else EnvConfig()
+    pose = transform_to_pose(look_at(cfg.camera_eye, cfg.camera_target, cfg.camera_up))
+    return [("object_localizer", "calibration_mode", "fixed"),
+            ("object_localizer", "camera_extrinsic", [float(v) for v in pose])]
 
 
 def plot_trajectory(result: EpisodeResult, path: Path, title: str = "") -> Path:
@@ -213,6 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", type=Path, default=None, help="nodes YAML (default: klsac_ros's config/nodes.yaml)")
     parser.add_argument("--obstacles", action="store_true", help="obstacle task (21-D state)")
     parser.add_argument("--env-config", type=Path, default=None, help="ur5_sim_bridge EnvConfig YAML")
+    parser.add_argument("--randomize", default="",
+                        help="domain randomisation of sim_node (none, cell, or a YAML file with a 'randomization:' "
+                             "mapping); the in-process reference runs in the same worlds with the true cube position")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default <repo>/runs/demo)")
     parser.add_argument("--step-timeout", type=float, default=15.0, help="episode stalls after this long idle [s]")
     parser.add_argument("--no-plot", action="store_true")
@@ -255,7 +280,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         t = report["training"]
         print(f"trained {t['episodes']} episodes in {t['seconds']:.0f} s -> {checkpoint}", flush=True)
     seeds = [args.seed + i for i in range(args.episodes)]
-    reference = evaluate_in_process(checkpoint, seeds, args.obstacles, args.env_config)
+    from ur5_sim_bridge.envs.randomization import load_randomization
+
+    randomize = args.randomize
+    if randomize and randomize not in ("none", "cell"):
+        randomize = str(Path(randomize).resolve())
+    try:
+        rnd = load_randomization(randomize).without_object_observation()
+    except ValueError as err:
+        print(f"demo: --randomize: {err}", file=sys.stderr)
+        return 2
+    if rnd.enabled:
+        report["randomization"] = {"spec": args.randomize, "sim_node": rnd.to_dict()}
+    reference = evaluate_in_process(checkpoint, seeds, args.obstacles, args.env_config, rnd)
     report["in_process"] = reference
 
     overrides: list[tuple[str, str, Any]] = [("policy_node", "checkpoint", str(checkpoint))]
@@ -263,6 +300,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(("sim_node", "obstacles", True))
     if args.env_config:
         overrides += [("sim_node", "env_config", str(args.env_config)), ("policy_node", "env_config", str(args.env_config))]
+    if rnd.enabled:
+        overrides.append(("sim_node", "randomization", randomize))
+        nodes_yaml = args.config or default_config_path()
+        if "object_localizer" in [n.key for n in load_profile(nodes_yaml, args.profile, []).nodes]:
+            overrides += fixed_extrinsic_overrides(args.env_config)
     overrides += [parse_override(o) for o in args.override]
     profile = load_profile(args.config or default_config_path(), args.profile, overrides)
     keys = [n.key for n in profile.nodes]
@@ -348,6 +390,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"  in-process reference   place success {ref_success:.0%} on the same seeds (ground truth, at the end); "
         f"{agree}/{n} episodes agree"
     )
+    if rnd.enabled:
+        print(f"  randomization          sim_node {args.randomize}: the same perturbed worlds in both")
     print(f"  stalled episodes       {summary['stalled']}")
     print(f"  evaluation wall time   {t_eval:.1f} s ({summary['mean_episode_wall_time']:.2f} s/episode)")
     if png:

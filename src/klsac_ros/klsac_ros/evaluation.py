@@ -65,7 +65,11 @@ class EpisodeResult:
         unanswered: non-terminal states whose JointIncrement record never arrived here
             (within the grace period after the episode end).
         unanswered_steps: their task-status step numbers (a diagnostic).
-        gripper_path / object_path / perceived_path: (n, 3) positions per step.
+        gripper_path / object_path / perceived_path: (n, 3) positions per step (the gripper
+            by forward kinematics of the reported joints).
+        perception_errors_mm: per step with both, |perceived - ground-truth cube position| [mm]
+            (the perceived pose of that step's stamp).
+        perception_missing: steps without a perceived pose of their stamp.
         target: target position.
     """
 
@@ -90,6 +94,8 @@ class EpisodeResult:
     gripper_path: list[list[float]] = field(default_factory=list)
     object_path: list[list[float]] = field(default_factory=list)
     perceived_path: list[list[float]] = field(default_factory=list)
+    perception_errors_mm: list[float] = field(default_factory=list)
+    perception_missing: int = 0
     target: list[float] = field(default_factory=list)
 
     def to_dict(self, with_paths: bool = False) -> dict[str, Any]:
@@ -265,6 +271,10 @@ class EpisodeRunner(Node):
                 result.object_path.append(self._gt[k].tolist())
             if k in self._perceived:
                 result.perceived_path.append(self._perceived[k].tolist())
+                if k in self._gt:
+                    result.perception_errors_mm.append(1e3 * float(np.linalg.norm(self._perceived[k] - self._gt[k])))
+            else:
+                result.perception_missing += 1
         cmds = [c for c in self._commands if stamp_to_ns(c.header.stamp) in statuses]
         result.latencies_ms = [float(c.latency_ms) for c in cmds if c.sent]
         result.compute_ms = [float(c.compute_ms) for c in cmds if c.sent]

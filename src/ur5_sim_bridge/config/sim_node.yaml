@@ -4,6 +4,7 @@
   ros__parameters:
     env_config: ""            # EnvConfig YAML of ur5_sim_bridge ("" = defaults)
     obstacles: false          # true: obstacle task (21-D state)
+    randomization: ""         # domain randomisation: "" (off), cell, or a YAML file (sim_node.py docstring)
     seed: 0                   # seed of the start-up episode
     lockstep: true            # one control step per command; false: real time
     control_rate: 0.0         # real time [Hz] (0: 1 / env control period = 24 Hz)

@@ -69,6 +69,18 @@ as on a cell.
 Every message of one control step carries the same header stamp: the simulated time,
 ``steps * control_period`` (``/clock`` publishes it). ``/joint_states`` goes out last.
 
+Domain randomisation
+--------------------
+``randomization:=cell`` (or a YAML file with a ``randomization:`` mapping; default off)
+perturbs each episode as :class:`ur5_sim_bridge.envs.randomization.RandomizedEnv` does
+in-process, drawn from the reset seed by the same function (``draw_episode``): the same
+seed gives the same cube mass, friction and size, table height, actuation latency and joint
+calibration offset in both. The offset is the driver's: ``/joint_states``, the TCP pose and
+``/tf`` report the true joints plus the offset, and commands are read in that frame (the arm
+executes ``command - offset``). The cube-position noise and bias are not applied here: over
+topics the observed cube comes from the localiser on the rendered frames, whose error is the
+real one of that pipeline; ``/klsac/sim/object_pose`` and the task status stay the truth.
+
 Modes
 -----
 * ``lockstep:=true`` (default): each accepted command advances exactly one control step
@@ -130,6 +142,7 @@ from ur5_sim_bridge.conversions import (
 from ur5_sim_bridge.envs import UR5GraspEnv
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_NAMES, fk_dh
+from ur5_sim_bridge.envs.randomization import draw_episode, episode_rng, load_randomization
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.robot_tf import (
     camera_transforms,
@@ -182,6 +195,8 @@ TOPICS = {
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("env_config", "", "EnvConfig YAML ('' = defaults)"),
     ParamSpec("obstacles", False, "obstacle task (21-D state) instead of plain grasping"),
+    ParamSpec("randomization", "", "domain randomisation: '' or 'none' (off), 'cell', or a YAML file with a "
+              "'randomization:' mapping (ur5_sim_bridge.envs.randomization; drawn per reset from its seed)"),
     ParamSpec("seed", 0, "seed of the first episode (reset at start-up)", (0, 2**31 - 1)),
     ParamSpec("lockstep", True, "advance one control step per command; false: real time"),
     ParamSpec("control_rate", 0.0, "real time: control steps per second (0: 1 / env control period)", (0.0, 1000.0)),
@@ -250,6 +265,20 @@ class SimNode(Node):
         self.set_io_refused = 0
         self.env = UR5GraspEnv(cfg, obstacles=bool(p["obstacles"]))
         self.cfg = cfg
+        # domain randomisation (issue 17): the world's physics, the latency and the joint
+        # calibration offset; the cube-position noise and bias are the perception's to make
+        try:
+            rnd = load_randomization(str(p["randomization"]))
+        except (ValueError, TypeError, OSError) as err:
+            raise ValueError(f"sim_node parameter 'randomization': {err}") from err
+        if rnd.object_position_noise or rnd.object_position_bias:
+            self.get_logger().info(
+                "randomization: object_position_noise / object_position_bias are not applied by sim_node "
+                "(the object localiser on the rendered frames makes the observed cube's error)")
+        self.randomization = rnd.without_object_observation()
+        self._rnd_rng = np.random.default_rng()
+        self._joint_offset = np.zeros(6)
+        self.episode_draw: dict[str, Any] = {}
         self._lockstep = bool(p["lockstep"])
         self._throttle = float(p["log_throttle"])
         self._period_ns = int(round(cfg.control_period * 1e9))
@@ -343,7 +372,22 @@ class SimNode(Node):
 
     # -- episode ---------------------------------------------------------------------------
     def reset_episode(self, seed: int) -> int:
-        """Reset the env (seed >= 0 reseeds) and publish the first state; returns its stamp [ns]."""
+        """Reset the env (seed >= 0 reseeds, and under ``randomization`` draws the episode's
+        perturbation from that seed as ``RandomizedEnv`` does) and publish the first state;
+        returns its stamp [ns]."""
+        rnd = self.randomization
+        if rnd.enabled:
+            if seed >= 0:
+                self._rnd_rng = episode_rng(int(seed))
+            draw = draw_episode(rnd, self.cfg, self._rnd_rng)
+            self.env.set_episode_physics(draw.physics if rnd.physics else None)
+            self._joint_offset = draw.joint_offset
+            self.episode_draw = draw.to_dict()
+            d = draw.physics
+            self.get_logger().info(
+                f"randomization, seed {seed}: cube mass {d.object_mass:.3f} kg, friction {d.object_friction:.3f}, "
+                f"size {d.object_size * 1e3:.1f} mm, table {d.table_height_offset * 1e3:+.1f} mm, latency "
+                f"{d.latency_substeps} substeps, joint offset {np.round(draw.joint_offset, 4).tolist()} rad")
         self.env.reset(seed=int(seed) if seed >= 0 else None)
         self._seed = int(seed)
         self._episode += 1
@@ -449,7 +493,7 @@ class SimNode(Node):
             "sim_time_s": self._sim_ns * 1e-9, "gripper_mode": self._p["gripper_mode"],
             "gripper_closed": self.env.gripper_closed, "set_io_calls": self.set_io_calls,
             "set_io_refused": self.set_io_refused, "commands_superseded": self.commands_superseded,
-            "commands_lost": self.commands_lost,
+            "commands_lost": self.commands_lost, "randomization": str(self._p["randomization"]) or "none",
         }
         if not self._program_running:
             return 1, "robot program stopped: commands are dropped", values
@@ -532,7 +576,7 @@ class SimNode(Node):
         else:
             self._received()
             start = stamp_ns if stamp_ns > 0 else self._sim_ns
-            q_now = self._hold if self._hold is not None else self.env.joint_positions()
+            q_now = self._hold if self._hold is not None else self.measured_joint_positions()
             self._trajectory = (start, np.array(q_now), points)
             self._hold = None
 
@@ -548,7 +592,9 @@ class SimNode(Node):
         if self._episode_over and self._p["end_episodes"]:
             self._reject(f"episode {self._episode} is over: call {TOPICS['reset']}")
             return
-        _, reward, terminated, truncated, info = self.env.set_joint_targets(q_target)
+        # commands are in the measured joints' frame (what /joint_states said): under a
+        # calibration offset the arm executes them on its true joints
+        _, reward, terminated, truncated, info = self.env.set_joint_targets(np.asarray(q_target) - self._joint_offset)
         self.steps_total += 1
         self._sim_ns += self._period_ns
         self._reward = float(reward)
@@ -640,7 +686,7 @@ class SimNode(Node):
         if self._clock_pub is not None:
             self._clock_pub.publish(Clock(clock=stamp))
         state = env.task_state()
-        q = env.joint_positions()
+        q = self.measured_joint_positions()
         obj_pos, obj_quat = env.object_pose()
         self._target_pub.publish(pose_msg(state.target, stamp, "base_link"))
         self._obstacles_pub.publish(pose_array_msg(state.obstacles, stamp, "base_link"))
@@ -658,7 +704,7 @@ class SimNode(Node):
         status.truncated = self._truncated
         status.reward = self._reward
         status.episode_return = self._return
-        g = env.gripper_centre()
+        g = env.gripper_centre()  # the task's truth, whatever the joints' calibration says
         status.gripper_object_distance = float(np.linalg.norm(obj_pos - g))
         status.object_target_distance = float(np.linalg.norm(obj_pos - state.target))
         self._status_pub.publish(status)
@@ -669,6 +715,13 @@ class SimNode(Node):
             self._publish_tf(stamp, q, obj_pos, obj_quat, state.target)
         self._js_pub.publish(joint_state_msg(q, stamp, env.joint_velocities()))
         self._last_publish = time.monotonic()
+
+    def measured_joint_positions(self) -> np.ndarray:
+        """The joints as the driver reports them: the simulator's plus the episode's
+        calibration offset (``randomization.joint_offset``; zero when off). ``/joint_states``,
+        the TCP pose and ``/tf`` are computed from these, as on a cell whose kinematic model
+        is off by that much; commands are read in the same frame."""
+        return self.env.joint_positions() + self._joint_offset
 
     def destroy_node(self) -> None:
         try:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any, NoReturn, SupportsFloat
 
 import gymnasium as gym
@@ -51,7 +52,10 @@ from numpy.typing import NDArray
 from . import task
 from .kinematics import gripper_centre
 
-__all__ = ["PERTURBATIONS", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig", "RandomizedEnv", "preset"]
+__all__ = [
+    "PERTURBATIONS", "EpisodeDraw", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig", "RandomizedEnv",
+    "draw_episode", "episode_rng", "load_randomization", "preset",
+]
 
 Range = tuple[float, float]
 
@@ -129,6 +133,11 @@ class RandomizationConfig:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in fields(self)}
 
+    def without_object_observation(self) -> RandomizationConfig:
+        """This config without the synthetic cube-position noise and bias: what ``sim_node``
+        applies, where a localiser on rendered frames makes the observation's error itself."""
+        return dataclasses.replace(self, object_position_noise=0.0, object_position_bias=0.0)
+
     def only(self, name: str) -> RandomizationConfig:
         """This config with every perturbation but ``name`` switched off."""
         if name not in {f.name for f in fields(self)}:
@@ -151,6 +160,65 @@ def preset(name: str) -> RandomizationConfig:
             object_position_noise=0.002, object_position_bias=0.003,
         )
     raise ValueError(f"unknown randomization preset {name!r} (none, cell)")
+
+
+def load_randomization(spec: str, base: Path | None = None) -> RandomizationConfig:
+    """A :class:`RandomizationConfig` from a preset name (``""``/``"none"``, ``"cell"``) or a
+    YAML file (relative paths against ``base``, default the working directory) holding a
+    ``randomization:`` mapping (or the mapping itself). Errors name the file and the field."""
+    if not spec or spec in ("none", "cell"):
+        return preset(spec or "none")
+    import yaml
+
+    path = Path(spec)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    if not path.is_file():
+        raise ValueError(f"randomization: {spec!r} is neither a preset (none, cell) nor a YAML file")
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"randomization: {path} must hold a mapping")
+    section = data.get("randomization", data)
+    if not isinstance(section, dict):
+        raise ValueError(f"randomization: {path}: 'randomization' must be a mapping")
+    return RandomizationConfig.from_dict(section)
+
+
+def episode_rng(seed: int) -> np.random.Generator:
+    """The perturbation generator of the episode reset with ``seed``: the in-process
+    :class:`RandomizedEnv` and ``sim_node`` draw the same world from the same reset seed."""
+    return np.random.default_rng([int(seed), 0x5EED])
+
+
+@dataclass(frozen=True)
+class EpisodeDraw:
+    """One episode's perturbation (:func:`draw_episode`)."""
+
+    physics: EpisodePhysics
+    joint_offset: NDArray[np.float64]
+    object_position_bias: NDArray[np.float64]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self.physics), "joint_offset": self.joint_offset.tolist(),
+                "object_position_bias": self.object_position_bias.tolist()}
+
+
+def draw_episode(cfg: RandomizationConfig, nominal: Any, rng: np.random.Generator) -> EpisodeDraw:
+    """Draw one episode's perturbation under ``cfg`` around the env config ``nominal``
+    (``EnvConfig``: cube mass, friction, size, substeps, physics step). The order of the
+    draws is fixed (physics, joint offset, bias): a field switched off draws nothing after
+    the physics, so the physical world of a seed does not depend on the observation fields."""
+    physics = EpisodePhysics(
+        object_mass=nominal.object_mass * float(rng.uniform(*cfg.object_mass_scale)),
+        object_friction=nominal.object_friction * float(rng.uniform(*cfg.object_friction_scale)),
+        object_size=nominal.object_size * float(rng.uniform(*cfg.object_size_scale)),
+        table_height_offset=float(rng.uniform(*cfg.table_height_offset)),
+        latency_substeps=min(nominal.substeps - 1,
+                             int(round(float(rng.uniform(*cfg.action_latency)) / nominal.physics_time_step))),
+    )
+    offset = rng.uniform(-cfg.joint_offset, cfg.joint_offset, size=6) if cfg.joint_offset else np.zeros(6)
+    bias = rng.normal(0.0, cfg.object_position_bias, size=3) if cfg.object_position_bias else np.zeros(3)
+    return EpisodeDraw(physics, offset, bias)
 
 
 class RandomizedEnv(gym.Wrapper):
@@ -180,26 +248,14 @@ class RandomizedEnv(gym.Wrapper):
         return self._rng
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        cfg = self.config
         if seed is not None:  # the same reset seed: the same perturbation
-            self._rng = np.random.default_rng([int(seed), 0x5EED])
-        rng = self._rng
+            self._rng = episode_rng(seed)
         base = self.base
-        nominal = base.cfg
-        physics = EpisodePhysics(
-            object_mass=nominal.object_mass * float(rng.uniform(*cfg.object_mass_scale)),
-            object_friction=nominal.object_friction * float(rng.uniform(*cfg.object_friction_scale)),
-            object_size=nominal.object_size * float(rng.uniform(*cfg.object_size_scale)),
-            table_height_offset=float(rng.uniform(*cfg.table_height_offset)),
-            latency_substeps=min(nominal.substeps - 1,
-                                 int(round(float(rng.uniform(*cfg.action_latency)) / nominal.physics_time_step))),
-        )
-        base.set_episode_physics(physics if cfg.physics else None)
-        self._offset = rng.uniform(-cfg.joint_offset, cfg.joint_offset, size=6) if cfg.joint_offset else np.zeros(6)
-        self._bias = rng.normal(0.0, cfg.object_position_bias, size=3) if cfg.object_position_bias else np.zeros(3)
+        draw = draw_episode(self.config, base.cfg, self._rng)
+        base.set_episode_physics(draw.physics if self.config.physics else None)
+        self._offset, self._bias = draw.joint_offset, draw.object_position_bias
         obs, info = self.env.reset(seed=seed, options=options)
-        self._draw = {**dataclasses.asdict(physics), "joint_offset": self._offset.tolist(),
-                      "object_position_bias": self._bias.tolist()}
+        self._draw = draw.to_dict()
         info = {**info, "randomization": self._draw, "true_obs": obs}
         return self._observe(obs), info
 

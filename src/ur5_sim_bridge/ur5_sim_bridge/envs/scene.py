@@ -302,6 +302,11 @@ class Scene:
         ]
         self._hazards = frozenset([self.table, *self.obstacles])
         self.place_target(target_pos, dz)
+        # the calibration marker lies on the table: it rises and sinks with it (else a raised
+        # table would hide it); calib_pose stays the configured, believed pose
+        centre = np.asarray(cfg.calibration_marker_position) - [0.0, 0.0, _CALIB_TILE_THICKNESS / 2 - dz]
+        c.resetBasePositionAndOrientation(self.calibration_tile, centre.tolist(),
+                                          c.getQuaternionFromEuler([0.0, 0.0, cfg.calibration_marker_yaw]))
         for j in (*self.arm_joints, self.left_finger, self.right_finger):
             c.resetJointState(self.robot, j, 0.0, 0.0)
         self.set_arm_positions(q)
