@@ -41,11 +41,15 @@ from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E4
 
 
 def conditions() -> list[tuple[str, Any]]:
-    """``(name, RandomizationConfig)``: nominal, each perturbation alone, all together."""
+    """``(name, RandomizationConfig)``: nominal, each perturbation alone (the camera pose error
+    from ``preset("cell_camera")``, the rest from ``preset("cell")``), all together
+    (``cell``), and all together with the camera pose error in place of the cube-position bias
+    (``all_camera``: ``cell_camera``)."""
     from ur5_sim_bridge.envs.randomization import PERTURBATIONS, preset
 
-    cell = preset("cell")
-    return [("nominal", preset("none")), *((name, cell.only(name)) for name in PERTURBATIONS), ("all", cell)]
+    cell, camera = preset("cell"), preset("cell_camera")
+    alone = [(name, (cell if cell.only(name).enabled else camera).only(name)) for name in PERTURBATIONS]
+    return [("nominal", preset("none")), *alone, ("all", cell), ("all_camera", camera)]
 
 
 class _ExpertPolicy:
@@ -210,7 +214,8 @@ def main() -> int:
 
     res: dict[str, Any] = {
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "episodes": args.episodes,
-        "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(), "policies": [],
+        "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(),
+        "preset_camera": preset("cell_camera").to_dict(), "policies": [],
         "env_set": args.env_set,
         "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
                                  check=False).stdout.strip(),

@@ -313,3 +313,23 @@ def test_critic_features_helpers_against_brute_force() -> None:
     q = feats.supervised_cv(phi, g, layout, 1e-9)
     assert ranking_agreement(q, g)["spearman"] == pytest.approx(1.0)
     assert ranking_agreement(feats.supervised_advantage_cv(phi, g, layout, 1e-9), g)["spearman"] == pytest.approx(1.0)
+
+
+def test_sim2real_topics_rates_and_intervals() -> None:
+    """sim2real_topics: Wilson intervals against published values (9/10: 0.596-0.982; 0/10:
+    0-0.278) and the demo summary read episode by episode."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    mod = importlib.import_module("sim2real_topics")
+    np.testing.assert_allclose(mod.wilson(9, 10), (0.596, 0.982), atol=5e-4)
+    np.testing.assert_allclose(mod.wilson(0, 10), (0.0, 0.278), atol=5e-4)
+    eps = [{"final_success": s, "grasped": True, "collision": c, "stalled": False, "length": 19,
+            "perception_errors_mm": e, "perception_missing": m}
+           for s, c, e, m in ((True, False, [1.0, 3.0], 18), (False, True, [2.0], 19), (True, False, [], 20))]
+    ref = [{"final_success": s} for s in (True, True, False)]
+    out = mod.summarize_topics({"episodes": eps, "in_process": ref, "summary": {"latency_ms_p50": 2.0},
+                                "evaluation_seconds": 9.0})
+    assert (out["topics"]["k"], out["topics"]["n"], out["topics"]["contacts"]) == (2, 3, 1 / 3)
+    assert out["same_worlds_true_cube"]["k"] == 2 and out["agreeing_episodes"] == 1
+    e = out["perception_error_mm"]
+    assert (e["steps"], e["missing_steps"], e["states"], e["median"], e["max"]) == (3, 57, 60, 2.0, 3.0)

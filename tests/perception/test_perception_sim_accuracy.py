@@ -107,3 +107,44 @@ def test_ground_truth_conventions(sim: Any, rendered: list) -> None:
     np.testing.assert_allclose(T_m[:3, 3] - T_m[:3, 2] * sim.cfg.object_size / 2, pos, atol=1e-9)
     frame = rendered[0][0]
     assert frame.rgb.shape == (480, 640, 3) and frame.depth_mm.dtype == np.uint16
+
+
+def test_camera_pose_error_is_what_the_localiser_sees(sim: Any) -> None:
+    """Issue 17: ``randomization.camera_pose_error`` renders from the moved camera; the
+    localiser on those frames, on the believed extrinsic, reports the cube where the
+    in-process observation puts it in closed form (``believed * true^-1``), not where it is."""
+    from ur5_sim_bridge.envs.randomization import (
+        RandomizationConfig,
+        RandomizedEnv,
+        observed_through_camera_error,
+    )
+
+    env = RandomizedEnv(envs.UR5GraspEnv(), RandomizationConfig(camera_pose_error=(0.01, 0.02)))
+    loc = _localizer(sim)
+    believed = env.base.camera_pose()
+    to_obs, to_true, seen = [], [], 0
+    try:
+        for seed in range(12):
+            obs, info = env.reset(seed=5000 + seed)
+            delta = info["randomization"]["camera_delta"]
+            true_pos, _ = env.base.object_pose()
+            expected = observed_through_camera_error(true_pos, believed, delta)
+            np.testing.assert_allclose(obs[9:12], expected, atol=1e-6)  # the 15-D state's cube b
+            frame = env.base.render_rgbd()
+            assert not np.allclose(frame.T_base_camera, believed)  # rendered from the moved camera
+            intr = CameraIntrinsics(frame.K)
+            try:
+                got = loc.locate_object(loc.detect(to_bgr(frame.rgb, "rgb8")), depth_to_metres(frame.depth_mm, "16UC1"),
+                                        intr, believed).position
+            except PerceptionError:
+                continue
+            seen += 1
+            to_obs.append(1000 * float(np.linalg.norm(got - expected)))
+            to_true.append(1000 * float(np.linalg.norm(got - true_pos)))
+    finally:
+        env.close()
+    print(f"camera pose error: perceived - observed median {np.median(to_obs):.2f} mm, perceived - true median "
+          f"{np.median(to_true):.2f} mm ({seen} frames)")
+    assert seen >= 10
+    assert np.median(to_obs) <= 1.5, to_obs  # the perception's own accuracy
+    assert np.median(to_true) >= 6.0, to_true  # the camera error moved it

@@ -157,6 +157,7 @@ def test_same_seed_same_perturbation() -> None:
     ({"object_mass_scale": [2.0, 1.0]}, "object_mass_scale"), ({"joint_offset": -1}, "joint_offset"),
     ({"action_latency": [0.0, 0.1]}, "action_latency"), ({"table_height_offset": [0, 0.2]}, "table_height_offset"),
     ({"object_position_noise": 1.0}, "object_position_noise"), ({"cube_colour": 1}, "cube_colour"),
+    ({"camera_pose_error": [0.1, 0.0]}, "camera_pose_error"), ({"camera_pose_error": [0.0]}, "camera_pose_error"),
 ])
 def test_bad_config_names_the_field(data: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
@@ -195,3 +196,35 @@ def test_privileged_expert_sees_the_true_state() -> None:
     finally:
         env.close()
         bare.close()
+
+
+def test_camera_delta_is_the_rigid_motion_pybullet_builds() -> None:
+    """Rodrigues' formula against pybullet's axis-angle quaternion -> matrix."""
+    import pybullet as pb
+
+    from ur5_sim_bridge.envs.randomization import camera_delta_transform
+
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        d = np.concatenate([rng.normal(0, 0.01, 3), rng.normal(0, 0.3, 3)])
+        theta = float(np.linalg.norm(d[3:]))
+        q = pb.getQuaternionFromAxisAngle((d[3:] / theta).tolist(), theta)
+        T = camera_delta_transform(d)
+        np.testing.assert_allclose(T[:3, :3], np.reshape(pb.getMatrixFromQuaternion(q), (3, 3)), atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], d[:3])
+    np.testing.assert_array_equal(camera_delta_transform(np.zeros(6)), np.eye(4))
+
+
+def test_camera_preset_keeps_every_other_draw_of_the_seed() -> None:
+    """``cell_camera`` = ``cell`` with the camera error in place of the bias: for a seed the
+    world (physics, latency, joint offset) is the one ``cell`` draws, so the tables compare."""
+    from ur5_sim_bridge.envs.randomization import draw_episode, episode_rng
+
+    nominal = EnvConfig()
+    for seed in (1_000_000, 1_000_001, 17):
+        a = draw_episode(preset("cell"), nominal, episode_rng(seed))
+        b = draw_episode(preset("cell_camera"), nominal, episode_rng(seed))
+        assert dataclasses.replace(b.physics, camera_delta=a.physics.camera_delta) == a.physics
+        np.testing.assert_array_equal(a.joint_offset, b.joint_offset)
+        assert not any(a.physics.camera_delta) and np.linalg.norm(b.physics.camera_delta) > 0
+        np.testing.assert_array_equal(b.object_position_bias, np.zeros(3))

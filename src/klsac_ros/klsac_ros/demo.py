@@ -280,19 +280,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         t = report["training"]
         print(f"trained {t['episodes']} episodes in {t['seconds']:.0f} s -> {checkpoint}", flush=True)
     seeds = [args.seed + i for i in range(args.episodes)]
-    from ur5_sim_bridge.envs.randomization import load_randomization
+    from ur5_sim_bridge.envs.randomization import PRESETS, load_randomization
 
     randomize = args.randomize
-    if randomize and randomize not in ("none", "cell"):
+    if randomize and randomize not in PRESETS:
         randomize = str(Path(randomize).resolve())
     try:
-        rnd = load_randomization(randomize).without_object_observation()
+        rnd = load_randomization(randomize)
     except ValueError as err:
         print(f"demo: --randomize: {err}", file=sys.stderr)
         return 2
     if rnd.enabled:
-        report["randomization"] = {"spec": args.randomize, "sim_node": rnd.to_dict()}
-    reference = evaluate_in_process(checkpoint, seeds, args.obstacles, args.env_config, rnd)
+        report["randomization"] = {"spec": args.randomize, "sim_node": rnd.without_object_observation().to_dict()}
+    # the same worlds, the cube observed where it is (sim_node applies the camera pose error
+    # to its rendering; the cube-position noise and bias are left to the perception)
+    reference = evaluate_in_process(checkpoint, seeds, args.obstacles, args.env_config, rnd.true_cube())
     report["in_process"] = reference
 
     overrides: list[tuple[str, str, Any]] = [("policy_node", "checkpoint", str(checkpoint))]

@@ -77,9 +77,11 @@ in-process, drawn from the reset seed by the same function (``draw_episode``): t
 seed gives the same cube mass, friction and size, table height, actuation latency and joint
 calibration offset in both. The offset is the driver's: ``/joint_states``, the TCP pose and
 ``/tf`` report the true joints plus the offset, and commands are read in that frame (the arm
-executes ``command - offset``). The cube-position noise and bias are not applied here: over
-topics the observed cube comes from the localiser on the rendered frames, whose error is the
-real one of that pipeline; ``/klsac/sim/object_pose`` and the task status stay the truth.
+executes ``command - offset``). A camera pose error (``preset cell_camera``) moves the camera
+the frames are rendered from, while ``/tf_static`` keeps the believed pose. The cube-position
+noise and bias are not applied here: over topics the observed cube comes from the localiser
+on the rendered frames, whose error is the real one of that pipeline;
+``/klsac/sim/object_pose`` and the task status stay the truth.
 
 Modes
 -----
@@ -195,7 +197,7 @@ TOPICS = {
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("env_config", "", "EnvConfig YAML ('' = defaults)"),
     ParamSpec("obstacles", False, "obstacle task (21-D state) instead of plain grasping"),
-    ParamSpec("randomization", "", "domain randomisation: '' or 'none' (off), 'cell', or a YAML file with a "
+    ParamSpec("randomization", "", "domain randomisation: '' or 'none' (off), 'cell', 'cell_camera', or a YAML file with a "
               "'randomization:' mapping (ur5_sim_bridge.envs.randomization; drawn per reset from its seed)"),
     ParamSpec("seed", 0, "seed of the first episode (reset at start-up)", (0, 2**31 - 1)),
     ParamSpec("lockstep", True, "advance one control step per command; false: real time"),

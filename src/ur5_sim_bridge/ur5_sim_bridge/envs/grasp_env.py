@@ -367,7 +367,9 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._scene.calib_pose.copy()
 
     def camera_pose(self) -> NDArray[np.float64]:
-        """4x4 pose of the camera's optical frame (x right, y down, z forward) in base_link."""
+        """4x4 pose of the camera's optical frame (x right, y down, z forward) in base_link, as
+        configured (believed); an episode's camera pose error (domain randomisation) moves
+        only the camera the frames are rendered from (``RGBDFrame.T_base_camera``)."""
         return self._scene.T_base_camera.copy()
 
     def camera_intrinsics(self) -> NDArray[np.float64]:

@@ -28,19 +28,27 @@ field                              what changes                                 
                                                                                  RMS at 1 m): 2 mm
 ``object_position_bias``          observed cube position + N(0, s^2) per         hand-eye (extrinsic) calibration residual of the
                                   episode and axis [m]                           camera: 3 mm
+``camera_pose_error``             ``(s_t, s_r)``: the camera sits at its         the same residual in its geometric form: an
+                                  believed pose moved by N(0, s_t^2) [m] and     ArUco-board hand-eye calibration leaves ~1-3 mm
+                                  rotated by N(0, s_r^2) [rad] per axis of its   and 0.1-0.3 deg; ``preset("cell_camera")``:
+                                  optical frame, per episode: the rendered       (2 mm, 0.003 rad), in place of the bias (not in
+                                  frames come from there, and the observed cube  ``preset("cell")``, whose tables predate it)
+                                  is the true one seen through that error
+                                  (``believed * true^-1``)
 ================================  =============================================  ===========================================
 
 The observation noise, bias and joint offset change only what the policy observes; reward,
 grasp, success and contacts are the simulator's truth, as on a real cell where success is
-what happens to the cube. Not modelled here (the issue lists them; see docs): camera pose
-error and a perception-in-the-loop mode that localises from rendered frames (the camera is
-re-calibrated from the table marker on a real cell, so its pose error reaches the policy as
-the bias above).
+what happens to the cube. The camera pose error also moves the rendered camera
+(``EpisodePhysics.camera_delta``), so a localiser on the rendered frames over topics
+(``sim_node randomization:=...``, ``benchmarks/sim2real_topics.py``) meets the same error the
+in-process observation applies in closed form.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, NoReturn, SupportsFloat
@@ -53,8 +61,9 @@ from . import task
 from .kinematics import gripper_centre
 
 __all__ = [
-    "PERTURBATIONS", "EpisodeDraw", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig", "RandomizedEnv",
-    "draw_episode", "episode_rng", "load_randomization", "preset",
+    "PERTURBATIONS", "PRESETS", "EpisodeDraw", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig",
+    "RandomizedEnv", "camera_delta_transform", "draw_episode", "episode_rng", "load_randomization",
+    "observed_through_camera_error", "preset",
 ]
 
 Range = tuple[float, float]
@@ -70,6 +79,9 @@ class EpisodePhysics:
     object_size: float
     table_height_offset: float = 0.0
     latency_substeps: int = 0
+    #: the camera's true pose = believed pose * this motion in its optical frame:
+    #: (tx, ty, tz) [m], rotation vector (rx, ry, rz) [rad]
+    camera_delta: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def _fail(name: str, msg: str) -> NoReturn:
@@ -88,6 +100,7 @@ class RandomizationConfig:
     action_latency: Range = (0.0, 0.0)
     object_position_noise: float = 0.0
     object_position_bias: float = 0.0
+    camera_pose_error: Range = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name, low in (("object_mass_scale", 0.05), ("object_friction_scale", 0.05),
@@ -106,6 +119,10 @@ class RandomizationConfig:
         for name in ("object_position_noise", "object_position_bias"):
             if not (0.0 <= getattr(self, name) <= 0.05):
                 _fail(name, f"must be in [0, 0.05] m, got {getattr(self, name)!r}")
+        cam = self.camera_pose_error
+        if len(cam) != 2 or not (0.0 <= float(cam[0]) <= 0.05 and 0.0 <= float(cam[1]) <= 0.1):
+            _fail("camera_pose_error", f"must be (position sigma in [0, 0.05] m, rotation sigma in [0, 0.1] rad), "
+                                       f"got {cam!r}")
 
     @property
     def enabled(self) -> bool:
@@ -115,8 +132,8 @@ class RandomizationConfig:
     def physics(self) -> bool:
         """Does any per-episode physical parameter vary?"""
         return (self.object_mass_scale, self.object_friction_scale, self.object_size_scale,
-                self.table_height_offset, self.action_latency) != ((1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0),
-                                                                   (0.0, 0.0))
+                self.table_height_offset, self.action_latency, self.camera_pose_error) != (
+                    (1.0, 1.0), (1.0, 1.0), (1.0, 1.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RandomizationConfig:
@@ -135,8 +152,14 @@ class RandomizationConfig:
 
     def without_object_observation(self) -> RandomizationConfig:
         """This config without the synthetic cube-position noise and bias: what ``sim_node``
-        applies, where a localiser on rendered frames makes the observation's error itself."""
+        applies, where a localiser on rendered frames makes the observation's error itself
+        (the camera pose error stays: sim_node renders from the moved camera)."""
         return dataclasses.replace(self, object_position_noise=0.0, object_position_bias=0.0)
+
+    def true_cube(self) -> RandomizationConfig:
+        """The same worlds (every draw the same) with the cube observed where it is: no noise,
+        no bias, no camera pose error."""
+        return dataclasses.replace(self.without_object_observation(), camera_pose_error=(0.0, 0.0))
 
     def only(self, name: str) -> RandomizationConfig:
         """This config with every perturbation but ``name`` switched off."""
@@ -149,24 +172,33 @@ class RandomizationConfig:
 PERTURBATIONS = tuple(f.name for f in fields(RandomizationConfig))
 
 
+#: The preset names of :func:`preset`.
+PRESETS = ("none", "cell", "cell_camera")
+
+
 def preset(name: str) -> RandomizationConfig:
-    """``"none"`` or ``"cell"`` (every perturbation at the range of the module table)."""
+    """``"none"``, ``"cell"`` (every perturbation at the range of the module table but the
+    camera pose error) or ``"cell_camera"`` (``cell`` with the camera pose error in place of
+    the cube-position bias: the extrinsic residual in its geometric form)."""
     if name == "none":
         return RandomizationConfig()
-    if name == "cell":
-        return RandomizationConfig(
+    if name in ("cell", "cell_camera"):
+        cell = RandomizationConfig(
             object_mass_scale=(0.5, 2.0), object_friction_scale=(0.5, 1.5), object_size_scale=(0.9, 1.1),
             table_height_offset=(-0.01, 0.01), joint_offset=0.01, action_latency=(0.004, 0.017),
             object_position_noise=0.002, object_position_bias=0.003,
         )
-    raise ValueError(f"unknown randomization preset {name!r} (none, cell)")
+        if name == "cell":
+            return cell
+        return dataclasses.replace(cell, object_position_bias=0.0, camera_pose_error=(0.002, 0.003))
+    raise ValueError(f"unknown randomization preset {name!r} ({', '.join(PRESETS)})")
 
 
 def load_randomization(spec: str, base: Path | None = None) -> RandomizationConfig:
-    """A :class:`RandomizationConfig` from a preset name (``""``/``"none"``, ``"cell"``) or a
+    """A :class:`RandomizationConfig` from a preset name (``""``/``"none"``, :data:`PRESETS`) or a
     YAML file (relative paths against ``base``, default the working directory) holding a
     ``randomization:`` mapping (or the mapping itself). Errors name the file and the field."""
-    if not spec or spec in ("none", "cell"):
+    if not spec or spec in PRESETS:
         return preset(spec or "none")
     import yaml
 
@@ -174,7 +206,7 @@ def load_randomization(spec: str, base: Path | None = None) -> RandomizationConf
     if not path.is_absolute() and base is not None:
         path = base / path
     if not path.is_file():
-        raise ValueError(f"randomization: {spec!r} is neither a preset (none, cell) nor a YAML file")
+        raise ValueError(f"randomization: {spec!r} is neither a preset ({', '.join(PRESETS)}) nor a YAML file")
     data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     if not isinstance(data, dict):
         raise ValueError(f"randomization: {path} must hold a mapping")
@@ -206,8 +238,9 @@ class EpisodeDraw:
 def draw_episode(cfg: RandomizationConfig, nominal: Any, rng: np.random.Generator) -> EpisodeDraw:
     """Draw one episode's perturbation under ``cfg`` around the env config ``nominal``
     (``EnvConfig``: cube mass, friction, size, substeps, physics step). The order of the
-    draws is fixed (physics, joint offset, bias): a field switched off draws nothing after
-    the physics, so the physical world of a seed does not depend on the observation fields."""
+    draws is fixed (physics, joint offset, bias, camera): a field switched off draws nothing
+    after the physics, so the physical world of a seed does not depend on the observation
+    fields, and a field added later (the camera) leaves the earlier draws of a seed as they were."""
     physics = EpisodePhysics(
         object_mass=nominal.object_mass * float(rng.uniform(*cfg.object_mass_scale)),
         object_friction=nominal.object_friction * float(rng.uniform(*cfg.object_friction_scale)),
@@ -218,7 +251,34 @@ def draw_episode(cfg: RandomizationConfig, nominal: Any, rng: np.random.Generato
     )
     offset = rng.uniform(-cfg.joint_offset, cfg.joint_offset, size=6) if cfg.joint_offset else np.zeros(6)
     bias = rng.normal(0.0, cfg.object_position_bias, size=3) if cfg.object_position_bias else np.zeros(3)
+    s_t, s_r = (float(v) for v in cfg.camera_pose_error)
+    if s_t or s_r:
+        delta = rng.normal(0.0, [s_t] * 3 + [s_r] * 3)
+        physics = dataclasses.replace(physics, camera_delta=tuple(float(v) for v in delta))  # type: ignore[arg-type]
     return EpisodeDraw(physics, offset, bias)
+
+
+def camera_delta_transform(delta: Any) -> NDArray[np.float64]:
+    """4x4 rigid motion of ``EpisodePhysics.camera_delta`` (translation, rotation vector;
+    Rodrigues' formula)."""
+    d = np.asarray(delta, dtype=np.float64)
+    T = np.eye(4)
+    r = d[3:]
+    theta = float(np.linalg.norm(r))
+    if theta > 0.0:
+        k = r / theta
+        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        T[:3, :3] = np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * (K @ K)
+    T[:3, 3] = d[:3]
+    return T
+
+
+def observed_through_camera_error(b: Any, T_believed: Any, delta: Any) -> NDArray[np.float64]:
+    """Where a camera believed at ``T_believed`` but truly at ``T_believed * delta`` sees the
+    point ``b`` (base frame): ``T_believed * delta^-1 * T_believed^-1 * b``."""
+    T = np.asarray(T_believed, dtype=np.float64)
+    M = T @ np.linalg.inv(camera_delta_transform(delta)) @ np.linalg.inv(T)
+    return M[:3, :3] @ np.asarray(b, dtype=np.float64) + M[:3, 3]
 
 
 class RandomizedEnv(gym.Wrapper):
@@ -235,6 +295,7 @@ class RandomizedEnv(gym.Wrapper):
         self._rng = np.random.default_rng(seed)
         self._offset = np.zeros(6)
         self._bias = np.zeros(3)
+        self._camera_delta = EpisodePhysics(0.0, 0.0, 0.0).camera_delta
         self._draw: dict[str, Any] = {}
 
     @property
@@ -254,6 +315,7 @@ class RandomizedEnv(gym.Wrapper):
         draw = draw_episode(self.config, base.cfg, self._rng)
         base.set_episode_physics(draw.physics if self.config.physics else None)
         self._offset, self._bias = draw.joint_offset, draw.object_position_bias
+        self._camera_delta = draw.physics.camera_delta
         obs, info = self.env.reset(seed=seed, options=options)
         self._draw = draw.to_dict()
         info = {**info, "randomization": self._draw, "true_obs": obs}
@@ -265,12 +327,16 @@ class RandomizedEnv(gym.Wrapper):
 
     def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         cfg = self.config
-        if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias):
+        camera = any(cfg.camera_pose_error)
+        if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias or camera):
             return obs
         base = self.base
         q = base.joint_positions() + self._offset
         ts = base.task_state()
-        b = np.asarray(base.object_pose()[0], dtype=np.float64) + self._bias
+        b = np.asarray(base.object_pose()[0], dtype=np.float64)
+        if camera:
+            b = observed_through_camera_error(b, base.camera_pose(), self._camera_delta)
+        b = b + self._bias
         if cfg.object_position_noise:
             b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
         obstacles = ts.obstacles if base.obstacles else None

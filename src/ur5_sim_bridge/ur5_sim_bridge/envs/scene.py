@@ -33,6 +33,7 @@ from .camera import (
 )
 from .config import EnvConfig
 from .kinematics import JOINT_NAMES
+from .randomization import camera_delta_transform
 
 __all__ = ["Scene"]
 
@@ -218,6 +219,9 @@ class Scene:
         # Camera.
         self.T_base_camera = look_at(cfg.camera_eye, cfg.camera_target, cfg.camera_up)
         self._view = opengl_view(self.T_base_camera)
+        # where the frames are rendered from: T_base_camera unless an episode's camera pose
+        # error (domain randomisation) moved the camera off the pose the cell believes
+        self.T_render_camera = self.T_base_camera.copy()
 
         # Hot-path bindings.
         self._step = c.stepSimulation
@@ -302,6 +306,12 @@ class Scene:
         ]
         self._hazards = frozenset([self.table, *self.obstacles])
         self.place_target(target_pos, dz)
+        delta = getattr(physics, "camera_delta", None)
+        if delta is not None and any(delta):
+            self.T_render_camera = self.T_base_camera @ camera_delta_transform(delta)
+        else:
+            self.T_render_camera = self.T_base_camera.copy()
+        self._view = opengl_view(self.T_render_camera)
         # the calibration marker lies on the table: it rises and sinks with it (else a raised
         # table would hide it); calib_pose stays the configured, believed pose
         centre = np.asarray(cfg.calibration_marker_position) - [0.0, 0.0, _CALIB_TILE_THICKNESS / 2 - dz]
@@ -417,7 +427,9 @@ class Scene:
         return intrinsics(cfg.camera_width, cfg.camera_height, cfg.camera_fov_y_deg)
 
     def render(self, width: int | None = None, height: int | None = None) -> RGBDFrame:
-        """Render colour + aligned depth from the configured camera pose (TinyRenderer)."""
+        """Render colour + aligned depth from the camera's pose (TinyRenderer): the configured
+        one, moved by the episode's camera pose error if any (the frame's ``T_base_camera`` is
+        the pose it was rendered from)."""
         cfg = self.cfg
         w = cfg.camera_width if width is None else int(width)
         h = cfg.camera_height if height is None else int(height)
@@ -432,5 +444,5 @@ class Scene:
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
         depth_mm = depth_buffer_to_mm(np.asarray(depth).reshape(h, w), cfg.camera_near, cfg.camera_far)
         k = intrinsics(w, h, cfg.camera_fov_y_deg)
-        return RGBDFrame(rgb=rgb, depth_mm=depth_mm, K=k, T_base_camera=self.T_base_camera.copy(),
+        return RGBDFrame(rgb=rgb, depth_mm=depth_mm, K=k, T_base_camera=self.T_render_camera.copy(),
                          width=w, height=h)
