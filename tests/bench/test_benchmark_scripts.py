@@ -333,3 +333,30 @@ def test_sim2real_topics_rates_and_intervals() -> None:
     assert out["same_worlds_true_cube"]["k"] == 2 and out["agreeing_episodes"] == 1
     e = out["perception_error_mm"]
     assert (e["steps"], e["missing_steps"], e["states"], e["median"], e["max"]) == (3, 57, 60, 2.0, 3.0)
+
+
+def test_sim2real_failures_terciles_and_a_real_episode() -> None:
+    """sim2real_failures: terciles split the sorted episodes in thirds (a quantity with at
+    most four values by value); one real episode under the joint offset alone carries a
+    gripper error and no cube error."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    mod = importlib.import_module("sim2real_failures")
+    eps = [{"x": float(v), "k": v % 2, "placed": v < 4} for v in (5, 0, 3, 8, 1, 7, 2, 6, 4)]
+    t = mod.terciles(eps, "x")
+    assert [x["n"] for x in t] == [3, 3, 3] and [x["placed"] for x in t] == [1.0, 1 / 3, 0.0]
+    assert [x["range"] for x in t] == ["0-2", "3-5", "6-8"]
+    by_value = mod.terciles(eps, "k")
+    assert [x["range"] for x in by_value] == ["= 0", "= 1"] and [x["n"] for x in by_value] == [5, 4]
+    from ur5_sim_bridge.envs import UR5GraspEnv
+    from ur5_sim_bridge.envs.randomization import RandomizedEnv, preset
+
+    from sim2real import load_policy
+
+    env = RandomizedEnv(UR5GraspEnv(), preset("cell").only("joint_offset"))
+    try:
+        e = mod.run_episode(env, load_policy("expert"), 1_000_000)
+    finally:
+        env.close()
+    assert e["gripper_error_mm"] > 0.5 and e["cube_error_mm"] == 0.0 and e["latency_substeps"] == 0
+    assert e["rel_error_mm"] == pytest.approx(e["gripper_error_mm"])
