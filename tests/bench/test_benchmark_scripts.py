@@ -348,10 +348,10 @@ def test_sim2real_failures_terciles_and_a_real_episode() -> None:
     assert [x["range"] for x in t] == ["0-2", "3-5", "6-8"]
     by_value = mod.terciles(eps, "k")
     assert [x["range"] for x in by_value] == ["= 0", "= 1"] and [x["n"] for x in by_value] == [5, 4]
+    from sim2real import load_policy
+
     from ur5_sim_bridge.envs import UR5GraspEnv
     from ur5_sim_bridge.envs.randomization import RandomizedEnv, preset
-
-    from sim2real import load_policy
 
     env = RandomizedEnv(UR5GraspEnv(), preset("cell").only("joint_offset"))
     try:
