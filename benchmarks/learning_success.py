@@ -84,15 +84,17 @@ def evaluate_policy(env: Any, agent: Any, episodes: int, seed0: int = EVAL_SEED,
     place success falls optimises its objective correctly: the objective is what is wrong.
 
     An agent with ``privileged = True`` (``benchmarks/sim2real.py``'s expert) is reset at every
-    episode and acts on ``predict(obs, True, info)`` (the env's info: the true state).
+    episode and acts on ``predict(obs, True, info)`` (the env's info: the true state); one
+    with ``stateful = True`` is reset at every episode too.
     ``more_gammas``: also ``value_<g>`` for each, from the same episodes' rewards."""
     placed = grasped = contacts = obstacle_contacts = 0
     d_bg, d_by, returns, values = [], [], [], []
     more: dict[float, list[float]] = {g: [] for g in more_gammas}
     privileged = getattr(agent, "privileged", False)
+    stateful = privileged or getattr(agent, "stateful", False)  # reset at every episode
     for i in range(episodes):
         obs, info = env.reset(seed=seed0 + i)
-        if privileged:
+        if stateful:
             agent.reset()
         done = held = False
         rewards: list[float] = []

@@ -77,6 +77,38 @@ class _ExpertPolicy:
         return np.asarray(self.expert.act(obs, info))
 
 
+class LatencyCompensated:
+    """A policy acting on its state shifted forward by ``c`` of its previous increment
+    (``--compensate C``): the joints ``theta + c * max_joint_step * a_prev``, the gripper by
+    their forward kinematics, a held cube (within ``LOOKAHEAD_HELD_RADIUS``) with it. Under an
+    actuation latency of ``k`` of the ``n`` physics substeps the state a command answers lags
+    that command by about ``k / n`` of the previous increment; a cell knows its own last
+    command, so this is the predictor a policy node could apply (a Smith predictor)."""
+
+    stateful = True  # learning_success.evaluate_policy resets it at every episode
+
+    def __init__(self, policy: Any, c: float, max_joint_step: float) -> None:
+        self.policy, self.c, self.step = policy, float(c), float(max_joint_step)
+        self.prev = np.zeros(6)
+
+    def reset(self) -> None:
+        self.prev = np.zeros(6)
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        from ur5_sim_bridge.envs.kinematics import gripper_centre
+        from ur5_sim_bridge.envs.task import LOOKAHEAD_HELD_RADIUS
+
+        o = np.array(obs, dtype=np.float64)
+        q = o[:6] + self.c * self.step * self.prev
+        g = gripper_centre(q)
+        if np.linalg.norm(o[6:9] - o[9:12]) < LOOKAHEAD_HELD_RADIUS:
+            o[9:12] += g - o[6:9]
+        o[:6], o[6:9] = q, g
+        a = np.clip(np.asarray(self.policy.predict(o.astype(np.float32), deterministic=True), dtype=np.float64), -1, 1)
+        self.prev = a
+        return a
+
+
 #: The policy paths that name the scripted expert rather than a file (:class:`_ExpertPolicy`).
 EXPERTS = ("expert", "expert_observed")
 
@@ -127,6 +159,12 @@ def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int, env_cfg: Any
     return {k: res[k] for k in ("place_success", "grasp_rate", "contacts", "obstacle_contacts")}
 
 
+def compensate_note(res: dict[str, Any]) -> str:
+    c = res.get("compensate") or 0.0
+    return (f" Every policy acts on its state shifted forward by {c:g} of its previous increment "
+            "(`--compensate`, `LatencyCompensated`).") if c else ""
+
+
 def env_note(res: dict[str, Any]) -> str:
     sets = res.get("env_set") or []
     return f" Environment overrides: {', '.join(f'`{x}`' for x in sets)}." if sets else ""
@@ -138,7 +176,7 @@ def render(res: dict[str, Any]) -> str:
              f"`{res['command']}` at commit `{res['commit'][:10]}`, {res['episodes']} deterministic episodes per cell "
              f"(reset seeds {EVAL_SEED}-{EVAL_SEED + res['episodes'] - 1}, the same perturbed worlds for every "
              "policy). Perturbation ranges: `ur5_sim_bridge.envs.randomization.preset('cell')` "
-             f"({json.dumps(res['preset'])}).{env_note(res)} Cells: place success (contacts). A 100-episode rate has a "
+             f"({json.dumps(res['preset'])}).{env_note(res)}{compensate_note(res)} Cells: place success (contacts). A 100-episode rate has a "
              "standard error of about 2 points near 95 %.", "",
              "| condition | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for cond in res["conditions"]:
@@ -185,6 +223,9 @@ def main() -> int:
     ap.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                     help="override one EnvConfig value of the evaluation env, e.g. observe_held_object=true "
                          "(repeatable)")
+    ap.add_argument("--compensate", type=float, default=0.0, metavar="C",
+                    help="act on the state shifted forward by C of the previous increment (LatencyCompensated; "
+                         "learned policies only; default 0: off)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sim2real")
     args = ap.parse_args()
     if args.episodes < 1:
@@ -221,8 +262,17 @@ def main() -> int:
                                  check=False).stdout.strip(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
     }
+    if not -1.0 <= args.compensate <= 1.0:
+        ap.error("--compensate must be in [-1, 1]")
+    if args.compensate and any(path in EXPERTS for _, path in pols):
+        ap.error("--compensate applies to learned policies, not the expert")
+    res["compensate"] = args.compensate
     for name, path in pols:
         policy = load_policy(path, args.obstacles)
+        if args.compensate:
+            from ur5_sim_bridge.envs import EnvConfig
+
+            policy = LatencyCompensated(policy, args.compensate, EnvConfig().max_joint_step)
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
         for cond, rnd in conds:
             t0 = time.perf_counter()

@@ -360,3 +360,35 @@ def test_sim2real_failures_terciles_and_a_real_episode() -> None:
         env.close()
     assert e["gripper_error_mm"] > 0.5 and e["cube_error_mm"] == 0.0 and e["latency_substeps"] == 0
     assert e["rel_error_mm"] == pytest.approx(e["gripper_error_mm"])
+
+
+def test_sim2real_latency_compensation_shifts_the_state_it_passes_on() -> None:
+    """--compensate: the wrapped policy sees the joints moved by c * step * (its previous
+    action), the gripper at their forward kinematics, a held cube carried along; reset
+    forgets the previous action."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    mod = importlib.import_module("sim2real")
+    from ur5_sim_bridge.envs.kinematics import gripper_centre
+
+    seen: list[np.ndarray] = []
+
+    class Rec:
+        def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+            seen.append(np.asarray(obs, dtype=np.float64))
+            return np.full(6, 0.5)
+
+    q = np.array([0.0, -1.2, 1.4, -1.8, -1.57, 0.0])
+    g = gripper_centre(q)
+    obs = np.concatenate([q, g, g + [0.0, 0.0, 0.005], [0.5, 0.2, 0.02]]).astype(np.float32)  # cube held
+    pol = mod.LatencyCompensated(Rec(), 0.3, 0.12)
+    pol.predict(obs)
+    np.testing.assert_allclose(seen[-1], obs, atol=1e-6)  # no previous action yet
+    pol.predict(obs)
+    q2 = q + 0.3 * 0.12 * 0.5
+    np.testing.assert_allclose(seen[-1][:6], q2, atol=1e-6)
+    np.testing.assert_allclose(seen[-1][6:9], gripper_centre(q2), atol=1e-6)
+    np.testing.assert_allclose(seen[-1][9:12] - seen[-1][6:9], [0.0, 0.0, 0.005], atol=1e-6)
+    pol.reset()
+    pol.predict(obs)
+    np.testing.assert_allclose(seen[-1], obs, atol=1e-6)
