@@ -164,9 +164,16 @@ def paper_rows(path: Path) -> dict[str, dict[str, dict[str, Any]]]:
             data = task.get("algorithms", {}).get(algo, {})
             row = data.get("table", {}).get("2000") if data.get("status") == "ok" else None
             if row:
+                transfer = data.get("transfer") or {}
+                gt = (transfer.get("gt_success") or {}).get("per_seed")
+                wall = data.get("totals", {}).get("wall_time") or {}
                 out.setdefault(key, {})[algo] = {
                     "distance": row["distance"], "reward": row["reward"], "success": row.get("success"),
-                    "wall_s": data.get("totals", {}).get("wall_time"),
+                    "wall_s": wall,
+                    # the deterministic evaluation after training (klsac_bench's transfer check,
+                    # ground-truth object, ``transfer.episodes`` layouts per seed)
+                    "eval_success": mean_ci(gt) if gt else None, "eval_episodes": transfer.get("episodes"),
+                    "core_hours": float(sum(wall.get("per_seed") or []) / 3600.0) if wall.get("per_seed") else None,
                 }
     return out
 
@@ -312,7 +319,9 @@ def render(res: dict[str, Any]) -> str:
         "(Student t). *Episodes to threshold*: the first checkpoint (total episodes) at or above the task's bar, "
         "per seed (`-`: not reached). *Core-hours*: the runs' training wall-clock, one core each. "
         "The paper-settings rows are the earlier comparison's (Table 2's hyper-parameters, no demonstrations, "
-        "`benchmarks/results/comparison/`), at its episode 2,000.",
+        "`benchmarks/results/comparison/`), at its episode 2,000; their place success is that comparison's "
+        "deterministic evaluation after training (its transfer check with the ground-truth cube, 20 layouts per "
+        "seed, reset seeds 100,000 + 1,000 seed + i), their contacts were not recorded.",
         "",
     ]
     for task, t in res["tasks"].items():
@@ -342,11 +351,15 @@ def render(res: dict[str, Any]) -> str:
             d, r = row["distance"], row["reward"]
             ok = row.get("success") or {}
             wall = row.get("wall_s") or {}
+            ev = row.get("eval_success")
+            end = (f"{_pct(ev)} % (after 2,010; {row.get('eval_episodes')} layouts per seed)" if ev else
+                   f"{100 * ok.get('mean', math.nan):.1f} % (training episodes, 2,000)")
+            ch = row.get("core_hours")
             lines.append(
                 f"| {ALGOS[algo]} (paper settings, no demonstrations) | {d.get('n', '?')} | {d['mean']:.3f} ± "
-                f"{d['std']:.3f} | {r['mean']:.0f} ± {r['std']:.0f} | | "
-                f"{100 * ok.get('mean', math.nan):.1f} % (training episodes, 2,000) | | - | "
-                f"{wall.get('mean', math.nan):.0f} | |")
+                f"{d['std']:.3f} | {r['mean']:.0f} ± {r['std']:.0f} | n/a (no demonstrations) | "
+                f"{end} | not recorded | - | "
+                f"{wall.get('mean', math.nan):.0f} | {'' if ch is None else f'{ch:.2f}'} |")
         lines += ["", ranking_sentence(t), ""]
     lines += ["Figures (Figs. 2-5 of the paper and the evaluation curve): " +
               ", ".join(f"`{f}`" for f in res["figures"]), ""]

@@ -116,3 +116,20 @@ def test_cell_command_is_a_learning_success_run_and_keeps_checkpoints_only_when_
     helptext = subprocess.run([sys.executable, cmd[1], "--help"], capture_output=True, text=True, check=True).stdout
     for opt in [c for c in cmd[2:] if c.startswith("--")]:
         assert opt in helptext, opt
+
+
+def test_paper_rows_carry_the_deterministic_evaluation_and_core_hours(tmp_path: Path) -> None:
+    """The paper-settings rows: place success from the earlier comparison's deterministic
+    transfer check (mean ± t-interval over seeds, by hand), core-hours from its per-seed wall."""
+    row = {"distance": {"mean": 0.4, "std": 0.1, "n": 3}, "reward": {"mean": 1e3, "std": 10.0, "n": 3},
+           "success": {"mean": 0.0}, "env_steps": {}, "wall_time": {}}
+    res = {"tasks": {"grasp": {"env_id": "klsac/UR5Grasp-v0", "algorithms": {"sac": {
+        "status": "ok", "table": {"2000": row},
+        "totals": {"wall_time": {"mean": 1200.0, "per_seed": [1000.0, 1200.0, 1400.0]}},
+        "transfer": {"episodes": 20, "gt_success": {"per_seed": [0.1, 0.2, 0.3]}}}}}}}
+    path = tmp_path / "paper.json"
+    path.write_text(json.dumps(res))
+    got = cl.paper_rows(path)["grasp"]["sac"]
+    half = 4.302652729911275 * 0.1 / math.sqrt(3)  # t(0.975, 2) * sd / sqrt(n)
+    assert got["eval_success"] == pytest.approx((0.2, half), rel=1e-3)  # _t95: a 4-digit quantile
+    assert got["core_hours"] == pytest.approx(3600.0 / 3600.0) and got["eval_episodes"] == 20
