@@ -228,3 +228,66 @@ def test_camera_preset_keeps_every_other_draw_of_the_seed() -> None:
         np.testing.assert_array_equal(a.joint_offset, b.joint_offset)
         assert not any(a.physics.camera_delta) and np.linalg.norm(b.physics.camera_delta) > 0
         np.testing.assert_array_equal(b.object_position_bias, np.zeros(3))
+
+
+def test_observe_last_action_appends_the_executed_increment() -> None:
+    """``EnvConfig.observe_last_action``: the state ends with the previous increment in action
+    units (zero after a reset, clipped, the executed one at a joint limit), in the plain env
+    and through ``RandomizedEnv``; the lookahead variant predicts it as the action."""
+    import torch
+
+    from ur5_sim_bridge.envs.kinematics import JOINT_UPPER
+    from ur5_sim_bridge.envs.task import (
+        lookahead_model_contact,
+        lookahead_model_contact_last_action,
+    )
+
+    cfg = dataclasses.replace(EnvConfig(), observe_last_action=True)
+    env = UR5GraspEnv(cfg)
+    wrapped = RandomizedEnv(UR5GraspEnv(cfg), preset("cell"))
+    try:
+        obs, _ = env.reset(seed=3)
+        assert obs.shape == (21,) and env.observation_space.shape == (21,)
+        np.testing.assert_array_equal(obs[15:], np.zeros(6))
+        a = np.array([0.5, -0.25, 2.0, 0.0, -1.0, 0.1])
+        obs, *_ = env.step(a)
+        np.testing.assert_allclose(obs[15:], np.clip(a, -1, 1), atol=1e-6)
+        # at a joint limit the executed increment is what is left to the limit
+        q = env.joint_positions()
+        env._scene.set_arm_positions(np.minimum(q + [0, 0, 0, 0, 0, 2 * np.pi], JOINT_UPPER - [0, 0, 0, 0, 0, 0.01]))
+        q = env.joint_positions()
+        obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 1.0]))
+        assert obs[20] == pytest.approx((min(JOINT_UPPER[5], q[5] + cfg.max_joint_step) - q[5]) / cfg.max_joint_step,
+                                        abs=1e-5)
+        assert obs[20] < 0.2
+        obs, _ = env.reset(seed=4)
+        np.testing.assert_array_equal(obs[15:], np.zeros(6))
+        wobs, info = wrapped.reset(seed=5)
+        assert wobs.shape == (21,) and info["true_obs"].shape == (21,)
+        wobs, *_ = wrapped.step(a)
+        np.testing.assert_allclose(wobs[15:], np.clip(a, -1, 1), atol=1e-6)
+    finally:
+        env.close()
+        wrapped.close()
+    s = torch.tensor(obs[None], dtype=torch.float64)
+    act = torch.tensor([[0.3, -2.0, 0.1, 0.0, 0.5, -0.5]], dtype=torch.float64)
+    nxt, r, c = lookahead_model_contact_last_action(s, act)
+    ref, r_ref, c_ref = lookahead_model_contact(s[:, :15], act)
+    torch.testing.assert_close(nxt[:, :15], ref)
+    torch.testing.assert_close(nxt[:, 15:], torch.clamp(act, -1, 1))
+    torch.testing.assert_close((r, c), (r_ref, c_ref))
+
+
+def test_the_expert_solves_the_task_with_the_last_action_observed() -> None:
+    cfg = dataclasses.replace(EnvConfig(), observe_last_action=True)
+    env = UR5GraspEnv(cfg)
+    try:
+        obs, info = env.reset(seed=11)
+        expert = ScriptedExpert(cfg)
+        done = False
+        while not done:
+            obs, _, te, tr, info = env.step(expert.act(obs, info))
+            done = te or tr
+        assert info["success"]
+    finally:
+        env.close()

@@ -96,6 +96,13 @@ class EnvConfig:
     #: on the true position relies on seeing that, which no camera on a cell can
     #: (docs/real_cell.md, "The grasp on a cell").
     observe_held_object: bool = False
+    #: Append the previous control step's joint increment (in action units, [-1, 1]) to the
+    #: state (15 -> 21-D, 21 -> 27-D): under an actuation latency the previous command still
+    #: runs when the next one arrives, and a state without it cannot tell (issue 17). The
+    #: increment executed (the target clamped to the joint limits), zero after a reset.
+    #: Experimental: in-process training and evaluation only (``policy_node`` reads 15/21-D
+    #: policies); the lookahead is ``task.lookahead_model_contact_last_action``.
+    observe_last_action: bool = False
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -246,7 +253,7 @@ class EnvConfig:
             if not _is_real(v) or not math.isfinite(v):
                 fail(name, f"must be a finite number, got {v!r}")
         for name in ("terminate_on_collision", "terminate_on_success", "render_in_step",
-                     "e3_without_obstacles", "observe_held_object"):
+                     "e3_without_obstacles", "observe_held_object", "observe_last_action"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, f"must be a bool, got {getattr(self, name)!r}")
 

@@ -140,6 +140,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._latency_substeps = 0  # physics substeps a command arrives late (randomisation)
         self._tail: list[list[float]] = []  # the previous command's targets still to run
         self._last_target = self._home.copy()
+        self._last_action = np.zeros(6)  # the previous increment (observe_last_action)
 
     # ======================================================================================
     # gymnasium API
@@ -162,6 +163,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._latency_substeps = 0 if physics is None else int(physics.latency_substeps)
         self._tail = [self._home.tolist()] * self._latency_substeps  # nothing commanded yet: hold
         self._last_target = self._home.copy()
+        self._last_action = np.zeros(6)
         self._target = target
         self._obstacle_centres = obstacles
         self._steps = 0
@@ -397,6 +399,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         step = cfg.max_joint_step
         q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
         q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
+        self._last_action = (q_t - q0) / step  # the increment executed, in action units
         collision, obstacle_hit = self._pending_collision, False
         self._pending_collision = False
         n = cfg.substeps
@@ -515,8 +518,13 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> NDArray[np.float32]:
         return task.build_observation(
             q, g, b, self._target, self._obstacle_centres if self.obstacles else None,
-            low=self._obs_low, high=self._obs_high,
+            low=self._obs_low, high=self._obs_high, last_action=self.last_action(),
         )
+
+    def last_action(self) -> NDArray[np.float64] | None:
+        """The previous control step's increment in action units (``(q_target - q) /
+        max_joint_step``, zero after a reset) when ``EnvConfig.observe_last_action``, else None."""
+        return self._last_action.copy() if self.cfg.observe_last_action else None
 
     def _info(self, d_bg: float, d_by: float) -> dict[str, Any]:
         return {

@@ -341,7 +341,8 @@ class RandomizedEnv(gym.Wrapper):
             b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
-        return task.build_observation(q, gripper_centre(q), b, ts.target, obstacles, low=low, high=high)
+        return task.build_observation(q, gripper_centre(q), b, ts.target, obstacles, low=low, high=high,
+                                      last_action=base.last_action())
 
 
 class PrivilegedExpert:

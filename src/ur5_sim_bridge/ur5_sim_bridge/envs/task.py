@@ -193,8 +193,10 @@ def build_observation(
     *,
     low: ArrayLike | None = None,
     high: ArrayLike | None = None,
+    last_action: ArrayLike | None = None,
 ) -> NDArray[np.float32]:
-    """State vector of Section 4.2: ``[theta, g, b, y]`` or ``[theta, g, b, y, o1, o2]``.
+    """State vector of Section 4.2: ``[theta, g, b, y]`` or ``[theta, g, b, y, o1, o2]``, with
+    ``last_action`` (``EnvConfig.observe_last_action``) the 6 previous increments appended.
 
     Args:
         joints: 6 joint angles [rad] in UR driver order (shoulder_pan ... wrist_3).
@@ -225,6 +227,11 @@ def build_observation(
             if not _all_finite(o):
                 raise ValueError(f"obstacles contains NaN or inf: {o}")
             parts.append(o.reshape(6))
+    if last_action is not None:
+        a = np.asarray(last_action, dtype=np.float64)
+        if a.shape != (6,) or not _all_finite(a):
+            raise ValueError(f"last_action must be 6 finite numbers, got {a.tolist()}")
+        parts.append(np.clip(a, -1.0, 1.0))
     obs = np.concatenate(parts)
     if low is not None:
         obs = np.maximum(obs, np.asarray(low, dtype=np.float64))
@@ -254,6 +261,8 @@ class BoundsParams(Protocol):
     def obstacle_region(self) -> tuple[tuple[float, float], tuple[float, float]]: ...
     @property
     def obstacle_size(self) -> tuple[float, float, float]: ...
+    @property
+    def observe_last_action(self) -> bool: ...
 
 
 #: Upper bound of the distance from the shoulder centre to the gripper centre:
@@ -301,6 +310,9 @@ def observation_bounds(cfg: BoundsParams, obstacles: bool) -> tuple[NDArray[np.f
         o_hi = np.array([ox1, oy1, z_o + _FLAT])
         low += [o_lo, o_lo]
         high += [o_hi, o_hi]
+    if cfg.observe_last_action:  # the previous increment, in action units
+        low.append(-np.ones(6))
+        high.append(np.ones(6))
     return np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32)
 
 
@@ -436,6 +448,16 @@ def lookahead_model_contact(obs: Any, action: Any) -> tuple[Any, Any, Any]:
     if obstacles or cfg.e3_without_obstacles:
         reward = reward - cfg.e3 * (1.0 - cont)
     return nxt, reward, cont
+
+
+def lookahead_model_contact_last_action(obs: Any, action: Any) -> tuple[Any, Any, Any]:
+    """:func:`lookahead_model_contact` for states with the previous increment appended
+    (``EnvConfig.observe_last_action``): the model of the state without it, and the next
+    state's previous increment is this action (clipped to [-1, 1])."""
+    import torch
+
+    nxt, reward, cont = lookahead_model_contact(obs[:, :-6], action)
+    return torch.cat([nxt, torch.clamp(action, -1.0, 1.0).to(nxt.dtype)], dim=-1), reward, cont
 
 
 class HeldObject:
