@@ -360,6 +360,7 @@ def render(res: dict[str, Any]) -> str:
                 f"{d['std']:.3f} | {r['mean']:.0f} ± {r['std']:.0f} | n/a (no demonstrations) | "
                 f"{end} | not recorded | - | "
                 f"{wall.get('mean', math.nan):.0f} | {'' if ch is None else f'{ch:.2f}'} |")
+        lines.append("| BMPO | not run: an empty slot (no implementation under this harness) |" + " |" * 8)
         lines += ["", ranking_sentence(t), ""]
     lines += ["Figures (Figs. 2-5 of the paper and the evaluation curve): " +
               ", ".join(f"`{f}`" for f in res["figures"]), ""]
