@@ -88,20 +88,21 @@ class LatencyCompensated:
     stateful = True  # learning_success.evaluate_policy resets it at every episode
 
     def __init__(self, policy: Any, c: float, max_joint_step: float) -> None:
+        from ur5_sim_bridge.envs.kinematics import gripper_centre
+        from ur5_sim_bridge.envs.task import LOOKAHEAD_HELD_RADIUS
+
         self.policy, self.c, self.step = policy, float(c), float(max_joint_step)
+        self._fk, self._held_radius = gripper_centre, LOOKAHEAD_HELD_RADIUS
         self.prev = np.zeros(6)
 
     def reset(self) -> None:
         self.prev = np.zeros(6)
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        from ur5_sim_bridge.envs.kinematics import gripper_centre
-        from ur5_sim_bridge.envs.task import LOOKAHEAD_HELD_RADIUS
-
         o = np.array(obs, dtype=np.float64)
         q = o[:6] + self.c * self.step * self.prev
-        g = gripper_centre(q)
-        if np.linalg.norm(o[6:9] - o[9:12]) < LOOKAHEAD_HELD_RADIUS:
+        g = self._fk(q)
+        if np.linalg.norm(o[6:9] - o[9:12]) < self._held_radius:
             o[9:12] += g - o[6:9]
         o[:6], o[6:9] = q, g
         a = np.clip(np.asarray(self.policy.predict(o.astype(np.float32), deterministic=True), dtype=np.float64), -1, 1)

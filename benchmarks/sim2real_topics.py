@@ -64,7 +64,10 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def _rate(flags: list[bool]) -> dict[str, Any]:
-    k, n = int(sum(flags)), len(flags)
+    return _rate_of(int(sum(flags)), len(flags))
+
+
+def _rate_of(k: int, n: int) -> dict[str, Any]:
     lo, hi = wilson(k, n)
     return {"k": k, "n": n, "rate": k / n if n else math.nan, "ci95": [lo, hi]}
 
@@ -168,7 +171,7 @@ def main() -> int:
         "policy": str(Path(policy).resolve().relative_to(ROOT)) if Path(policy).resolve().is_relative_to(ROOT)
         else str(policy),
         "episodes": args.episodes, **summarize_topics(summary),
-        "all_synthetic": {**_rate([True] * k + [False] * (args.episodes - k)), "grasp": synthetic["grasp_rate"],
+        "all_synthetic": {**_rate_of(k, args.episodes), "grasp": synthetic["grasp_rate"],
                           "contacts": synthetic["contacts"]},
         "randomization": summary.get("randomization"), "wall_seconds": time.monotonic() - t0,
         "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,

@@ -62,7 +62,7 @@ from .kinematics import gripper_centre
 
 __all__ = [
     "PERTURBATIONS", "PRESETS", "EpisodeDraw", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig",
-    "RandomizedEnv", "camera_delta_transform", "draw_episode", "episode_rng", "load_randomization",
+    "RandomizedEnv", "camera_delta_transform", "camera_error_map", "draw_episode", "episode_rng", "load_randomization",
     "observed_through_camera_error", "preset",
 ]
 
@@ -273,11 +273,16 @@ def camera_delta_transform(delta: Any) -> NDArray[np.float64]:
     return T
 
 
-def observed_through_camera_error(b: Any, T_believed: Any, delta: Any) -> NDArray[np.float64]:
-    """Where a camera believed at ``T_believed`` but truly at ``T_believed * delta`` sees the
-    point ``b`` (base frame): ``T_believed * delta^-1 * T_believed^-1 * b``."""
+def camera_error_map(T_believed: Any, delta: Any) -> NDArray[np.float64]:
+    """4x4 map from where a point is to where a camera believed at ``T_believed`` but truly
+    at ``T_believed * delta`` sees it (base frame): ``T_believed * delta^-1 * T_believed^-1``."""
     T = np.asarray(T_believed, dtype=np.float64)
-    M = T @ np.linalg.inv(camera_delta_transform(delta)) @ np.linalg.inv(T)
+    return T @ np.linalg.inv(camera_delta_transform(delta)) @ np.linalg.inv(T)
+
+
+def observed_through_camera_error(b: Any, T_believed: Any, delta: Any) -> NDArray[np.float64]:
+    """Where that camera sees the point ``b`` (:func:`camera_error_map`)."""
+    M = camera_error_map(T_believed, delta)
     return M[:3, :3] @ np.asarray(b, dtype=np.float64) + M[:3, 3]
 
 
@@ -293,10 +298,8 @@ class RandomizedEnv(gym.Wrapper):
         super().__init__(env)
         self.config = config
         self._rng = np.random.default_rng(seed)
-        self._offset = np.zeros(6)
-        self._bias = np.zeros(3)
-        self._camera_delta = EpisodePhysics(0.0, 0.0, 0.0).camera_delta
-        self._draw: dict[str, Any] = {}
+        self._episode = EpisodeDraw(EpisodePhysics(0.0, 0.0, 0.0), np.zeros(6), np.zeros(3))
+        self._camera_map: NDArray[np.float64] | None = None  # the episode's camera error, once per reset
 
     @property
     def base(self) -> Any:
@@ -314,11 +317,11 @@ class RandomizedEnv(gym.Wrapper):
         base = self.base
         draw = draw_episode(self.config, base.cfg, self._rng)
         base.set_episode_physics(draw.physics if self.config.physics else None)
-        self._offset, self._bias = draw.joint_offset, draw.object_position_bias
-        self._camera_delta = draw.physics.camera_delta
+        self._episode = draw
+        self._camera_map = (camera_error_map(base.camera_pose(), draw.physics.camera_delta)
+                            if any(self.config.camera_pose_error) else None)
         obs, info = self.env.reset(seed=seed, options=options)
-        self._draw = draw.to_dict()
-        info = {**info, "randomization": self._draw, "true_obs": obs}
+        info = {**info, "randomization": draw.to_dict(), "true_obs": obs}
         return self._observe(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -327,16 +330,16 @@ class RandomizedEnv(gym.Wrapper):
 
     def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         cfg = self.config
-        camera = any(cfg.camera_pose_error)
-        if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias or camera):
+        M = self._camera_map
+        if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias or M is not None):
             return obs
         base = self.base
-        q = base.joint_positions() + self._offset
+        q = base.joint_positions() + self._episode.joint_offset
         ts = base.task_state()
         b = np.asarray(base.object_pose()[0], dtype=np.float64)
-        if camera:
-            b = observed_through_camera_error(b, base.camera_pose(), self._camera_delta)
-        b = b + self._bias
+        if M is not None:
+            b = M[:3, :3] @ b + M[:3, 3]
+        b = b + self._episode.object_position_bias
         if cfg.object_position_noise:
             b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
         obstacles = ts.obstacles if base.obstacles else None
