@@ -22,9 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import datetime  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -36,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
 sys.path.insert(0, str(ROOT / "tests" / "core"))
 
+from bench_io import machine  # noqa: E402
 from point_env import PointReachEnv  # noqa: E402
 
 from klsac_core.agent import KLSAC  # noqa: E402
@@ -45,28 +44,6 @@ from klsac_core.kernel import ALDDictionary, gaussian_kernel  # noqa: E402
 from klsac_core.training import evaluate, train  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        load = os.getloadavg()
-    except OSError:
-        load = (float("nan"),) * 3
-    return {
-        "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-        "torch": torch.__version__, "numpy": np.__version__,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "torch_threads": torch.get_num_threads(),
-        "loadavg_at_start": [round(x, 2) for x in load],
-    }
 
 
 def _median_time(fn, repeat: int) -> float:

@@ -376,7 +376,7 @@ def checkpoint_tables(cells: dict[tuple[str, str], list[dict[str, Any]]], out: P
     cells, ``OUT/<task>_<algo>.{md,png}``: every checkpoint's place success (mean, std,
     worst seed), grasp rate, contacts, final distances, env steps and wall-clock."""
     import learning_success
-    from critic_quality import _atomic_write
+    from bench_io import atomic_write
 
     names = []
     for (task, algo), runs in sorted(cells.items()):
@@ -384,29 +384,27 @@ def checkpoint_tables(cells: dict[tuple[str, str], list[dict[str, Any]]], out: P
         merged = {**runs[0], "rows": [row for r in runs for row in r["rows"]],
                   "command": (".venv/bin/python benchmarks/comparison_learning.py run --algos "
                               f"{algo} --tasks {task} --seeds {','.join(map(str, seeds))}")}
-        _atomic_write(out / f"{task}_{algo}.md", learning_success.render(merged))
+        atomic_write(out / f"{task}_{algo}.md", learning_success.render(merged))
         learning_success.plot(merged, out / f"{task}_{algo}.png")
         names.append(f"{task}_{algo}.md")
     return names
 
 
 def report(args: argparse.Namespace) -> int:
-    from bench_core import machine
-    from critic_quality import _atomic_write
+    from bench_io import atomic_write, git_commit, machine
 
     out = Path(args.out)
     cells = load_cells(out)
     seeds = 5
     tasks = summarise(cells, seeds)
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                            check=False).stdout.strip()
+    commit = git_commit()
     res = {"seeds": seeds, "tasks": tasks, "paper": paper_rows(Path(args.paper)), "commit": commit,
            "machine": machine(), "command": ".venv/bin/python benchmarks/comparison_learning.py report",
            "cells": sorted(p.name for p in out.glob("*_s*.json"))}
     res["figures"] = plot(cells, tasks, out)
     res["checkpoint_tables"] = checkpoint_tables(cells, out)
-    _atomic_write(out / "results.json", json.dumps(res, indent=1, allow_nan=True, default=str))
-    _atomic_write(out / "results.md", render(res))
+    atomic_write(out / "results.json", json.dumps(res, indent=1, allow_nan=True, default=str))
+    atomic_write(out / "results.md", render(res))
     print(out / "results.md")
     return 0
 

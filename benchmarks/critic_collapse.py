@@ -49,8 +49,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import atomic_write, machine  # noqa: E402
 from critic_ranking import _rollout  # noqa: E402
 from learning_success import _env_config  # noqa: E402
 
@@ -184,8 +183,8 @@ def main() -> int:
            "machine": machine(), "env_set": args.env_set,
            "checkpoints": [measure(c, args.env_set, args.layouts, args.variant) for c in args.checkpoint]}
     out = Path(args.out)
-    _atomic_write(out.with_suffix(".json"), json.dumps(res, indent=2))
-    _atomic_write(out.with_suffix(".md"), render(res))
+    atomic_write(out.with_suffix(".json"), json.dumps(res, indent=2))
+    atomic_write(out.with_suffix(".md"), render(res))
     print(render(res))
     return 0
 

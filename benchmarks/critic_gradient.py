@@ -57,8 +57,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import machine, write_results  # noqa: E402
 
 from klsac_core.agent import KLSAC  # noqa: E402
 from klsac_core.config import KLSACConfig, config_from_dict, config_to_dict, load_config  # noqa: E402
@@ -213,8 +212,7 @@ def main() -> int:
         "rows": rows, "machine": machine(),
         "command": " ".join([".venv/bin/python benchmarks/critic_gradient.py", *sys.argv[1:]]),
     }
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     print(Path(f"{args.out}.md"))
     return 0
 

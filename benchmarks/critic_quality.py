@@ -31,7 +31,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import torch  # noqa: E402
@@ -40,22 +39,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
+from bench_io import atomic_write, machine  # noqa: E402
 
 from klsac_core.agent import KLSAC  # noqa: E402
 from klsac_core.diagnostics import CriticQuality, critic_quality  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, suffix=".tmp") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-        tmp = Path(f.name)
-    os.replace(tmp, path)
 
 
 def run(checkpoint: Path, sigmas: list[float], max_size: int, seed: int) -> dict:
@@ -133,8 +122,8 @@ def main() -> int:
     res = run(args.checkpoint, [float(s) for s in args.sigmas.split(",")], args.max_size, args.seed)
     res["machine"] = machine()
     res["command"] = " ".join([".venv/bin/python benchmarks/critic_quality.py", *sys.argv[1:]])
-    _atomic_write(args.out.with_suffix(".json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(args.out.with_suffix(".md"), render(res))
+    atomic_write(args.out.with_suffix(".json"), json.dumps(res, indent=1, allow_nan=True))
+    atomic_write(args.out.with_suffix(".md"), render(res))
     print(args.out.with_suffix(".md"))
     return 0
 

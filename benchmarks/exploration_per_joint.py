@@ -17,7 +17,6 @@ Run::
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -27,8 +26,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import machine, write_results  # noqa: E402
 
 JOINTS = ("base", "shoulder", "elbow", "wrist 1", "wrist 2", "wrist 3")
 
@@ -90,8 +88,7 @@ def main() -> int:
                                 *sys.argv[1:]]),
            "machine": machine(), "states": args.states, "wide": args.wide,
            "runs": [measure(c, args.states, args.wide) for c in args.checkpoint]}
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     print(Path(f"{args.out}.md"))
     return 0
 

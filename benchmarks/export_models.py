@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
+
+from bench_io import git_commit  # noqa: E402
 
 
 def main() -> int:
@@ -45,8 +46,7 @@ def main() -> int:
         p.error(f"--results: no row for seed {args.seed} at episode {args.episode}")
     ckpt = args.save_dir / f"seed{args.seed}" / f"episode{args.episode}"
     agent = KLSAC.load(ckpt)
-    commit = args.commit or res.get("commit") or subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=False).stdout.strip()
+    commit = args.commit or res.get("commit") or git_commit()
     row = rows[0]
     provenance = {
         "summary": (f"{res['env']}, seed {args.seed}, {row['demo_episodes']} demonstrations + {args.episode} "

@@ -46,8 +46,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 for _sub in ("klsac_common", "klsac_ros", "klsac_core", "ur5_sim_bridge", "perception"):
     sys.path.insert(0, str(ROOT / "src" / _sub))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import atomic_write, machine  # noqa: E402
 
 CONFIG = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
 
@@ -322,7 +321,7 @@ def main() -> int:
     ok = all(r["crashed"] == 0 for r in rows) and all(r.get("commands_outside_limits", 0) == 0 for r in rows)
     res = {"rows": rows, "ok": ok, "machine": machine(), "seed": args.seed,
            "command": " ".join([".venv/bin/python benchmarks/fuzz_nodes.py", *sys.argv[1:]])}
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
+    atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
     m = res["machine"]
     lines = ["# Fuzzing the nodes over loopback (issue 16)", "",
              f"Command: `{res['command']}`  ", f"Machine: {m['cpu']}, {m['cores']} cores; {m['date']}.", "",
@@ -335,7 +334,7 @@ def main() -> int:
         lines.append(f"| {r['node']} | {r['cases']} | {counts} | {r['crashed']} | "
                      f"{r.get('commands_outside_limits', '-')} | {r['seconds']} |")
     lines += ["", f"**{'PASS' if ok else 'FAIL'}**"]
-    _atomic_write(Path(f"{args.out}.md"), "\n".join(lines) + "\n")
+    atomic_write(Path(f"{args.out}.md"), "\n".join(lines) + "\n")
     return 0 if ok else 1
 
 

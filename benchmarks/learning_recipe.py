@@ -23,7 +23,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
@@ -38,8 +37,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tests" / "ros_training"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import machine, write_results  # noqa: E402
 from training_configs import CRITERION_NOTE, first_approach  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -166,8 +164,7 @@ def main() -> int:
     env_id = "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0"
     res = {"config": args.config, "set": args.set, "env": env_id, "runs": runs, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_recipe.py", *sys.argv[1:]])}
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     for r in runs:
         print(f"seed {r['seed']}: success at {r['first_approach']}, last25 {r['last25']}", flush=True)
     print(Path(f"{args.out}.md"))

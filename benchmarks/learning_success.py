@@ -52,8 +52,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import atomic_write, git_commit, machine, write_results  # noqa: E402
 from learning_recipe import _config  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -266,7 +265,7 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
         rows.append(row)
         if save_dir:
             agent.save(Path(save_dir) / f"seed{seed}" / f"episode{done}")
-            _atomic_write(_run_state_path(save_dir, seed, done), json.dumps(_env_rng_state(env)))
+            atomic_write(_run_state_path(save_dir, seed, done), json.dumps(_env_rng_state(env)))
         with open(partial, "a", encoding="utf-8") as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row), flush=True)
@@ -300,7 +299,8 @@ def run_seed(config: str, sets: list[str], seed: int, episodes: int, eval_every:
         done = 0
     while done < episodes:
         n = min(eval_every, episodes - done)
-        train_stats += train(env, agent, n, seed=seed if done == 0 and agent.demo_episodes == 0 else None)
+        train_stats += train(env, agent, n, seed=seed if done == 0 and agent.demo_episodes == 0 else None,
+                             demonstrator=demonstrator)  # the teacher of agent.expert_relabel
         done += n
         t_eval = time.perf_counter()
         checkpoint(done)
@@ -499,8 +499,7 @@ def _reevaluate(args: argparse.Namespace) -> int:
         row.update(new)
     env.close()
     res["reevaluated"] = " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     print(Path(f"{args.out}.md"))
     return 0
 
@@ -554,10 +553,8 @@ def main() -> int:
     if min(args.workers, len(seeds)) > 1 and not any(s.startswith("critic.workers=") for s in args.set):
         args.set.append("critic.workers=1")  # one core per training process (same result, critic.workers)
         print("note: several trainings at once, so --set critic.workers=1", flush=True)
-    import subprocess
 
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                            check=False).stdout.strip()
+    commit = git_commit()
     partial = Path(f"{args.out}.partial.jsonl")
     partial.parent.mkdir(parents=True, exist_ok=True)
     done: dict[int, list[dict[str, Any]]] = {}
@@ -573,7 +570,7 @@ def main() -> int:
               and resumable(args.save_dir, s, done[s], args.randomize)}
     if todo:
         keep = [r for s in complete for r in done[s]] + [r for s in todo if s in resume for r in resume[s]]
-        _atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
+        atomic_write(partial, "".join(json.dumps(r) + "\n" for r in keep))
     n = len(todo)
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, n or 1))) as pool:
         fn = (run_seed if args.algo == "klsac" else functools.partial(run_seed, critic="mlp")
@@ -591,11 +588,11 @@ def main() -> int:
            "eval_episodes": args.eval_episodes,
            "eval_seed": EVAL_SEED, "rows": rows, "machine": machine(),
            "command": " ".join([".venv/bin/python benchmarks/learning_success.py", *sys.argv[1:]])}
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
+    atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
     if args.json_only:
         print(Path(f"{args.out}.json"))
         return 0
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    atomic_write(Path(f"{args.out}.md"), render(res))
     plot(res, Path(f"{args.out}.png"))
     print(Path(f"{args.out}.md"))
     return 0

@@ -34,7 +34,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -47,8 +46,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED, evaluate_policy  # noqa: E402
 from sim2real import _ExpertPolicy, load_policy  # noqa: E402
 
@@ -183,13 +181,11 @@ def main() -> int:
                      **{f"value, gamma {g:g}": spearman(place, [r[f"value_{g:g}"] for r in rows])
                         for g in args.gammas}},
         "machine": machine(),
-        "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
-                                 text=True, check=False).stdout.strip(),
+        "commit": git_commit(),
         "command": " ".join([".venv/bin/python benchmarks/objective_alignment.py", *sys.argv[1:]]),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1, allow_nan=True))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     print(Path(f"{args.out}.md"))
     return 0
 

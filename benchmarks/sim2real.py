@@ -22,7 +22,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -35,8 +34,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E402
 
 
@@ -259,8 +257,7 @@ def main() -> int:
         "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(),
         "preset_camera": preset("cell_camera").to_dict(), "policies": [],
         "env_set": args.env_set,
-        "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                 check=False).stdout.strip(),
+        "commit": git_commit(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
     }
     if not -1.0 <= args.compensate <= 1.0:
@@ -281,8 +278,7 @@ def main() -> int:
             print(f"{name} {cond}: {entry['results'][cond]} ({time.perf_counter() - t0:.0f} s)", flush=True)
         res["policies"].append(entry)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     plot(res, Path(f"{args.out}.png"))
     print(Path(f"{args.out}.md"))
     return 0

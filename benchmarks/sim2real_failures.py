@@ -29,8 +29,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
@@ -42,8 +40,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED  # noqa: E402
 from sim2real import conditions, load_policy  # noqa: E402
 
@@ -174,13 +171,11 @@ def main() -> int:
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "policy": args.policy,
         "condition": args.condition, "episodes": eps, "terciles": {k: terciles(eps, k) for k in QUANTITIES},
         "place_success": float(np.mean([e["placed"] for e in eps])),
-        "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                 check=False).stdout.strip(),
+        "commit": git_commit(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real_failures.py", *sys.argv[1:]]),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(Path(f"{args.out}.json"), json.dumps(res, indent=1))
-    _atomic_write(Path(f"{args.out}.md"), render(res))
+    write_results(args.out, res, render(res))
     print(Path(f"{args.out}.md"))
     return 0
 

@@ -46,8 +46,7 @@ for sub in ("klsac_core", "ur5_sim_bridge"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_core import machine  # noqa: E402
-from critic_quality import _atomic_write  # noqa: E402
+from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED  # noqa: E402
 from sim2real import evaluate, load_policy  # noqa: E402
 
@@ -94,6 +93,17 @@ def summarize_topics(summary: dict[str, Any]) -> dict[str, Any]:
         },
         "latency_ms_p50": summary["summary"].get("latency_ms_p50"),
         "evaluation_seconds": summary.get("evaluation_seconds"),
+        # how episodes ended, both ways: the contact flag over topics is any state's
+        # TaskStatus.collision; in-process a collision ends the episode (terminated)
+        "ended_early": {"topics": int(sum(bool(e["terminated"]) for e in eps)),
+                        "in_process": int(sum(bool(r.get("terminated", False)) for r in ref))},
+        "per_episode": [
+            {"seed": int(e["seed"]), "topics_placed": bool(e["final_success"]), "topics_grasped": bool(e["grasped"]),
+             "topics_terminated": bool(e["terminated"]), "topics_length": int(e["length"]),
+             "topics_collision_step": int(e.get("collision_step", -1 if not e["collision"] else -2)),
+             "in_process_placed": bool(r["final_success"]), "in_process_terminated": r.get("terminated"),
+             "in_process_length": int(r["length"])}
+            for e, r in zip(eps, ref)],
     }
 
 
@@ -127,9 +137,32 @@ def render(res: dict[str, Any]) -> str:
         f"{e['median']:.1f} mm, p95 {e['p95']:.1f} mm, max {e['max']:.1f} mm over {e['steps']} states; "
         f"{e['missing_steps']} of {e['states']} states had no pose of their stamp (the gripper hides the marker; "
         f"the policy acts on the last pose). Stalled episodes: {t['stalled']}.", "",
+        *_endings(res),
         "Machine: " + ", ".join(f"{k} {v}" for k, v in res["machine"].items()) + ".",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _endings(res: dict[str, Any]) -> list[str]:
+    """How the episodes ended on both sides, and every episode with a contact flag over
+    topics or ending differently (empty for a results file without per-episode records)."""
+    if "per_episode" not in res:
+        return []
+    ended = res["ended_early"]
+    rows = [p for p in res["per_episode"] if p["topics_collision_step"] != -1
+            or p["topics_placed"] != p["in_process_placed"] or p["topics_terminated"] != p["in_process_terminated"]]
+    out = [f"Ended before the horizon (a collision): {ended['topics']} episodes over topics, "
+           f"{ended['in_process']} in-process on the same worlds. Episodes with a contact flag over topics "
+           "(first flagged step) or ending differently:", "",
+           "| seed | topics: placed / ended at step / first contact step | in-process (true cube): placed / ended at step |",
+           "| --- | --- | --- |"]
+    for p in rows:
+        c = p["topics_collision_step"]
+        out.append(f"| {p['seed']} | {'yes' if p['topics_placed'] else 'no'} / {p['topics_length']}"
+                   f"{' (terminated)' if p['topics_terminated'] else ''} / {c if c >= 0 else '-'} | "
+                   f"{'yes' if p['in_process_placed'] else 'no'} / {p['in_process_length']}"
+                   f"{' (terminated)' if p['in_process_terminated'] else ''} |")
+    return [*out, ""] if rows else [out[0] + " none.", ""]
 
 
 def main() -> int:
@@ -174,13 +207,11 @@ def main() -> int:
         "all_synthetic": {**_rate_of(k, args.episodes), "grasp": synthetic["grasp_rate"],
                           "contacts": synthetic["contacts"]},
         "randomization": summary.get("randomization"), "wall_seconds": time.monotonic() - t0,
-        "commit": subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                 check=False).stdout.strip(),
+        "commit": git_commit(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real_topics.py", *sys.argv[1:]]),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(Path(f"{out}.json"), json.dumps(res, indent=1))
-    _atomic_write(Path(f"{out}.md"), render(res))
+    write_results(out, res, render(res))
     print(Path(f"{out}.md"))
     return 0
 

@@ -323,14 +323,24 @@ def test_sim2real_topics_rates_and_intervals() -> None:
     mod = importlib.import_module("sim2real_topics")
     np.testing.assert_allclose(mod.wilson(9, 10), (0.596, 0.982), atol=5e-4)
     np.testing.assert_allclose(mod.wilson(0, 10), (0.0, 0.278), atol=5e-4)
-    eps = [{"final_success": s, "grasped": True, "collision": c, "stalled": False, "length": 19,
-            "perception_errors_mm": e, "perception_missing": m}
-           for s, c, e, m in ((True, False, [1.0, 3.0], 18), (False, True, [2.0], 19), (True, False, [], 20))]
-    ref = [{"final_success": s} for s in (True, True, False)]
+    eps = [{"seed": i, "final_success": s, "grasped": True, "collision": c, "collision_step": cs, "terminated": te,
+            "stalled": False, "length": 19, "perception_errors_mm": e, "perception_missing": m}
+           for i, (s, c, cs, te, e, m) in enumerate(((True, False, -1, False, [1.0, 3.0], 18),
+                                                      (False, True, 7, True, [2.0], 19),
+                                                      (True, True, 12, False, [], 20)))]
+    ref = [{"final_success": s, "terminated": False, "length": 20} for s in (True, True, False)]
     out = mod.summarize_topics({"episodes": eps, "in_process": ref, "summary": {"latency_ms_p50": 2.0},
                                 "evaluation_seconds": 9.0})
-    assert (out["topics"]["k"], out["topics"]["n"], out["topics"]["contacts"]) == (2, 3, 1 / 3)
+    assert (out["topics"]["k"], out["topics"]["n"], out["topics"]["contacts"]) == (2, 3, 2 / 3)
     assert out["same_worlds_true_cube"]["k"] == 2 and out["agreeing_episodes"] == 1
+    assert out["ended_early"] == {"topics": 1, "in_process": 0}
+    assert [p["topics_collision_step"] for p in out["per_episode"]] == [-1, 7, 12]
+    res = {**out, "all_synthetic": {**out["topics"], "grasp": 1.0, "contacts": 0.0}, "episodes": 3, "env": "e",
+           "policy": "p", "command": "c", "commit": "0" * 10, "machine": {"cpu": "x"}}
+    text = mod.render(res)
+    # the table lists the two flagged episodes (seed 1 ended early, seed 2 went on after its flag), not seed 0
+    assert "| 1 | no / 19 (terminated) / 7 | yes / 20 |" in text and "| 2 | yes / 19 / 12 | no / 20 |" in text
+    assert "| 0 |" not in text
     e = out["perception_error_mm"]
     assert (e["steps"], e["missing_steps"], e["states"], e["median"], e["max"]) == (3, 57, 60, 2.0, 3.0)
 
@@ -392,3 +402,20 @@ def test_sim2real_latency_compensation_shifts_the_state_it_passes_on() -> None:
     pol.reset()
     pol.predict(obs)
     np.testing.assert_allclose(seen[-1], obs, atol=1e-6)
+
+
+def test_bench_io_writes_atomically_and_names_the_commit(tmp_path: Path) -> None:
+    """bench_io: both results files land whole (no temporary left beside them), an existing
+    file is replaced, and the commit is this checkout's HEAD as git itself prints it."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    mod = importlib.import_module("bench_io")
+    stem = tmp_path / "sub" / "res"
+    mod.write_results(stem, {"a": [1, 2.5]}, "# old\n")
+    mod.write_results(stem, {"a": [3]}, "# new\n")
+    assert json.loads(Path(f"{stem}.json").read_text()) == {"a": [3]}
+    assert Path(f"{stem}.md").read_text() == "# new\n"
+    assert sorted(p.name for p in stem.parent.iterdir()) == ["res.json", "res.md"]
+    head = subprocess.run(["git", "-C", str(ROOT), "log", "-1", "--format=%H"], capture_output=True, text=True,
+                          check=False).stdout.strip()
+    assert mod.git_commit() == head

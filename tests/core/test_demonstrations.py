@@ -352,3 +352,56 @@ def test_self_imitation_setting_and_input_are_checked() -> None:
         agent.add_imitation(np.zeros((3, agent.obs_dim)), np.full((3, agent.act_dim), 2.0))
     with pytest.raises(ValueError, match="obs"):
         agent.add_imitation(np.zeros((2, agent.obs_dim)), np.zeros((3, agent.act_dim)))
+
+
+def test_expert_relabel_labels_every_visited_state_with_the_teachers_action() -> None:
+    """agent.expert_relabel (DAgger): every state a training episode acted on joins the
+    behaviour-cloning store with the teacher's action on it, here the closed-form
+    straight-line controller (an independent reference); the teacher is reset at every
+    episode and never acts on the env (the same run without it visits the same states)."""
+    teacher = LineController()
+    agent = _agent(seed=4, agent={"expert_relabel": True})
+    stats = train(PointReachEnv(), agent, episodes=6, seed=9, demonstrator=teacher)
+    idx = agent.buffer.ordered_indices()
+    assert teacher.resets == 6 and agent.demo_size == 0
+    assert agent.imitation_size == sum(st.length for st in stats) == len(idx)
+    obs, labels = agent._demos()
+    np.testing.assert_array_equal(obs, agent.buffer.obs[idx])  # every state, in order
+    np.testing.assert_allclose(labels, np.clip((obs[:, 2:4] - obs[:, 0:2]) / 0.15, -1, 1), atol=1e-12)
+    # the learner's own actions are not the labels (they are its samples)
+    assert not np.allclose(agent.buffer.action[idx], labels)
+    # with bc_weight 0 the labels change no update: the run without the teacher is the same
+    off = _agent(seed=4)
+    train(PointReachEnv(), off, episodes=6, seed=9)
+    np.testing.assert_array_equal(off.buffer.obs[off.buffer.ordered_indices()], agent.buffer.obs[idx])
+    assert off.imitation_size == 0
+
+
+def test_expert_relabel_teacher_sees_the_info_its_state_came_with() -> None:
+    """A privileged teacher acts on ``info`` (``PrivilegedExpert``: the true state), so it
+    must get the info returned with the state: the reset's ({}) for the first, then the
+    step's. This teacher answers ``(info["dist_goal"], 0)``, 0 without it; the reference is
+    the distance recomputed from each stored state."""
+
+    class InfoTeacher:
+        def reset(self) -> None:
+            pass
+
+        def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+            return np.array([(info or {}).get("dist_goal", 0.0), 0.0])
+
+    agent = _agent(seed=1, agent={"expert_relabel": True})
+    stats = train(PointReachEnv(), agent, episodes=3, seed=2, demonstrator=InfoTeacher())
+    obs, labels = agent._demos()
+    want = np.clip(np.linalg.norm(obs[:, 0:2] - obs[:, 2:4], axis=1), -1, 1)
+    want[np.cumsum([0] + [st.length for st in stats])[:-1]] = 0.0  # first states: the reset's info
+    np.testing.assert_allclose(labels[:, 0], want, atol=1e-12)
+
+
+def test_expert_relabel_needs_a_teacher_and_a_bool() -> None:
+    with pytest.raises(ValueError, match="agent.expert_relabel.*demonstrator"):
+        train(PointReachEnv(), _agent(agent={"expert_relabel": True}), episodes=1)
+    cfg = {k: dict(v) for k, v in BASE.items()}
+    cfg["agent"]["expert_relabel"] = 1
+    with pytest.raises(ValueError, match="agent.expert_relabel"):
+        config_from_dict(cfg)

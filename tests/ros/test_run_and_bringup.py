@@ -19,6 +19,7 @@ from klsac_ros.nodes_config import (
     format_param_value,
     load_profile,
     parse_override,
+    profile_nodes,
 )
 from klsac_ros.run import ExecutableNotFoundError, command_for, find_executable, list_executables
 
@@ -147,8 +148,12 @@ def test_nodes_yaml_profiles_resolve() -> None:
     policy = sim.nodes[-1]
     assert policy.parameters["checkpoint"] == "/ckpt" and policy.parameters["mode"] == "lockstep"
     assert "-p" in policy.ros_args() and "checkpoint:=/ckpt" in policy.ros_args()
-    with pytest.raises(ConfigError):
-        load_profile(cfg, "nope")
+    # the keys alone, as the YAML lists them (demo --randomize asks before it builds overrides)
+    assert profile_nodes(cfg, "sim") == ["sim_node", "object_localizer", "policy_node"]
+    assert "sim_node" not in profile_nodes(cfg, "real")
+    for bad in (load_profile, profile_nodes):
+        with pytest.raises(ConfigError, match="no profile 'nope'"):
+            bad(cfg, "nope")
     with pytest.raises(ConfigError):
         load_profile(cfg, "real", [("sim_node", "seed", 1)])
 

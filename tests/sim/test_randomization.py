@@ -291,3 +291,46 @@ def test_the_expert_solves_the_task_with_the_last_action_observed() -> None:
         assert info["success"]
     finally:
         env.close()
+
+
+def test_action_reference_setpoint_adds_to_the_previous_target() -> None:
+    """``EnvConfig.action_reference``: "measured" adds the increment to the measured joints,
+    so under k substeps of latency a full-speed motion settles at n / (n + k) of its speed
+    (each step loses the unexecuted part of the last: x = 1 - (k / n) x); "setpoint" adds it
+    to the previous target, t2 = t1 + a * step, and keeps the full speed. The set-point is
+    bounded to twice the step around the measured joints (no wind-up)."""
+    cfg = EnvConfig()
+    k, n, step = 4, cfg.substeps, cfg.max_joint_step
+    speeds = {}
+    for mode in ("measured", "setpoint"):
+        env = RandomizedEnv(UR5GraspEnv(dataclasses.replace(cfg, action_reference=mode)),
+                            RandomizationConfig(action_latency=(k * cfg.physics_time_step,) * 2), seed=0)
+        try:
+            _, info = env.reset(seed=5)
+            assert info["randomization"]["latency_substeps"] == k
+            a = np.array([1.0, 0, 0, 0, 0, 0])
+            q = [env.unwrapped.joint_positions()[0]]
+            targets = []
+            for _ in range(10):
+                env.step(a)
+                q.append(env.unwrapped.joint_positions()[0])
+                targets.append(env.unwrapped._last_target[0])
+            speeds[mode] = (q[-1] - q[-2]) / step
+            if mode == "setpoint":  # the targets advance by exactly one step each
+                np.testing.assert_allclose(np.diff(targets), step, atol=1e-12)
+        finally:
+            env.close()
+    assert speeds["measured"] == pytest.approx(n / (n + k), abs=0.02)
+    assert speeds["setpoint"] == pytest.approx(1.0, abs=0.02)
+    # wind-up: a set-point far ahead of the measured arm is pulled back to 2 steps from it
+    env = UR5GraspEnv(dataclasses.replace(cfg, action_reference="setpoint"))
+    try:
+        env.reset(seed=5)
+        q0 = env.joint_positions()
+        env._last_target = q0 + 5 * step  # as if the arm had been blocked for five steps
+        env.step(np.ones(6))
+        np.testing.assert_allclose(env._last_target, q0 + 2 * step, atol=1e-12)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="action_reference"):
+        EnvConfig(action_reference="commanded")

@@ -394,6 +394,15 @@ class AgentConfig:
             labels (self-imitation of successes; Oh et al. 2018 weight by the return
             advantage, this is its success-filtered form). A training aid only: it needs
             ``actor.bc_weight > 0`` and leaves the deployed actor's shape unchanged.
+        expert_relabel: every state of every training episode joins the behaviour-cloning
+            store labelled with the demonstrator's action on it (``Demonstrator.act(obs,
+            info)``, the info the state came with): DAgger (Ross, Gordon and Bagnell 2011),
+            the teacher labelling the states the learner visits, not only its own. With a
+            privileged demonstrator (``ur5_sim_bridge.envs.PrivilegedExpert``: the true
+            state in a randomised world) it is the teacher-student scheme of sim-to-real
+            (Chen et al. 2019, "Learning by Cheating"). A training aid like
+            ``self_imitation``: it needs a demonstrator and ``actor.bc_weight > 0`` and
+            leaves the deployed actor unchanged. Issue 17.
     """
 
     warmup_steps: int = 1000
@@ -405,11 +414,13 @@ class AgentConfig:
     demo_episodes: int = 0
     demo_noise: float = 0.1
     self_imitation: bool = False
+    expert_relabel: bool = False
 
     def __post_init__(self) -> None:
         _check_int("agent.warmup_steps", self.warmup_steps, 1)
-        if not isinstance(self.self_imitation, bool):
-            _fail("agent.self_imitation", f"must be a bool, got {self.self_imitation!r}")
+        for name in ("self_imitation", "expert_relabel"):
+            if not isinstance(getattr(self, name), bool):
+                _fail(f"agent.{name}", f"must be a bool, got {getattr(self, name)!r}")
         _check_int("agent.demo_episodes", self.demo_episodes, 0)
         _check_finite("agent.demo_noise", self.demo_noise)
         if self.demo_noise < 0:

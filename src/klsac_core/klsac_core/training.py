@@ -5,6 +5,7 @@ Stats are returned as :class:`EpisodeStats`; nothing here prints (the CLI shows 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -113,14 +114,25 @@ def _check_env(env: gym.Env) -> gym.spaces.Box:
     return space
 
 
+def _label_state(teacher: Demonstrator, out: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarray,
+                 info: dict[str, Any]) -> None:
+    """``agent.expert_relabel``: the teacher's action on a state the learner acts on."""
+    out.append((obs, np.clip(np.asarray(teacher.act(obs, info), dtype=np.float64), -1.0, 1.0)))
+
+
 def _run_episode(
     env: gym.Env, act: Callable[[np.ndarray], np.ndarray], space: gym.spaces.Box,
     reset_seed: int | None, on_step: Callable[[np.ndarray, np.ndarray, float, np.ndarray, bool, bool], Any],
+    on_state: Callable[[np.ndarray, dict[str, Any]], Any] | None = None,
 ) -> tuple[float, int, bool, bool, bool | None, dict[str, Any]]:
+    """One episode; ``on_state(obs, info)`` (optional) sees every state acted on with the
+    info it came with (the reset's, then each step's)."""
     obs, info = env.reset(seed=reset_seed)
     ret, length, success = 0.0, 0, None
     terminated = truncated = False
     while not (terminated or truncated):
+        if on_state is not None:
+            on_state(np.asarray(obs), info)
         action = act(np.asarray(obs))
         next_obs, reward, terminated, truncated, info = env.step(scale_action(action, space))
         ret += float(reward)
@@ -225,10 +237,14 @@ def train(
         agent.pretrain()
         first_seed = None  # continue the env's RNG: no layout is shown twice
     imitate = agent.config.agent.self_imitation
+    teacher = demonstrator if agent.config.agent.expert_relabel else None
+    if agent.config.agent.expert_relabel and teacher is None:
+        raise ValueError("agent.expert_relabel: the teacher labels the visited states; pass a demonstrator")
     for ep in range(episodes):
         t0 = time.perf_counter()
         residuals: list[float] = []
         visited: list[tuple[np.ndarray, np.ndarray]] = []
+        labelled: list[tuple[np.ndarray, np.ndarray]] = []
 
         def on_step(o: np.ndarray, a: np.ndarray, r: float, o2: np.ndarray, te: bool, tr: bool,
                     residuals: list[float] = residuals,
@@ -241,11 +257,17 @@ def train(
                 if update_callback is not None:
                     update_callback(up)
 
+        on_state = None
+        if teacher is not None:
+            teacher.reset()
+            on_state = functools.partial(_label_state, teacher, labelled)
         ret, length, te, tr, success, info = _run_episode(
             env, lambda o: agent.predict(o, deterministic=False), space,
-            first_seed if ep == 0 else None, on_step)
+            first_seed if ep == 0 else None, on_step, on_state)
         if imitate and success and visited:
             agent.add_imitation(np.stack([o for o, _ in visited]), np.stack([a for _, a in visited]))
+        if labelled:  # DAgger: the teacher's action on every state the learner visited
+            agent.add_imitation(np.stack([o for o, _ in labelled]), np.stack([a for _, a in labelled]))
         st = EpisodeStats(
             episode=ep, episode_return=ret, length=length, terminated=te, truncated=tr,
             success=success, final_distances=_distances(info), env_steps=agent.env_steps,

@@ -37,7 +37,7 @@ import numpy as np
 
 from klsac_ros.bringup import Supervisor, default_config_path, repo_root
 from klsac_ros.evaluation import EpisodeResult, EpisodeRunner, summarize
-from klsac_ros.nodes_config import load_profile
+from klsac_ros.nodes_config import load_profile, profile_nodes
 
 __all__ = ["evaluate_in_process", "main", "plot_trajectory", "train_checkpoint"]
 
@@ -148,6 +148,7 @@ def evaluate_in_process(
                     "final_success": bool(st.final_distances.get("dist_object_target", math.inf)
                                           <= base.cfg.success_tolerance),
                     "length": st.length,
+                    "terminated": bool(st.terminated),  # before the horizon: a collision unless terminate_on_success
                     "episode_return": st.episode_return,
                     "final_gripper_object_distance": st.final_distances.get("dist_object_gripper", math.nan),
                     "final_object_target_distance": st.final_distances.get("dist_object_target", math.nan),
@@ -304,8 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides += [("sim_node", "env_config", str(args.env_config)), ("policy_node", "env_config", str(args.env_config))]
     if rnd.enabled:
         overrides.append(("sim_node", "randomization", randomize))
-        nodes_yaml = args.config or default_config_path()
-        if "object_localizer" in [n.key for n in load_profile(nodes_yaml, args.profile, []).nodes]:
+        if "object_localizer" in profile_nodes(args.config or default_config_path(), args.profile):
             overrides += fixed_extrinsic_overrides(args.env_config)
     overrides += [parse_override(o) for o in args.override]
     profile = load_profile(args.config or default_config_path(), args.profile, overrides)

@@ -55,7 +55,11 @@ class EpisodeResult:
         grasped: the cube was held at some step.
         success: the cube was at the target at some step (``klsac_core`` definition).
         final_success: ... at the last step.
-        collision / terminated / truncated: how it ended.
+        collision / terminated / truncated: how it ended (``collision``: any state's
+            ``TaskStatus.collision``).
+        collision_step: the first state's step with ``TaskStatus.collision`` (-1: none); a
+            collision ends the episode (``EnvConfig.terminate_on_collision``), so an episode
+            that goes on after it shows a flag the in-process count would not.
         final_gripper_object_distance / final_object_target_distance: [m] at the end.
         stalled: no step for ``step_timeout`` (counted as a failure).
         wall_time: seconds from the reset request to the episode end.
@@ -80,6 +84,7 @@ class EpisodeResult:
     success: bool = False
     final_success: bool = False
     collision: bool = False
+    collision_step: int = -1
     terminated: bool = False
     truncated: bool = False
     final_gripper_object_distance: float = math.nan
@@ -259,6 +264,7 @@ class EpisodeRunner(Node):
             result.success = any(s.success for s in ordered)
             result.final_success = bool(last.success)
             result.collision = any(s.collision for s in ordered)
+            result.collision_step = next((int(s.step) for s in ordered if s.collision), -1)
             result.terminated = bool(last.terminated)
             result.truncated = bool(last.truncated)
             result.final_gripper_object_distance = float(last.gripper_object_distance)

@@ -211,6 +211,20 @@ def profile_names(path: str | Path) -> list[str]:
     return list(_read(Path(path))["profiles"])
 
 
+def profile_nodes(path: str | Path, profile: str) -> list[str]:
+    """The node keys ``profile`` of the nodes YAML ``path`` starts, in order, without
+    resolving their parameters (what :func:`load_profile` starts).
+
+    Raises:
+        ConfigError: unknown profile, unreadable file.
+    """
+    path = Path(path).resolve()
+    profiles = _read(path)["profiles"]
+    if profile not in profiles:
+        raise ConfigError(f"{path}: no profile {profile!r} (have: {', '.join(profiles)})")
+    return list((profiles[profile] or {}).get("nodes") or [])
+
+
 def load_profile(
     path: str | Path,
     profile: str,

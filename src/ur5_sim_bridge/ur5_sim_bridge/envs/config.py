@@ -103,6 +103,17 @@ class EnvConfig:
     #: Experimental: in-process training and evaluation only (``policy_node`` reads 15/21-D
     #: policies); the lookahead is ``task.lookahead_model_contact_last_action``.
     observe_last_action: bool = False
+    #: What an action's increment is added to. "measured" (the paper's, the default): the
+    #: measured joints, ``q_target = q + a * max_joint_step``. "setpoint": the previous
+    #: command's target, as a servo loop integrates its commands on its own set-point. The
+    #: two agree when the arm tracks its command within the step (the nominal world, to the
+    #: tracking error); under an actuation latency the measured joints lag the set-point by
+    #: the part of the previous command still to run, so "measured" takes that much off
+    #: every increment (a full-speed motion at 4 substeps of latency runs at 0.70 of its
+    #: speed, ``benchmarks/results/ablations/sim2real_setpoint_*``) and "setpoint" does not.
+    #: The target is bounded to ``max_joint_step`` around the set-point and to twice that
+    #: around the measured joints (a blocked arm cannot wind the set-point up). Issue 17.
+    action_reference: str = "measured"
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -240,6 +251,8 @@ class EnvConfig:
                 fail(name, f"must be a finite positive number, got {v!r}")
         if self.reward_mode not in ("paper", "progress"):
             fail("reward_mode", f"must be 'paper' or 'progress', got {self.reward_mode!r}")
+        if self.action_reference not in ("measured", "setpoint"):
+            fail("action_reference", f"must be 'measured' or 'setpoint', got {self.action_reference!r}")
         if self.gripper_control not in ("auto", "external"):
             fail("gripper_control", f"must be 'auto' or 'external', got {self.gripper_control!r}")
         non_negative = ("e1", "e2", "e3", "progress_scale", "grasp_bonus", "place_bonus", "min_object_target_distance",

@@ -201,6 +201,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         a = np.minimum(np.maximum(a, -1.0), 1.0)
         q = self._scene.joint_positions()
+        if self.cfg.action_reference == "setpoint":  # on the previous command's target
+            return self._control_step(self._last_target + a * self.cfg.max_joint_step, q, self._last_target)
         return self._control_step(q + a * self.cfg.max_joint_step, q)
 
     def set_episode_physics(self, physics: Any) -> None:
@@ -387,10 +389,11 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # internals
     # ======================================================================================
     def _control_step(
-        self, q_target: NDArray[np.float64], q0: NDArray[np.float64]
+        self, q_target: NDArray[np.float64], q0: NDArray[np.float64], ref: NDArray[np.float64] | None = None
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Move from the measured joints ``q0`` towards ``q_target`` (clamped), then update
-        grasp, collision, reward."""
+        """Move from the measured joints ``q0`` towards ``q_target`` (clamped to the joint
+        limits and to ``max_joint_step`` around ``ref``, default ``q0``; with a ``ref``, also
+        to twice that around ``q0``), then update grasp, collision, reward."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         cfg = self.cfg
@@ -398,8 +401,11 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         was_grasped = self._grasped_at_step  # = self._grasped unless command_gripper ran since
         step = cfg.max_joint_step
         q_t = np.minimum(np.maximum(q_target, JOINT_LOWER), JOINT_UPPER)
-        q_t = np.minimum(np.maximum(q_t, q0 - step), q0 + step)
-        self._last_action = (q_t - q0) / step  # the increment executed, in action units
+        base = q0 if ref is None else ref
+        q_t = np.minimum(np.maximum(q_t, base - step), base + step)
+        if ref is not None:  # EnvConfig.action_reference "setpoint": no wind-up past the measured arm
+            q_t = np.minimum(np.maximum(q_t, q0 - 2 * step), q0 + 2 * step)
+        self._last_action = (q_t - base) / step  # the increment executed, in action units
         collision, obstacle_hit = self._pending_collision, False
         self._pending_collision = False
         n = cfg.substeps
