@@ -38,8 +38,9 @@ def logs_of(sup: Any) -> str:
     return "\n".join(out)
 
 
-def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0) -> Path:
-    """A klsac_core policy checkpoint with an untrained actor (for node plumbing tests)."""
+def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0, last_action: bool = False) -> Path:
+    """A klsac_core policy checkpoint with an untrained actor (for node plumbing tests);
+    ``last_action``: for states with the previous increment (``EnvConfig.observe_last_action``)."""
     import torch
 
     from klsac_core.actor import SquashedGaussianActor
@@ -47,7 +48,7 @@ def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0) 
     from klsac_core.policy import POLICY_FILE, ActorPolicy
     from ur5_sim_bridge.envs import EnvConfig, observation_bounds
 
-    lo, hi = observation_bounds(EnvConfig(), obstacles)
+    lo, hi = observation_bounds(EnvConfig(observe_last_action=last_action), obstacles)
     actor = SquashedGaussianActor(len(lo), 6, (32, 32), -5.0, 2.0, generator=torch.Generator().manual_seed(seed))
     write_checkpoint(path, {POLICY_FILE: ActorPolicy(actor, lo, hi).state_bytes()})
     return path

@@ -21,7 +21,10 @@ gripper output                  ``/io_and_status_controller/      the grasp on a
 A ``/joint_states`` message triggers a decision (``mode=realtime``: at most every
 ``decision_period``; ``mode=lockstep``: once per new stamp, with every simulator input
 carrying the same stamp). The state ``s = [theta, g, b, y(, o1, o2)]`` is built with
-``ur5_sim_bridge.envs.task.build_observation`` (the env's own code and bounds), the actor
+``ur5_sim_bridge.envs.task.build_observation`` (the env's own code and bounds; with
+``observe_last_action: true`` in ``env_config`` it ends with the increment of the node's
+previous command in action units, zero at an episode start and after a state that sent
+nothing, as the env's state ends with the executed one), the actor
 gives ``a in [-1, 1]^6``, the increment ``a * max_joint_step`` passes the safety clamp
 (:mod:`klsac_ros.safety`) and the absolute targets go to the UR controller topic chosen by
 ``command_interface``: ``/scaled_joint_trajectory_controller/joint_trajectory`` (one point,
@@ -136,7 +139,12 @@ from ur5_sim_bridge.conversions import (
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
-from ur5_sim_bridge.envs.task import OBS_DIM_OBSTACLES, build_observation, observation_bounds
+from ur5_sim_bridge.envs.task import (
+    OBS_DIM,
+    OBS_DIM_OBSTACLES,
+    build_observation,
+    observation_bounds,
+)
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.ur_io import GripperIO
 from ur_msgs.msg import IOStates
@@ -306,12 +314,24 @@ class PolicyNode(LifecycleNode):
         self._speed_scaling: float | None = None
 
     def _open(self, policy: Any) -> None:
-        """Take ``policy`` and create what depends on it: the state layout (15-D / 21-D),
+        """Take ``policy`` and create what depends on it: the state layout (15-D / 21-D, +6
+        with ``observe_last_action``),
         the input rules, the publishers and the subscriptions (unmanaged: at start; managed:
         the configure transition; the controller publishers are then lifecycle publishers)."""
         p = self._p
         self.policy = policy
-        self._obstacles = _policy_obs_dim(policy) == OBS_DIM_OBSTACLES
+        # EnvConfig.observe_last_action (issue 17): the state ends with the previous command's
+        # increment (15 -> 21-D, 21 -> 27-D); the env_config says which, the policy's size must agree
+        self._observe_last_action = bool(self.cfg.observe_last_action)
+        extra = 6 if self._observe_last_action else 0
+        dim = _policy_obs_dim(policy)
+        if dim is not None and dim not in (OBS_DIM + extra, OBS_DIM_OBSTACLES + extra):
+            raise ValueError(
+                f"policy_node: the policy reads {dim}-D states, but parameter 'env_config' "
+                f"(observe_last_action: {str(self._observe_last_action).lower()}) makes "
+                f"{OBS_DIM + extra}-D or {OBS_DIM_OBSTACLES + extra}-D ones")
+        self._obstacles = dim == OBS_DIM_OBSTACLES + extra
+        self._prev_increment = np.zeros(6)  # in action units; zero at an episode start
         self._n_obstacles = 2 if self._obstacles else 0
         self._obs_low, self._obs_high = observation_bounds(self.cfg, self._obstacles)
         self._rules = self._make_rules(p)
@@ -374,7 +394,8 @@ class PolicyNode(LifecycleNode):
     def _summary(self) -> str:
         p = self._p
         return (
-            f"policy_node: {p['mode']}, {'21-D obstacle' if self._obstacles else '15-D grasp'} task, "
+            f"policy_node: {p['mode']}, {'21-D obstacle' if self._obstacles else '15-D grasp'} task"
+            f"{' + the previous increment' if self._observe_last_action else ''}, "
             f"object from {self._object_topic}, gripper from {p['gripper_source']}, commands -> "
             f"{p['command_interface']}{' (DRY RUN)' if self._dry_run else ''}, "
             f"max step {self._max_step:.3f} rad"
@@ -724,6 +745,7 @@ class PolicyNode(LifecycleNode):
                 self._episode = int(msg.episode)
                 self._cache.forget_older("object", stamp_ns)
                 self._held.reset()
+                self._prev_increment = np.zeros(6)
                 if self._grasp_wait is not None:
                     self._grasp_wait.reset()
             self._maybe_retry(now_ns)
@@ -847,7 +869,11 @@ class PolicyNode(LifecycleNode):
         g = values["gripper"] if "gripper" in values else gripper_centre(q)
         obstacles = values.get("obstacles") if self._obstacles else None
         return build_observation(q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
-                                 low=self._obs_low, high=self._obs_high)
+                                 low=self._obs_low, high=self._obs_high, last_action=self._last_action())
+
+    def _last_action(self) -> np.ndarray | None:
+        """The state's previous increment (``EnvConfig.observe_last_action``), else None."""
+        return self._prev_increment if self._observe_last_action else None
 
     def _decide(self, q: np.ndarray, values: Any, stamp_ns: int, received_ns: int) -> None:
         ready_ns = time.perf_counter_ns()
@@ -866,7 +892,7 @@ class PolicyNode(LifecycleNode):
         try:
             obs = build_observation(
                 q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
-                low=self._obs_low, high=self._obs_high,
+                low=self._obs_low, high=self._obs_high, last_action=self._last_action(),
             )
             action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
             action = action.reshape(6)
@@ -906,6 +932,9 @@ class PolicyNode(LifecycleNode):
             else:
                 reason = "command_interface:none"
         sent = reason == ""
+        # the increment this state's command executes (the env's last_action: the target
+        # clamped, in action units); nothing sent: the arm holds, the next state reads zero
+        self._prev_increment = result.delta / self._max_step if sent else np.zeros(6)
         if not sent:
             # nothing went out for this state: a re-send of it (or, in real time, the same
             # stamp again, e.g. a resting simulator after the program resumes) is decided anew

@@ -100,8 +100,8 @@ class EnvConfig:
     #: state (15 -> 21-D, 21 -> 27-D): under an actuation latency the previous command still
     #: runs when the next one arrives, and a state without it cannot tell (issue 17). The
     #: increment executed (the target clamped to the joint limits), zero after a reset.
-    #: Experimental: in-process training and evaluation only (``policy_node`` reads 15/21-D
-    #: policies); the lookahead is ``task.lookahead_model_contact_last_action``.
+    #: ``policy_node`` builds the same state from its own previous command when its
+    #: ``env_config`` sets this; the lookahead is ``task.lookahead_model_contact_last_action``.
     observe_last_action: bool = False
     #: What an action's increment is added to. "measured" (the paper's, the default): the
     #: measured joints, ``q_target = q + a * max_joint_step``. "setpoint": the previous
