@@ -60,7 +60,7 @@ def test_the_state_ends_with_the_previous_commands_increment(la_policy: Any) -> 
     for _ in range(4):  # the arm follows each command (the next state is at its target)
         n = len(feeder.decisions)
         feeder.step(q=q)
-        assert spin_until(feeder.node, lambda: len(feeder.decisions) > n, 3.0), logs_of(sup)
+        assert spin_until(feeder.node, lambda n=n: len(feeder.decisions) > n, 3.0), logs_of(sup)  # type: ignore[misc]
         q = np.asarray(feeder.decisions[-1].position, dtype=float)
     sent = [d for d in feeder.decisions if d.sent]
     assert len(sent) >= 4
