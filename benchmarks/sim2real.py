@@ -37,6 +37,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E402
 
+#: First reset seed of the validation layouts (choosing a checkpoint); the tables' test
+#: layouts start at ``EVAL_SEED`` (1,000,000), 100-1,000 of them: the ranges do not meet.
+VALIDATION_SEED = 2_000_000
+
 
 def conditions() -> list[tuple[str, Any]]:
     """``(name, RandomizationConfig)``: nominal, each perturbation alone (the camera pose error
@@ -144,15 +148,16 @@ def load_policy(path: str, obstacles: bool = False) -> Any:
     return KLSAC.load(p)
 
 
-def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int, env_cfg: Any = None) -> dict[str, float]:
+def evaluate(policy: Any, rnd: Any, obstacles: bool, episodes: int, env_cfg: Any = None,
+             seed0: int = EVAL_SEED) -> dict[str, float]:
     """``learning_success.evaluate_policy`` in the world perturbed by ``rnd`` (the env built
-    with ``env_cfg``, default ``EnvConfig()``)."""
+    with ``env_cfg``, default ``EnvConfig()``) on reset seeds ``seed0 + i``."""
     from ur5_sim_bridge.envs import UR5GraspEnv
     from ur5_sim_bridge.envs.randomization import RandomizedEnv
 
     env = RandomizedEnv(UR5GraspEnv(env_cfg, obstacles=obstacles), rnd)
     try:
-        res = evaluate_policy(env, policy, episodes, EVAL_SEED)
+        res = evaluate_policy(env, policy, episodes, seed0)
     finally:
         env.close()
     return {k: res[k] for k in ("place_success", "grasp_rate", "contacts", "obstacle_contacts")}
@@ -169,11 +174,19 @@ def env_note(res: dict[str, Any]) -> str:
     return f" Environment overrides: {', '.join(f'`{x}`' for x in sets)}." if sets else ""
 
 
+def _seed0(res: dict[str, Any]) -> int:
+    return int(res.get("seed0", EVAL_SEED))
+
+
+def _role(res: dict[str, Any]) -> str:
+    return "" if _seed0(res) == EVAL_SEED else ": validation layouts, not the test layouts of the tables"
+
+
 def render(res: dict[str, Any]) -> str:
     names = [p["name"] for p in res["policies"]]
     lines = [f"# Sim-to-real: place success under perturbations ({res['env']})", "",
              f"`{res['command']}` at commit `{res['commit'][:10]}`, {res['episodes']} deterministic episodes per cell "
-             f"(reset seeds {EVAL_SEED}-{EVAL_SEED + res['episodes'] - 1}, the same perturbed worlds for every "
+             f"(reset seeds {_seed0(res)}-{_seed0(res) + res['episodes'] - 1}{_role(res)}, the same perturbed worlds for every "
              "policy). Perturbation ranges: `ur5_sim_bridge.envs.randomization.preset('cell')` "
              f"({json.dumps(res['preset'])}).{env_note(res)}{compensate_note(res)} Cells: place success (contacts). A 100-episode rate has a "
              "standard error of about 2 points near 95 %.", "",
@@ -225,6 +238,9 @@ def main() -> int:
     ap.add_argument("--compensate", type=float, default=0.0, metavar="C",
                     help="act on the state shifted forward by C of the previous increment (LatencyCompensated; "
                          "learned policies only; default 0: off)")
+    ap.add_argument("--seed0", type=int, default=EVAL_SEED,
+                    help=f"first reset seed (default {EVAL_SEED}, the test layouts of every table); another range, "
+                         f"e.g. {VALIDATION_SEED}, to choose a checkpoint without looking at the test layouts")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sim2real")
     args = ap.parse_args()
     if args.episodes < 1:
@@ -256,7 +272,7 @@ def main() -> int:
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "episodes": args.episodes,
         "conditions": [c for c, _ in conds], "preset": preset("cell").to_dict(),
         "preset_camera": preset("cell_camera").to_dict(), "policies": [],
-        "env_set": args.env_set,
+        "env_set": args.env_set, "seed0": args.seed0,
         "commit": git_commit(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
     }
@@ -274,7 +290,7 @@ def main() -> int:
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
         for cond, rnd in conds:
             t0 = time.perf_counter()
-            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, env_cfg)
+            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, env_cfg, args.seed0)
             print(f"{name} {cond}: {entry['results'][cond]} ({time.perf_counter() - t0:.0f} s)", flush=True)
         res["policies"].append(entry)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -205,11 +205,13 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     script = str(ROOT / "benchmarks" / "sim2real.py")
     proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--policy", "observed=expert_observed",
                            "--episodes", "2", "--only",
-                           "nominal,object_size_scale", "--env-set", "observe_held_object=true", "--out", str(out)],
+                           "nominal,object_size_scale", "--env-set", "observe_held_object=true", "--seed0", "2000000",
+                           "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(Path(f"{out}.json").read_text())
     assert res["conditions"] == ["nominal", "object_size_scale"] and res["env_set"] == ["observe_held_object=true"]
+    assert res["seed0"] == 2000000 and "seeds 2000000-2000001: validation layouts" in Path(f"{out}.md").read_text()
     assert "`observe_held_object=true`" in Path(f"{out}.md").read_text()
     assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
     assert res["policies"][1]["results"]["nominal"] == res["policies"][0]["results"]["nominal"]  # obs = truth
