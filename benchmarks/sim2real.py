@@ -116,11 +116,36 @@ class LatencyCompensated:
 EXPERTS = ("expert", "expert_observed")
 
 
+#: Prefix of a policy path that averages several: ``mean:PATH1+PATH2+...``.
+MEAN = "mean:"
+
+
+class MeanPolicy:
+    """The mean of several policies' deterministic actions (checkpoint averaging)."""
+
+    def __init__(self, members: list[Any]) -> None:
+        self.members = members
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return np.mean([np.asarray(m.predict(obs, deterministic=True), dtype=np.float64) for m in self.members],
+                       axis=0)
+
+
+def _paths_exist(path: str) -> bool:
+    if path.startswith(MEAN):
+        parts = path[len(MEAN):].split("+")
+        return len(parts) >= 2 and all(Path(x).exists() for x in parts)
+    return path in EXPERTS or Path(path).exists()
+
+
 def load_policy(path: str, obstacles: bool = False) -> Any:
     """``predict(obs, deterministic=True)`` of a KLSAC checkpoint, an exported model directory
     (``models/...``) or an SB3 ``.zip``; the
     path ``expert``: the scripted expert on the true state, ``expert_observed``: on the
-    perturbed observation (:class:`_ExpertPolicy`)."""
+    perturbed observation (:class:`_ExpertPolicy`); ``mean:P1+P2+...``: the mean action of
+    those policies (:class:`MeanPolicy`)."""
+    if path.startswith(MEAN):
+        return MeanPolicy([load_policy(x, obstacles) for x in path[len(MEAN):].split("+")])
     if path in EXPERTS:
         return _ExpertPolicy(obstacles, observed=path == "expert_observed")
     p = Path(path)
@@ -255,9 +280,9 @@ def main() -> int:
     pols = []
     for item in args.policy:
         name, sep, path = item.partition("=")
-        if not sep or not (path in EXPERTS or Path(path).exists()):
+        if not sep or not _paths_exist(path):
             ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert, "
-                     f"NAME=expert_observed), got {item!r}")
+                     f"NAME=expert_observed, NAME=mean:PATH1+PATH2+...), got {item!r}")
         pols.append((name, path))
     conds = conditions()
     if args.only:

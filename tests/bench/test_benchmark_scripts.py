@@ -421,3 +421,24 @@ def test_bench_io_writes_atomically_and_names_the_commit(tmp_path: Path) -> None
     head = subprocess.run(["git", "-C", str(ROOT), "log", "-1", "--format=%H"], capture_output=True, text=True,
                           check=False).stdout.strip()
     assert mod.git_commit() == head
+
+
+def test_sim2real_mean_policy_averages_its_members(tmp_path: Path) -> None:
+    """``mean:P1+P2``: the action is the arithmetic mean of the members' deterministic
+    actions (each loaded on its own as the reference); a path list with a missing member is
+    not accepted."""
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    if str(ROOT / "tests" / "ros") not in sys.path:
+        sys.path.insert(0, str(ROOT / "tests" / "ros"))
+    from ros_helpers import write_random_checkpoint
+    from sim2real import _paths_exist, load_policy
+
+    a, b = (write_random_checkpoint(tmp_path / name, seed=s) for name, s in (("a", 1), ("b", 2)))
+    mean = load_policy(f"mean:{a}+{b}")
+    obs = np.random.default_rng(0).uniform(-0.5, 0.5, size=15).astype(np.float32)
+    pa, pb = (np.asarray(load_policy(str(p)).predict(obs, deterministic=True), dtype=np.float64) for p in (a, b))
+    assert not np.allclose(pa, pb)
+    np.testing.assert_allclose(mean.predict(obs), (pa + pb) / 2, atol=1e-6)
+    assert _paths_exist(f"mean:{a}+{b}") and not _paths_exist(f"mean:{a}+{tmp_path / 'nope'}")
+    assert not _paths_exist(f"mean:{a}")  # one member is not an average
