@@ -29,5 +29,5 @@ def test_shipped_model_loads_and_has_provenance(path: Path) -> None:
     assert 0.0 <= prov["evaluation"]["place_success"] <= 1.0
     a = policy.predict(np.zeros(dim, dtype=np.float32))
     assert a.shape == (6,) and np.all(np.abs(a) <= 1.0)
-    if path.name.endswith("_cell"):  # trained for a cell: randomised worlds, widened state bounds
+    if "_cell" in path.name:  # trained for a cell: randomised worlds, widened state bounds
         assert "--randomize cell" in prov["command"] and "agent.obs_min_span=0.05" in prov["command"]
