@@ -42,16 +42,21 @@ from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E4
 VALIDATION_SEED = 2_000_000
 
 
-def conditions() -> list[tuple[str, Any]]:
+def conditions(leave_one_out: bool = False) -> list[tuple[str, Any]]:
     """``(name, RandomizationConfig)``: nominal, each perturbation alone (the camera pose error
     from ``preset("cell_camera")``, the rest from ``preset("cell")``), all together
     (``cell``), and all together with the camera pose error in place of the cube-position bias
-    (``all_camera``: ``cell_camera``)."""
+    (``all_camera``: ``cell_camera``). ``leave_one_out``: then ``all_but_<name>``, all of
+    ``cell`` but one perturbation (``RandomizationConfig.without``), for each perturbation
+    ``cell`` has: which one the others fail without (``--only all,all_but_...``)."""
     from ur5_sim_bridge.envs.randomization import PERTURBATIONS, preset
 
     cell, camera = preset("cell"), preset("cell_camera")
     alone = [(name, (cell if cell.only(name).enabled else camera).only(name)) for name in PERTURBATIONS]
-    return [("nominal", preset("none")), *alone, ("all", cell), ("all_camera", camera)]
+    out = [("nominal", preset("none")), *alone, ("all", cell), ("all_camera", camera)]
+    if leave_one_out:
+        out += [(f"all_but_{name}", cell.without(name)) for name in PERTURBATIONS if cell.only(name).enabled]
+    return out
 
 
 class _ExpertPolicy:
@@ -199,6 +204,11 @@ def env_note(res: dict[str, Any]) -> str:
     return f" Environment overrides: {', '.join(f'`{x}`' for x in sets)}." if sets else ""
 
 
+def loo_note(res: dict[str, Any]) -> str:
+    return (" `all_but_<name>`: every perturbation of `all` but that one (leave-one-out)."
+            if any(c.startswith("all_but_") for c in res["conditions"]) else "")
+
+
 def _seed0(res: dict[str, Any]) -> int:
     return int(res.get("seed0", EVAL_SEED))
 
@@ -214,7 +224,7 @@ def render(res: dict[str, Any]) -> str:
              f"(reset seeds {_seed0(res)}-{_seed0(res) + res['episodes'] - 1}{_role(res)}, the same perturbed worlds for every "
              "policy). Perturbation ranges: `ur5_sim_bridge.envs.randomization.preset('cell')` "
              f"({json.dumps(res['preset'])}).{env_note(res)}{compensate_note(res)} Cells: place success (contacts). A 100-episode rate has a "
-             "standard error of about 2 points near 95 %.", "",
+             f"standard error of about 2 points near 95 %.{loo_note(res)}", "",
              "| condition | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for cond in res["conditions"]:
         cells = [f"{100 * p['results'][cond]['place_success']:.0f} % ({100 * p['results'][cond]['contacts']:.0f} %)"
@@ -257,6 +267,9 @@ def main() -> int:
     ap.add_argument("--obstacles", action="store_true")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated conditions to run (default: all)")
+    ap.add_argument("--leave-one-out", action="store_true",
+                    help="also run all_but_<perturbation> (all of preset cell but one) for each perturbation, "
+                         "on top of --only; one of them can also be named in --only alone")
     ap.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                     help="override one EnvConfig value of the evaluation env, e.g. observe_held_object=true "
                          "(repeatable)")
@@ -284,13 +297,13 @@ def main() -> int:
             ap.error(f"--policy: expected NAME=PATH of an existing checkpoint (or NAME=expert, "
                      f"NAME=expert_observed, NAME=mean:PATH1+PATH2+...), got {item!r}")
         pols.append((name, path))
-    conds = conditions()
+    conds = conditions(leave_one_out=args.leave_one_out or "all_but_" in args.only)
     if args.only:
         keep = set(args.only.split(","))
         unknown = keep - {c for c, _ in conds}
         if unknown:
             ap.error(f"--only: unknown conditions {sorted(unknown)}")
-        conds = [c for c in conds if c[0] in keep]
+        conds = [c for c in conds if c[0] in keep or (args.leave_one_out and c[0].startswith("all_but_"))]
     from ur5_sim_bridge.envs.randomization import preset
 
     res: dict[str, Any] = {

@@ -205,12 +205,13 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     script = str(ROOT / "benchmarks" / "sim2real.py")
     proc = subprocess.run([sys.executable, script, "--policy", "expert=expert", "--policy", "observed=expert_observed",
                            "--episodes", "2", "--only",
-                           "nominal,object_size_scale", "--env-set", "observe_held_object=true", "--seed0", "2000000",
+                           "nominal,object_size_scale,all_but_joint_offset", "--env-set", "observe_held_object=true", "--seed0", "2000000",
                            "--out", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(Path(f"{out}.json").read_text())
-    assert res["conditions"] == ["nominal", "object_size_scale"] and res["env_set"] == ["observe_held_object=true"]
+    assert res["conditions"] == ["nominal", "object_size_scale", "all_but_joint_offset"]
+    assert res["env_set"] == ["observe_held_object=true"] and "(leave-one-out)" in Path(f"{out}.md").read_text()
     assert res["seed0"] == 2000000 and "seeds 2000000-2000001: validation layouts" in Path(f"{out}.md").read_text()
     assert "`observe_held_object=true`" in Path(f"{out}.md").read_text()
     assert res["policies"][0]["results"]["nominal"]["place_success"] == 1.0  # the expert places every layout
@@ -222,6 +223,30 @@ def test_sim2real_script_small_run(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     code, err = _rejected("sim2real", ["--policy", "expert=expert", "--env-set", "no_such_field=1", "--out", str(out)],
                           "load_policy", monkeypatch, capsys)
     assert code not in (0, None) and "--env-set" in err and "no_such_field" in err
+
+
+def test_sim2real_leave_one_out_conditions_drop_exactly_one_perturbation() -> None:
+    """all_but_<name>: the cell preset's values everywhere but <name>, which is at the
+    nominal (RandomizationConfig()) value; one condition per perturbation cell has (the
+    camera pose error is not in cell, so it has none); the default list has none."""
+    import dataclasses
+
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+    sim2real = importlib.import_module("sim2real")
+    from ur5_sim_bridge.envs.randomization import RandomizationConfig, preset
+
+    cell, nominal = dataclasses.asdict(preset("cell")), dataclasses.asdict(RandomizationConfig())
+    loo = {n: c for n, c in sim2real.conditions(leave_one_out=True) if n.startswith("all_but_")}
+    assert sorted(loo) == sorted(f"all_but_{k}" for k in cell if cell[k] != nominal[k])
+    assert "all_but_camera_pose_error" not in loo and len(loo) == 8
+    for name, cfg in loo.items():
+        dropped = name.removeprefix("all_but_")
+        got = dataclasses.asdict(cfg)
+        assert got == {k: (nominal[k] if k == dropped else cell[k]) for k in cell}, name
+    assert not any(n.startswith("all_but_") for n, _ in sim2real.conditions())
+    with pytest.raises(ValueError, match="gravity"):
+        preset("cell").without("gravity")
 
 
 def test_sim2real_observed_expert_acts_on_the_perturbed_state() -> None:

@@ -167,6 +167,15 @@ class RandomizationConfig:
             raise ValueError(f"unknown randomization field {name!r}")
         return dataclasses.replace(RandomizationConfig(), **{name: getattr(self, name)})
 
+    def without(self, name: str) -> RandomizationConfig:
+        """This config with ``name`` switched off and every other perturbation kept (the
+        leave-one-out condition: what the others cost together). The world of a reset seed
+        keeps its physics draws; switching off ``joint_offset`` or ``object_position_bias``
+        leaves the later draws (bias, camera) of a different realisation."""
+        if name not in {f.name for f in fields(self)}:
+            raise ValueError(f"unknown randomization field {name!r}")
+        return dataclasses.replace(self, **{name: getattr(RandomizationConfig(), name)})
+
 
 #: The perturbations of ``preset("cell")``, in the order of the module table.
 PERTURBATIONS = tuple(f.name for f in fields(RandomizationConfig))
