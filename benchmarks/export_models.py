@@ -8,8 +8,10 @@ Run::
         --save-dir runs/ls_grasp --seed 0 --episode 500 --out models/ur5_grasp
 
 The provenance records the training command (from the results file), the commit, the seed,
-the checkpoint's full KLSAC config, the env id, and that checkpoint's deterministic
-evaluation row from the results file (place success on the held-out layouts, ...).
+the checkpoint's full KLSAC config, the env id, the env's state contract (``env_config``:
+``ur5_sim_bridge.envs.config.STATE_CONTRACT``, from the run's ``--env-set``), and that
+checkpoint's deterministic evaluation row from the results file (place success on the
+held-out layouts, ...).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src" / "klsac_core"))
+for _sub in ("klsac_core", "ur5_sim_bridge"):
+    sys.path.insert(0, str(ROOT / "src" / _sub))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_io import git_commit  # noqa: E402
 
@@ -36,9 +40,12 @@ def main() -> int:
                    "'commit', else HEAD at export)")
     args = p.parse_args()
 
+    from learning_success import _env_config
+
     from klsac_core.agent import KLSAC
     from klsac_core.config import config_to_dict
     from klsac_core.policy import export_policy
+    from ur5_sim_bridge.envs.config import state_contract
 
     res = json.loads(args.results.read_text(encoding="utf-8"))
     rows = [r for r in res["rows"] if r["seed"] == args.seed and r["episode"] == args.episode]
@@ -58,6 +65,9 @@ def main() -> int:
         "evaluation_protocol": (f"deterministic tanh(mean) actions on {res['eval_episodes']} layouts reset with "
                                 f"seeds {res['eval_seed']}..{res['eval_seed'] + res['eval_episodes'] - 1}"),
         "config": config_to_dict(agent.config), "machine": res["machine"],
+        # the world it was trained in, as far as its state and actions depend on it (issue 17):
+        # policy_node, the demo and sim2real.py run it with these (klsac_ros.model_env)
+        "env_config": state_contract(_env_config(res.get("env_set") or [])),
     }
     print(export_policy(ckpt, args.out, provenance))
     return 0

@@ -30,7 +30,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-for sub in ("klsac_core", "ur5_sim_bridge"):
+for sub in ("klsac_core", "ur5_sim_bridge", "klsac_ros"):
     sys.path.insert(0, str(ROOT / "src" / sub))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
@@ -230,7 +230,9 @@ def render(res: dict[str, Any]) -> str:
         cells = [f"{100 * p['results'][cond]['place_success']:.0f} % ({100 * p['results'][cond]['contacts']:.0f} %)"
                  for p in res["policies"]]
         lines.append(f"| {cond} | " + " | ".join(cells) + " |")
-    lines += ["", "Policies:", ""] + [f"- **{p['name']}**: `{p['path']}`" for p in res["policies"]]
+    lines += ["", "Policies:", ""] + [
+        f"- **{p['name']}**: `{p['path']}`" + (f" (its provenance's env: {json.dumps(p['env_config'])})"
+                                               if p.get("env_config") else "") for p in res["policies"]]
     return "\n".join(lines) + "\n"
 
 
@@ -326,9 +328,21 @@ def main() -> int:
 
             policy = LatencyCompensated(policy, args.compensate, EnvConfig().max_joint_step)
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
+        pol_cfg = env_cfg
+        if Path(path).is_dir():  # an exported model runs in the world its provenance records
+            from klsac_ros.model_env import model_env_config
+
+            try:
+                pol_cfg = model_env_config(path, env_cfg, given="--env-set")
+            except ValueError as err:
+                ap.error(str(err))
+            if pol_cfg != env_cfg:
+                from ur5_sim_bridge.envs.config import state_contract
+
+                entry["env_config"] = state_contract(pol_cfg)
         for cond, rnd in conds:
             t0 = time.perf_counter()
-            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, env_cfg, args.seed0)
+            entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, pol_cfg, args.seed0)
             print(f"{name} {cond}: {entry['results'][cond]} ({time.perf_counter() - t0:.0f} s)", flush=True)
         res["policies"].append(entry)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,10 @@ never grasped, contact) next to the episode's draw and the error the policy's st
   the episode if none): what the joint calibration offset (through the forward kinematics),
   the cube-position bias and noise and the camera error add up to where it matters;
 * ``gripper_error_mm`` and ``cube_error_mm``: its two parts alone, same steps;
-* the latency (substeps), the table offset, the cube size and mass.
+* the latency (substeps), the table offset, the cube size and mass;
+* whether it ran out of steps (``timed_out``: truncated, no contact), and the closest the
+  measured gripper centre and the set-point's came to the cube (``min_arm_cube_mm``,
+  ``min_setpoint_cube_mm``): an arm held back short of its set-point shows as a gap.
 
 The report splits the episodes by terciles of each quantity and gives the place success in
 each: a perturbation that costs episodes shows a falling rate from its low to its high
@@ -42,7 +45,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED  # noqa: E402
-from sim2real import conditions, load_policy  # noqa: E402
+from sim2real import _env_config, conditions, env_note, load_policy  # noqa: E402
+
+from ur5_sim_bridge.envs.config import state_contract  # noqa: E402
+from ur5_sim_bridge.envs.kinematics import gripper_centre  # noqa: E402
 
 #: Slices of the state vector (``task.build_observation``): gripper g, cube b.
 G, B = slice(6, 9), slice(9, 12)
@@ -57,7 +63,10 @@ def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
     draw = info["randomization"]
     true = info["true_obs"]
     rel, grip, cube = [], [], []
+    base = env.unwrapped
+    arm_mm, sp_mm = [], []
     done = grasped = False
+    te = False
     while not done:
         if not grasped:
             e_g = np.asarray(obs[G], dtype=float) - np.asarray(true[G], dtype=float)
@@ -68,6 +77,9 @@ def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
         obs, _, te, tr, info = env.step(policy.predict(obs, deterministic=True))
         true = info["true_obs"]
         grasped = grasped or bool(info["grasped"])
+        b = np.asarray(base.object_pose()[0], dtype=float)
+        arm_mm.append(1e3 * float(np.linalg.norm(gripper_centre(base.joint_positions()) - b)))
+        sp_mm.append(1e3 * float(np.linalg.norm(gripper_centre(base.joint_setpoint()) - b)))
         done = bool(te or tr)
     placed = bool(info["success"])
     return {
@@ -79,6 +91,8 @@ def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
         "cube_mass_kg": float(draw["object_mass"]),
         "final_dist_object_gripper": float(info["dist_object_gripper"]),
         "final_dist_object_target": float(info["dist_object_target"]),
+        "timed_out": bool(not te and not placed), "min_arm_cube_mm": float(min(arm_mm)),
+        "min_setpoint_cube_mm": float(min(sp_mm)),
     }
 
 
@@ -103,11 +117,16 @@ def render(res: dict[str, Any]) -> str:
     eps = res["episodes"]
     n = len(eps)
     count = {k: sum(e["outcome"] == k for e in eps) for k in ("placed", "dropped or misplaced", "never grasped")}
+    s0 = int(res.get("seed0", EVAL_SEED))
+    held = sum(e["outcome"] == "never grasped" and e["min_setpoint_cube_mm"] <= 1e3 * res["grasp_radius"]
+               < e["min_arm_cube_mm"] for e in eps)
     lines = [f"# Sim-to-real failures: {res['policy']} under `{res['condition']}` ({res['env']})", "",
              f"`{res['command']}` at commit `{res['commit'][:10]}`; {n} deterministic episodes, reset seeds "
-             f"{EVAL_SEED}-{EVAL_SEED + n - 1} (the layouts and perturbed worlds of `sim2real.py`).", "",
-             f"Outcomes: placed {count['placed']}, grasped but not placed {count['dropped or misplaced']}, never "
-             f"grasped {count['never grasped']}; episodes ended by a contact: {sum(e['contact'] for e in eps)}.", "",
+             f"{s0}-{s0 + n - 1} (the layouts and perturbed worlds of `sim2real.py`).{env_note(res)}", "",
+             f"Outcomes: placed {count['placed']}, grasped but not placed {count['dropped or misplaced']} "
+             f"({sum(e['timed_out'] and e['grasped'] for e in eps)} of them out of time), never "
+             f"grasped {count['never grasped']} ({held} with the set-point's gripper within the grasp radius of the "
+             f"cube and the measured one never); episodes ended by a contact: {sum(e['contact'] for e in eps)}.", "",
              "Place success by tercile of each quantity (low / middle / high; one with at most four values, "
              "the latency, by value). "
              "`rel_error_mm`: |(g_obs - b_obs) - (g_true - b_true)| averaged over the steps before the grasp; "
@@ -125,14 +144,16 @@ def render(res: dict[str, Any]) -> str:
         lines += ["", *by_value]
     lost = [e for e in eps if not e["placed"]]
     if lost:
-        lines += ["", "Episodes lost:", "", "| seed | outcome | contact | rel error mm | gripper error mm | cube error "
-                  "mm | latency | table mm | final d(cube, gripper) m | final d(cube, target) m |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        lines += ["", "Episodes lost:", "", "| seed | outcome | contact | out of time | rel error mm | gripper error "
+                  "mm | cube error mm | latency | table mm | final d(cube, gripper) m | final d(cube, target) m | "
+                  "min d(arm, cube) mm | min d(set-point, cube) mm |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for e in lost:
-            lines.append(f"| {e['seed']} | {e['outcome']} | {e['contact']} | {e['rel_error_mm']:.1f} | "
+            lines.append(f"| {e['seed']} | {e['outcome']} | {e['contact']} | {e['timed_out']} | {e['rel_error_mm']:.1f} | "
                          f"{e['gripper_error_mm']:.1f} | {e['cube_error_mm']:.1f} | {e['latency_substeps']} | "
                          f"{e['table_offset_mm']:+.1f} | {e['final_dist_object_gripper']:.3f} | "
-                         f"{e['final_dist_object_target']:.3f} |")
+                         f"{e['final_dist_object_target']:.3f} | {e['min_arm_cube_mm']:.0f} | "
+                         f"{e['min_setpoint_cube_mm']:.0f} |")
     placed = [e for e in eps if e["placed"]]
     if placed and lost:
         lines += ["", f"Mean `rel_error_mm`: placed {np.mean([e['rel_error_mm'] for e in placed]):.1f}, lost "
@@ -147,6 +168,10 @@ def main() -> int:
     ap.add_argument("--condition", default="all", help="a condition of sim2real.py (default: all)")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="EnvConfig override, as sim2real.py's (e.g. action_reference=setpoint)")
+    ap.add_argument("--seed0", type=int, default=EVAL_SEED,
+                    help=f"first reset seed (default {EVAL_SEED}, the test layouts; 2000000: the validation ones)")
     args = ap.parse_args()
     if args.episodes < 3:
         ap.error("--episodes must be >= 3 (terciles)")
@@ -161,16 +186,29 @@ def main() -> int:
     from ur5_sim_bridge.envs.randomization import RandomizedEnv
 
     torch.set_num_threads(1)
-    policy = load_policy(args.policy, args.obstacles)
-    env = RandomizedEnv(UR5GraspEnv(obstacles=args.obstacles), conds[args.condition])
     try:
-        eps = [run_episode(env, policy, EVAL_SEED + i) for i in range(args.episodes)]
+        env_cfg = _env_config(args.env_set)
+    except (TypeError, ValueError) as err:
+        ap.error(f"--env-set: {err}")
+    if Path(args.policy).is_dir():  # an exported model runs in the world its provenance records
+        from klsac_ros.model_env import model_env_config
+
+        try:
+            env_cfg = model_env_config(args.policy, env_cfg, given="--env-set")
+        except ValueError as err:
+            ap.error(str(err))
+    policy = load_policy(args.policy, args.obstacles)
+    env = RandomizedEnv(UR5GraspEnv(env_cfg, obstacles=args.obstacles), conds[args.condition])
+    try:
+        eps = [run_episode(env, policy, args.seed0 + i) for i in range(args.episodes)]
     finally:
         env.close()
     res = {
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0", "policy": args.policy,
         "condition": args.condition, "episodes": eps, "terciles": {k: terciles(eps, k) for k in QUANTITIES},
-        "place_success": float(np.mean([e["placed"] for e in eps])),
+        "place_success": float(np.mean([e["placed"] for e in eps])), "seed0": args.seed0,
+        "env_set": args.env_set, "env_config": state_contract(env_cfg),
+        "grasp_radius": env_cfg.grasp_radius,
         "commit": git_commit(),
         "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real_failures.py", *sys.argv[1:]]),
     }

@@ -197,7 +197,13 @@ def main() -> int:
     from ur5_sim_bridge.envs.randomization import preset
 
     torch.set_num_threads(1)
-    synthetic = evaluate(load_policy(str(policy), args.obstacles), preset("cell"), args.obstacles, args.episodes)
+    from klsac_ros.model_env import model_env_config
+    from ur5_sim_bridge.envs import EnvConfig
+
+    # the world the model was trained in (its provenance's state contract), as the demo runs it
+    env_cfg = model_env_config(policy, EnvConfig()) if Path(policy).is_dir() else None
+    synthetic = evaluate(load_policy(str(policy), args.obstacles), preset("cell"), args.obstacles, args.episodes,
+                         env_cfg)
     k = int(round(synthetic["place_success"] * args.episodes))
     res: dict[str, Any] = {
         "env": "klsac/UR5GraspObstacles-v0" if args.obstacles else "klsac/UR5Grasp-v0",

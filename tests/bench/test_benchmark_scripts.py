@@ -397,6 +397,10 @@ def test_sim2real_failures_terciles_and_a_real_episode() -> None:
         env.close()
     assert e["gripper_error_mm"] > 0.5 and e["cube_error_mm"] == 0.0 and e["latency_substeps"] == 0
     assert e["rel_error_mm"] == pytest.approx(e["gripper_error_mm"])
+    # placed within the steps: not out of time, the arm closed within the grasp radius, its
+    # set-point (no latency) as close to the cube as the arm to the tracking error
+    assert e["placed"] and not e["timed_out"] and e["min_arm_cube_mm"] <= 20.0
+    assert abs(e["min_setpoint_cube_mm"] - e["min_arm_cube_mm"]) < 5.0
 
 
 def test_sim2real_latency_compensation_shifts_the_state_it_passes_on() -> None:

@@ -31,3 +31,22 @@ def test_shipped_model_loads_and_has_provenance(path: Path) -> None:
     assert a.shape == (6,) and np.all(np.abs(a) <= 1.0)
     if "_cell" in path.name:  # trained for a cell: randomised worlds, widened state bounds
         assert "--randomize cell" in prov["command"] and "agent.obs_min_span=0.05" in prov["command"]
+
+
+@pytest.mark.parametrize("path", DIRS, ids=[p.name for p in DIRS])
+def test_shipped_model_records_the_world_it_was_trained_in(path: Path) -> None:
+    """The provenance's state contract (``env_config``, read by policy_node and the tools)
+    is a valid one and agrees with every contract field the training command set; a model
+    without the record was trained with no such override (the defaults)."""
+    import shlex
+
+    import yaml
+
+    from ur5_sim_bridge.envs.config import STATE_CONTRACT, EnvConfig, with_state_contract
+
+    prov = json.loads((path / "provenance.json").read_text())
+    argv = shlex.split(prov["command"])
+    sets = dict(argv[i + 1].split("=", 1) for i, a in enumerate(argv) if a == "--env-set")
+    cfg = with_state_contract(EnvConfig(), prov.get("env_config"))
+    for key in STATE_CONTRACT:
+        assert getattr(cfg, key) == (yaml.safe_load(sets[key]) if key in sets else getattr(EnvConfig(), key)), key

@@ -38,9 +38,11 @@ def logs_of(sup: Any) -> str:
     return "\n".join(out)
 
 
-def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0, last_action: bool = False) -> Path:
+def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0, last_action: bool = False,
+                            provenance: dict | None = None) -> Path:
     """A klsac_core policy checkpoint with an untrained actor (for node plumbing tests);
-    ``last_action``: for states with the previous increment (``EnvConfig.observe_last_action``)."""
+    ``last_action``: for states with the previous increment (``EnvConfig.observe_last_action``);
+    ``provenance``: an exported model's ``provenance.json`` (e.g. its ``env_config``)."""
     import torch
 
     from klsac_core.actor import SquashedGaussianActor
@@ -50,6 +52,13 @@ def write_random_checkpoint(path: Path, obstacles: bool = False, seed: int = 0, 
 
     lo, hi = observation_bounds(EnvConfig(observe_last_action=last_action), obstacles)
     actor = SquashedGaussianActor(len(lo), 6, (32, 32), -5.0, 2.0, generator=torch.Generator().manual_seed(seed))
-    write_checkpoint(path, {POLICY_FILE: ActorPolicy(actor, lo, hi).state_bytes()})
+    files = {POLICY_FILE: ActorPolicy(actor, lo, hi).state_bytes()}
+    if provenance is not None:
+        import json
+
+        from klsac_core.policy import PROVENANCE_FILE
+
+        files[PROVENANCE_FILE] = json.dumps(provenance).encode("utf-8")
+    write_checkpoint(path, files)
     return path
 

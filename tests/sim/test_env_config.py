@@ -68,3 +68,24 @@ def test_velocity_limit_message() -> None:
     with pytest.raises(ValueError, match="velocity limit"):
         EnvConfig(max_joint_step=0.14)
     EnvConfig(max_joint_step=0.2, substeps=16)  # 0.2 rad in 1/15 s is fine
+
+
+def test_state_contract_is_adopted_where_left_default_and_refused_where_set_otherwise() -> None:
+    """``with_state_contract``: a model's contract fills the fields the config leaves at
+    their defaults, a field the config sets otherwise is refused by name, a model without
+    a record counts as trained with the defaults."""
+    from ur5_sim_bridge.envs.config import STATE_CONTRACT, state_contract, with_state_contract
+
+    sp = {"action_reference": "setpoint", "observe_setpoint": True, "observe_measured_gripper": False,
+          "observe_last_action": False}
+    cfg = with_state_contract(EnvConfig(grasp_radius=0.03), sp)
+    assert state_contract(cfg) == sp and cfg.grasp_radius == 0.03  # the rest of the config stays
+    assert with_state_contract(cfg, sp) == cfg  # the same values set: agreed
+    with pytest.raises(ValueError, match=r"observe_last_action: False \(trained\) vs True \(the env config\)"):
+        with_state_contract(EnvConfig(observe_last_action=True), sp)
+    with pytest.raises(ValueError, match="observe_setpoint: False"):  # no record: the defaults
+        with_state_contract(cfg, None)
+    assert with_state_contract(EnvConfig(), None) == EnvConfig()
+    with pytest.raises(ValueError, match="unknown state-contract field.*grasp_radius"):
+        with_state_contract(EnvConfig(), {"grasp_radius": 0.01})
+    assert set(sp) == set(STATE_CONTRACT)

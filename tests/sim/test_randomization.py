@@ -334,3 +334,88 @@ def test_action_reference_setpoint_adds_to_the_previous_target() -> None:
         env.close()
     with pytest.raises(ValueError, match="action_reference"):
         EnvConfig(action_reference="commanded")
+
+
+def test_observe_setpoint_state_moves_by_exactly_the_commanded_increments() -> None:
+    """``EnvConfig.observe_setpoint``: under actuation latency and a joint offset the state's
+    joints are home + offset + the sum of the commanded increments (what a node that sent
+    them knows), the gripper centre is their forward kinematics, while the measured arm
+    lags behind; without ``action_reference: setpoint`` the config is refused."""
+    cfg = dataclasses.replace(EnvConfig(), action_reference="setpoint", observe_setpoint=True)
+    k, step = 4, cfg.max_joint_step
+    env = RandomizedEnv(UR5GraspEnv(cfg), RandomizationConfig(
+        action_latency=(k * cfg.physics_time_step,) * 2, joint_offset=0.01), seed=0)
+    rng = np.random.default_rng(3)
+    try:
+        obs, info = env.reset(seed=7)
+        offset = np.asarray(info["randomization"]["joint_offset"])
+        expected = np.asarray(cfg.home_q, dtype=np.float64) + offset
+        np.testing.assert_allclose(obs[:6], expected, atol=1e-6)
+        lags = []
+        for _ in range(8):
+            a = rng.uniform(-0.6, 0.6, size=6)
+            obs, _, terminated, _, _ = env.step(a)
+            assert not terminated
+            expected = expected + a * step
+            np.testing.assert_allclose(obs[:6], expected, atol=1e-5)
+            np.testing.assert_allclose(obs[6:9], gripper_centre(expected), atol=1e-5)
+            lags.append(np.max(np.abs(env.unwrapped.joint_positions() + offset - expected)))
+        assert max(lags) > 0.1 * step  # the measured arm is not what the state shows
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="observe_setpoint"):
+        EnvConfig(observe_setpoint=True)
+
+
+def test_set_joint_targets_on_the_setpoint_equals_step() -> None:
+    """With ``action_reference: setpoint`` the lock-step API (a node sends its previous
+    target + a * step, as policy_node does) runs the same world as ``step(a)``, latency
+    included: the target is bounded around the previous target, not the lagging arm."""
+    cfg = dataclasses.replace(EnvConfig(), action_reference="setpoint", observe_setpoint=True)
+    rnd = RandomizationConfig(action_latency=(4 * cfg.physics_time_step,) * 2)
+    actions = np.random.default_rng(4).uniform(-1, 1, size=(8, 6))
+    runs = []
+    for api in ("step", "targets"):
+        env = RandomizedEnv(UR5GraspEnv(cfg), rnd, seed=0)
+        try:
+            obs, _ = env.reset(seed=9)
+            target = np.asarray(cfg.home_q, dtype=np.float64)
+            trace = [obs]
+            for a in actions:
+                if api == "step":
+                    obs = env.step(a)[0]
+                else:
+                    target = target + a * cfg.max_joint_step
+                    obs = env.unwrapped.set_joint_targets(target)[0]
+                trace.append(obs)
+            runs.append(np.array(trace))
+        finally:
+            env.close()
+    np.testing.assert_allclose(runs[0], runs[1], atol=1e-6)
+
+
+def test_observe_measured_gripper_keeps_the_arm_where_it_is() -> None:
+    """``EnvConfig.observe_measured_gripper``: the joints are the set-point, the gripper
+    centre the forward kinematics of the measured (offset) joints, so the lag shows between
+    them; it needs ``observe_setpoint``."""
+    cfg = dataclasses.replace(EnvConfig(), action_reference="setpoint", observe_setpoint=True,
+                              observe_measured_gripper=True)
+    env = RandomizedEnv(UR5GraspEnv(cfg), RandomizationConfig(
+        action_latency=(4 * cfg.physics_time_step,) * 2, joint_offset=0.01), seed=0)
+    try:
+        _, info = env.reset(seed=7)
+        offset = np.asarray(info["randomization"]["joint_offset"])
+        target = np.asarray(cfg.home_q, dtype=np.float64) + offset
+        gaps = []
+        for a in np.random.default_rng(5).uniform(-0.6, 0.6, size=(6, 6)):
+            obs = env.step(a)[0]
+            target = target + a * cfg.max_joint_step
+            np.testing.assert_allclose(obs[:6], target, atol=1e-5)
+            measured = gripper_centre(env.unwrapped.joint_positions() + offset)
+            np.testing.assert_allclose(obs[6:9], measured, atol=1e-5)
+            gaps.append(float(np.linalg.norm(measured - gripper_centre(target))))
+        assert max(gaps) > 1e-3  # the measured gripper is not the set-point's
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="observe_measured_gripper"):
+        EnvConfig(action_reference="setpoint", observe_measured_gripper=True)

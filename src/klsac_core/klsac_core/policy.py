@@ -19,7 +19,7 @@ from .checkpoint import read_checkpoint, write_checkpoint
 from .errors import CheckpointError
 from .normalization import BoxNormalizer
 
-__all__ = ["POLICY_FILE", "PROVENANCE_FILE", "ActorPolicy", "export_policy", "policy_state_bytes"]
+__all__ = ["POLICY_FILE", "PROVENANCE_FILE", "ActorPolicy", "export_policy", "policy_state_bytes", "read_provenance"]
 
 POLICY_FILE = "policy.safetensors"
 #: Provenance of an exported policy (command, commit, seed, config, evaluation), JSON.
@@ -164,3 +164,24 @@ def export_policy(checkpoint: str | Path, directory: str | Path, provenance: dic
     except (TypeError, ValueError) as err:
         raise ValueError(f"provenance: not JSON-serialisable ({err})") from err
     return write_checkpoint(directory, {POLICY_FILE: data, PROVENANCE_FILE: (text + "\n").encode("utf-8")})
+
+
+def read_provenance(directory: str | Path) -> dict[str, object] | None:
+    """The ``provenance.json`` of an exported model directory (hash-checked against its
+    manifest), or None for a directory without one (an agent checkpoint of a training run).
+
+    Raises:
+        CheckpointError: the manifest is missing or corrupted, the file does not match it,
+            or it is not a JSON object.
+    """
+    root = Path(directory)
+    if not (root / PROVENANCE_FILE).is_file():
+        return None
+    data = read_checkpoint(root, [PROVENANCE_FILE])[PROVENANCE_FILE]
+    try:
+        value = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {root}: {PROVENANCE_FILE} is not JSON ({err})") from err
+    if not isinstance(value, dict):
+        raise CheckpointError(f"checkpoint {root}: {PROVENANCE_FILE} must hold a JSON object")
+    return value

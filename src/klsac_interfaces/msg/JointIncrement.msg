@@ -8,7 +8,8 @@ string[] name           # UR joint names, in the order of the arrays below
 float64[] observation   # paper state vector s = [theta, g, b, y(, o1, o2)] the actor saw
 float64[] action        # raw actor output in [-1, 1]
 float64[] delta         # joint increments after the safety clamp, rad
-float64[] position      # absolute joint targets = current + delta, rad
+float64[] position      # absolute joint targets = reference + delta, rad (reference: the measured
+                        # joints, or the previous target with env_config action_reference: setpoint)
 
 bool sent               # true if the targets went to the UR controller topic
 string blocked_reason   # why not sent ('' when sent): dry_run, stale:<input>, nan:<input>, ...

@@ -280,6 +280,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         t = report["training"]
         print(f"trained {t['episodes']} episodes in {t['seconds']:.0f} s -> {checkpoint}", flush=True)
+    # the model's state contract (issue 17): the sim, the node and the in-process reference
+    # run it in the world it was trained in
+    from klsac_ros.model_env import model_env_config, write_env_config
+    from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+
+    given = load_env_config(str(args.env_config)) if args.env_config else EnvConfig()
+    try:
+        env_cfg = model_env_config(checkpoint, given, given="--env-config")
+    except ValueError as err:
+        print(f"demo: {err}", file=sys.stderr)
+        return 2
+    if env_cfg != given:
+        args.env_config = write_env_config(env_cfg, out / "env_config.yaml")
+        print(f"env from the model's provenance -> {args.env_config}", flush=True)
     seeds = [args.seed + i for i in range(args.episodes)]
     from ur5_sim_bridge.envs.randomization import PRESETS, load_randomization
 

@@ -32,6 +32,16 @@ gives ``a in [-1, 1]^6``, the increment ``a * max_joint_step`` passes the safety
 ``/forward_position_controller/commands``. Every decision is also published as a
 ``klsac_interfaces/JointIncrement`` on ``/klsac/policy/command``.
 
+Set-point reference (``action_reference: setpoint`` in ``env_config``, as the env's): the
+increment is added to the node's previous target instead of the measured joints, bounded to
+twice ``max_joint_step`` around the measured joints; with ``observe_setpoint: true`` the
+state's joints are that previous target and its gripper centre their forward kinematics
+(the measured one with ``observe_measured_gripper: true``). The set-point restarts from the
+measured joints at an episode start, after a state that sent nothing, and whenever the
+measured arm is more than twice ``max_joint_step`` from it (e.g. after a jog on the
+pendant). Under an actuation latency the state's joints then move by exactly what the node
+sent (issue 17).
+
 Training mode (``training:=true``, lock-step against ``sim_node``): the actor's weights
 come from ``trainer_node`` on ``/klsac/policy/weights`` and are swapped in between control
 steps, actions are sampled, every step is published as a ``klsac_interfaces/Transition``
@@ -119,6 +129,7 @@ from klsac_ros.conversions import (
     trajectory_msg,
 )
 from klsac_ros.gripper import GraspWait
+from klsac_ros.model_env import model_env_config
 from klsac_ros.params import POLICY_PARAMETERS
 from klsac_ros.safety import (
     PositionStreamer,
@@ -137,7 +148,7 @@ from ur5_sim_bridge.conversions import (
     record_writer_qos,
     stamp_to_ns,
 )
-from ur5_sim_bridge.envs.config import EnvConfig, load_env_config
+from ur5_sim_bridge.envs.config import EnvConfig, load_env_config, state_contract
 from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
 from ur5_sim_bridge.envs.task import (
     OBS_DIM,
@@ -301,7 +312,13 @@ class PolicyNode(LifecycleNode):
         p = self._p
         if not p["checkpoint"]:
             raise ValueError("parameter 'checkpoint' is required (a klsac_core checkpoint directory)")
-        return load_policy(str(p["checkpoint"]), int(p["seed"]), str(p["signing_key_file"]))
+        policy = load_policy(str(p["checkpoint"]), int(p["seed"]), str(p["signing_key_file"]))
+        # the model's state contract (issue 17: set-point reference / state), from its provenance
+        cfg = model_env_config(str(p["checkpoint"]), self.cfg)
+        if cfg != self.cfg:
+            self._log.info(f"env from the model's provenance: {state_contract(cfg)}")
+        self.cfg = cfg
+        return policy
 
     def _reset_inputs(self) -> None:
         """Forget every input and decision state (start, and the managed cleanup)."""
@@ -332,6 +349,10 @@ class PolicyNode(LifecycleNode):
                 f"{OBS_DIM + extra}-D or {OBS_DIM_OBSTACLES + extra}-D ones")
         self._obstacles = dim == OBS_DIM_OBSTACLES + extra
         self._prev_increment = np.zeros(6)  # in action units; zero at an episode start
+        # EnvConfig.action_reference / observe_setpoint (issue 17): the previous target sent
+        self._setpoint_reference = self.cfg.action_reference == "setpoint"
+        self._observe_setpoint = bool(self.cfg.observe_setpoint)
+        self._setpoint: np.ndarray | None = None  # None: start from the measured joints
         self._n_obstacles = 2 if self._obstacles else 0
         self._obs_low, self._obs_high = observation_bounds(self.cfg, self._obstacles)
         self._rules = self._make_rules(p)
@@ -746,6 +767,7 @@ class PolicyNode(LifecycleNode):
                 self._cache.forget_older("object", stamp_ns)
                 self._held.reset()
                 self._prev_increment = np.zeros(6)
+                self._setpoint = None
                 if self._grasp_wait is not None:
                     self._grasp_wait.reset()
             self._maybe_retry(now_ns)
@@ -864,11 +886,37 @@ class PolicyNode(LifecycleNode):
             fresh = sample is not None and stamp_ns - sample.stamp_ns <= int(float(self._p["decision_period"]) * 1e9)
         return self._held.position(grasped, g, values["object"], fresh)
 
+    def _reference(self, q: np.ndarray) -> np.ndarray:
+        """What the next increment is added to (``EnvConfig.action_reference``): the measured
+        joints ``q``, or the previous target sent while the arm is within twice
+        ``max_joint_step`` of it (the env's wind-up bound; further, something else moved the
+        arm and the set-point is stale)."""
+        sp = self._setpoint
+        if not self._setpoint_reference or sp is None:
+            return q
+        if float(np.max(np.abs(sp - q))) > 2 * self._max_step + 1e-9:
+            self._log.warning("the arm is more than 2 * max_joint_step from the last target sent: "
+                              "starting the set-point from the measured joints", throttle_duration_sec=self._throttle)
+            self._setpoint = None
+            return q
+        return sp
+
+    def _state_joints(self, q: np.ndarray, values: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The state's joints and gripper centre: the measured ones (the gripper from the
+        TCP pose topic when it is used), or with ``observe_setpoint`` the set-point and its
+        forward kinematics (the measured gripper centre with ``observe_measured_gripper``)."""
+        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        if self._observe_setpoint:
+            ref = self._reference(q)
+            return ref, g if self.cfg.observe_measured_gripper else gripper_centre(ref)
+        return q, g
+
     def _observation(self, q: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The state vector of a paired set of inputs, as ``_decide`` builds it."""
         g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        q_s, g_s = self._state_joints(q, values)
         obstacles = values.get("obstacles") if self._obstacles else None
-        return build_observation(q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
+        return build_observation(q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
                                  low=self._obs_low, high=self._obs_high, last_action=self._last_action())
 
     def _last_action(self) -> np.ndarray | None:
@@ -889,9 +937,11 @@ class PolicyNode(LifecycleNode):
         g_fk = gripper_centre(q)
         g = values["gripper"] if "gripper" in values else g_fk
         obstacles = values.get("obstacles") if self._obstacles else None
+        ref = self._reference(q)
+        q_s, g_s = self._state_joints(q, values)
         try:
             obs = build_observation(
-                q, g, self._object_position(g, values, stamp_ns), values["target"], obstacles,
+                q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
                 low=self._obs_low, high=self._obs_high, last_action=self._last_action(),
             )
             action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
@@ -901,7 +951,10 @@ class PolicyNode(LifecycleNode):
                 raise ValueError(f"actor returned non-finite action {action.tolist()}")
             # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
             action = np.clip(scale_action(action, self._action_space).astype(np.float64), -1.0, 1.0)
-            result = clamp_increment(q, action * self._max_step, self._limits, gripper_centre, g_fk)
+            delta = action * self._max_step
+            if ref is not q:  # set-point reference: no wind-up past the measured arm (as the env)
+                delta = np.clip(ref + delta, q - 2 * self._max_step, q + 2 * self._max_step) - ref
+            result = clamp_increment(ref, delta, self._limits, gripper_centre, g_fk if ref is q else None)
         except StateOutsideLimitsError as err:
             self._log.error(str(err), throttle_duration_sec=self._throttle)
             self._block("state_outside_joint_limits")
@@ -914,8 +967,8 @@ class PolicyNode(LifecycleNode):
         reason = self._command_gate()
         if not reason:
             if self._traj_pub is not None:
-                duration = trajectory_duration(
-                    result.delta,
+                duration = trajectory_duration(  # the measured arm's move (two steps at most)
+                    result.target - q,
                     float(self._p["velocity_limit"]),
                     float(self._p["velocity_scale"]),
                     float(self._p["min_trajectory_duration"]),
@@ -935,6 +988,8 @@ class PolicyNode(LifecycleNode):
         # the increment this state's command executes (the env's last_action: the target
         # clamped, in action units); nothing sent: the arm holds, the next state reads zero
         self._prev_increment = result.delta / self._max_step if sent else np.zeros(6)
+        if self._setpoint_reference:  # nothing sent: the arm holds where it is, start from there
+            self._setpoint = np.asarray(result.target, dtype=np.float64).copy() if sent else None
         if not sent:
             # nothing went out for this state: a re-send of it (or, in real time, the same
             # stamp again, e.g. a resting simulator after the program resumes) is decided anew

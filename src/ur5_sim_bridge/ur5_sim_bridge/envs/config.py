@@ -18,7 +18,7 @@ import yaml
 
 from .kinematics import HOME_Q, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY_LIMIT
 
-__all__ = ["EnvConfig", "load_env_config"]
+__all__ = ["STATE_CONTRACT", "EnvConfig", "load_env_config", "state_contract", "with_state_contract"]
 
 Region = tuple[tuple[float, float], tuple[float, float]]
 Vec3 = tuple[float, float, float]
@@ -114,6 +114,18 @@ class EnvConfig:
     #: The target is bounded to ``max_joint_step`` around the set-point and to twice that
     #: around the measured joints (a blocked arm cannot wind the set-point up). Issue 17.
     action_reference: str = "measured"
+    #: The state's joints (and the gripper centre computed from them) are the previous
+    #: command's set-point instead of the measured joints (the home pose after a reset).
+    #: With ``action_reference: setpoint`` the state then moves by exactly the commanded
+    #: increment whatever the actuation latency and tracking lag, which a policy node knows
+    #: without measuring anything (it sent the set-point); the grasp, contacts and reward
+    #: stay those of the measured arm. Requires ``action_reference: setpoint``. Issue 17.
+    observe_setpoint: bool = False
+    #: With ``observe_setpoint``, keep the state's gripper centre the measured one (the
+    #: forward kinematics of the measured joints, or the TCP pose a node reads): the joints
+    #: show what the next increment is added to, the gripper where the arm is, so an arm
+    #: held back (by the cube it pushes, by the latency) shows in the state. Issue 17.
+    observe_measured_gripper: bool = False
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -266,9 +278,16 @@ class EnvConfig:
             if not _is_real(v) or not math.isfinite(v):
                 fail(name, f"must be a finite number, got {v!r}")
         for name in ("terminate_on_collision", "terminate_on_success", "render_in_step",
-                     "e3_without_obstacles", "observe_held_object", "observe_last_action"):
+                     "e3_without_obstacles", "observe_held_object", "observe_last_action", "observe_setpoint",
+                     "observe_measured_gripper"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, f"must be a bool, got {getattr(self, name)!r}")
+        if self.observe_setpoint and self.action_reference != "setpoint":
+            fail("observe_setpoint", f"requires action_reference: setpoint (the state's joints are the set-point the "
+                 f"next increment is added to), got action_reference {self.action_reference!r}")
+        if self.observe_measured_gripper and not self.observe_setpoint:
+            fail("observe_measured_gripper", "requires observe_setpoint: true (without it the gripper centre is the "
+                 "measured one already)")
 
         max_vel_step = JOINT_VELOCITY_LIMIT * self.control_period
         if self.max_joint_step > max_vel_step + 1e-12:
@@ -376,3 +395,39 @@ def load_env_config(path: str | Path) -> EnvConfig:
         return EnvConfig.from_dict(data)
     except TypeError as err:
         raise ValueError(f"{path}: {err}") from err
+
+
+#: The EnvConfig fields that decide what a policy's state holds and what its action is added
+#: to: a trained policy runs only in a world whose values equal its training env's. An
+#: exported model records them (``provenance.json`` key ``env_config``), and
+#: :func:`with_state_contract` puts them into the config a node or a benchmark runs it with.
+STATE_CONTRACT = ("action_reference", "observe_setpoint", "observe_measured_gripper", "observe_last_action")
+
+
+def state_contract(cfg: EnvConfig) -> dict[str, Any]:
+    """The :data:`STATE_CONTRACT` fields of ``cfg``."""
+    return {name: getattr(cfg, name) for name in STATE_CONTRACT}
+
+
+def with_state_contract(cfg: EnvConfig, contract: dict[str, Any] | None, source: str = "the policy",
+                        given: str = "the env config") -> EnvConfig:
+    """``cfg`` with the state contract of a trained policy (``contract``: its
+    :func:`state_contract`; None: the defaults', a model exported before the contract was
+    recorded). A field ``cfg`` leaves at its default takes the policy's value; a field it
+    sets otherwise must equal the policy's.
+
+    Raises:
+        ValueError: a field set in ``cfg`` disagrees with the policy's, or ``contract`` names
+            an unknown field (the message names each field, ``source`` and ``given``).
+    """
+    want = state_contract(EnvConfig()) if contract is None else dict(contract)
+    unknown = sorted(set(want) - set(STATE_CONTRACT))
+    if unknown:
+        raise ValueError(f"{source}: unknown state-contract field(s) {', '.join(unknown)} (known: "
+                         f"{', '.join(STATE_CONTRACT)})")
+    default = EnvConfig()
+    clash = [f"{k}: {want[k]!r} (trained) vs {getattr(cfg, k)!r} ({given})" for k in want
+             if getattr(cfg, k) != getattr(default, k) and getattr(cfg, k) != want[k]]
+    if clash:
+        raise ValueError(f"{source} was trained in another world than {given} gives: {'; '.join(clash)}")
+    return dataclasses.replace(cfg, **{k: want[k] for k in want})

@@ -183,7 +183,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, self.cfg)
         self._last_distances = (d_bg, d_by)
-        return self._observation(q, g, b), self._info(d_bg, d_by)
+        qo = self.observed_joints()
+        return self._observation(qo, self.observed_gripper(qo, g), b), self._info(d_bg, d_by)
 
     def step(
         self, action: ArrayLike
@@ -233,8 +234,10 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """One control step towards an *absolute* joint target (alternative to ``step``).
 
         ``q_abs`` (6 joint angles [rad], UR driver order ``JOINT_NAMES``) is clamped to the
-        joint limits and then to ``max_joint_step`` around the current joint positions; the
-        step then runs exactly like ``step()`` (physics, grasp state, collision, reward).
+        joint limits and then to ``max_joint_step`` around the current joint positions (with
+        ``action_reference: setpoint``: around the previous target, and to twice that around
+        the joint positions, as ``step()``); the step then runs exactly like ``step()``
+        (physics, grasp state, collision, reward).
         Use it to execute ``/forward_position_controller/commands`` in lock-step.
 
         Returns:
@@ -249,11 +252,27 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"joint target must have shape (6,), got shape {q_t.shape}")
         if not np.all(np.isfinite(q_t)):  # not the sum: finite values may overflow it (1e308 * 6)
             raise ValueError(f"joint target contains NaN or inf: {q_t.tolist()}")
-        return self._control_step(q_t, self._scene.joint_positions())
+        ref = self._last_target if self.cfg.action_reference == "setpoint" else None
+        return self._control_step(q_t, self._scene.joint_positions(), ref)
 
     def joint_positions(self) -> NDArray[np.float64]:
         """Measured joint angles [rad], shape (6,), order ``JOINT_NAMES``."""
         return self._scene.joint_positions()
+
+    def observed_joints(self) -> NDArray[np.float64]:
+        """The joints the state shows [rad], shape (6,): the previous command's set-point with
+        ``EnvConfig.observe_setpoint`` (``home_q`` after a reset), else the measured joints."""
+        return self._last_target.copy() if self.cfg.observe_setpoint else self._scene.joint_positions()
+
+    def joint_setpoint(self) -> NDArray[np.float64]:
+        """The previous control step's target [rad] (``home_q`` after a reset): the set-point
+        the arm's controller moves to, ahead of the measured joints under a latency."""
+        return self._last_target.copy()
+
+    def observed_gripper(self, q_observed: NDArray[np.float64], g_measured: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The gripper centre the state shows: ``g_measured`` with ``observe_measured_gripper``,
+        else the forward kinematics of the state's joints ``q_observed``."""
+        return g_measured if self.cfg.observe_measured_gripper else gripper_centre(q_observed)
 
     def joint_velocities(self) -> NDArray[np.float64]:
         """Measured joint velocities [rad/s], shape (6,), order ``JOINT_NAMES``."""
@@ -467,7 +486,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if cfg.observe_held_object:  # what a cell estimates while the marker is hidden
             b_seen = self._held.position(self._grasped, g, b_before_close if self._grasped else b,
                                          fresh=not self._grasped)
-        return self._observation(q, g, b_seen), r, bool(terminated), bool(truncated), info
+        qo = self.observed_joints()
+        return self._observation(qo, self.observed_gripper(qo, g), b_seen), r, bool(terminated), bool(truncated), info
 
     def _hold(self, n: int) -> bool:
         """Run ``n`` physics steps with the current motor targets; True on collision."""
