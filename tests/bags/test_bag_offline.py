@@ -258,3 +258,17 @@ def test_rollout_cli_writes_demonstrations_the_trainer_loads(tmp_path: Path, cap
     assert main(["rollout", "-o", str(tmp_path / "x"), "--episodes", "0"]) == 2
     assert "--episodes" in capsys.readouterr().err
     env.close()
+
+
+def test_a_state_other_than_the_measured_joints_is_refused_from_topics(
+        rollout_bag: tuple[Path, dict[str, Any]]) -> None:
+    """/joint_states give the measured-joint state only: an env config with the set-point
+    state (or the previous increment) is refused by field name, not rebuilt wrongly."""
+    import dataclasses
+
+    path, _ = rollout_bag
+    sp = dataclasses.replace(CFG, action_reference="setpoint", observe_setpoint=True)
+    with pytest.raises(ValueError, match="observe_setpoint: True"):
+        load_bag_dataset([path], env_config=sp)
+    with pytest.raises(ValueError, match="observe_last_action: True"):
+        load_bag_dataset([path], env_config=dataclasses.replace(CFG, observe_last_action=True))

@@ -502,6 +502,18 @@ def from_raw_topics(
     return data, report
 
 
+def _check_measured_state(env_config: Any, bag: str | Path) -> None:
+    """States rebuilt from topics are the measured-joint states of the default state
+    contract; refuse an env config whose policy would read another (issue 17)."""
+    from ur5_sim_bridge.envs.config import EnvConfig, state_contract
+
+    have, default = state_contract(env_config), state_contract(EnvConfig())
+    other = [f"{k}: {have[k]!r}" for k in have if have[k] != default[k]]
+    if other:
+        raise ValueError(f"bag {bag}: states rebuilt from /joint_states are the measured-joint states; the env "
+                         f"config asks for another state ({', '.join(other)}); record the transitions topic instead")
+
+
 def load_bag_dataset(
     bags: Sequence[str | Path],
     *,
@@ -516,6 +528,8 @@ def load_bag_dataset(
 
     Raises:
         BagError subclasses: unreadable bag, missing topics, task mismatch (named).
+        ValueError: rebuilding from topics with an ``env_config`` whose state is not the
+            measured joints' (``observe_setpoint``, ``observe_last_action``, ...; named).
     """
     if env_config is None:
         from ur5_sim_bridge.envs.config import EnvConfig
@@ -531,6 +545,7 @@ def load_bag_dataset(
             if use == "transitions":
                 data, part = from_transition_messages(reader)
             else:
+                _check_measured_state(env_config, bag)
                 data, part = from_raw_topics(
                     reader, env_config, obstacles=obstacles, object_source=object_source
                 )
