@@ -34,16 +34,21 @@ class Lifecycle:
         self._get = node.create_client(GetState, f"{name}/get_state")
         self._arm = node.create_client(SetBool, f"{name}/arm")
 
-    def _call(self, client: Any, request: Any) -> Any:
+    def _call(self, client: Any, request: Any, attempts: int = 1) -> Any:
         assert client.wait_for_service(timeout_sec=30.0), f"no service {client.srv_name}"
-        future = client.call_async(request)
-        assert spin_until(self.node, future.done, 20.0), f"{client.srv_name}: no answer"
-        return future.result()
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if spin_until(self.node, future.done, 20.0):
+                return future.result()
+        raise AssertionError(f"{client.srv_name}: no answer")
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState
 
-        return str(self._call(self._get, GetState.Request()).current_state.label)
+        # get_state is read-only, so it may be asked again: the first request right after
+        # discovery can go unanswered under load (the server's reply writer not matched yet;
+        # seen once in make test, 2026-12-25). change_state is never re-sent.
+        return str(self._call(self._get, GetState.Request(), attempts=2).current_state.label)
 
     def change(self, transition_id: int) -> bool:
         from lifecycle_msgs.msg import Transition
