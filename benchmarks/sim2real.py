@@ -37,6 +37,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED, _env_config, evaluate_policy  # noqa: E402
 
+from klsac_ros.model_env import model_env_config  # noqa: E402
+from ur5_sim_bridge.envs.config import state_contract  # noqa: E402
+
 #: First reset seed of the validation layouts (choosing a checkpoint); the tables' test
 #: layouts start at ``EVAL_SEED`` (1,000,000), 100-1,000 of them: the ranges do not meet.
 VALIDATION_SEED = 2_000_000
@@ -328,18 +331,12 @@ def main() -> int:
 
             policy = LatencyCompensated(policy, args.compensate, EnvConfig().max_joint_step)
         entry: dict[str, Any] = {"name": name, "path": path, "results": {}}
-        pol_cfg = env_cfg
-        if Path(path).is_dir():  # an exported model runs in the world its provenance records
-            from klsac_ros.model_env import model_env_config
-
-            try:
-                pol_cfg = model_env_config(path, env_cfg, given="--env-set")
-            except ValueError as err:
-                ap.error(str(err))
-            if pol_cfg != env_cfg:
-                from ur5_sim_bridge.envs.config import state_contract
-
-                entry["env_config"] = state_contract(pol_cfg)
+        try:  # an exported model runs in the world its provenance records (else: env_cfg)
+            pol_cfg = model_env_config(path, env_cfg, given="--env-set")
+        except ValueError as err:
+            ap.error(str(err))
+        if pol_cfg != env_cfg:
+            entry["env_config"] = state_contract(pol_cfg)
         for cond, rnd in conds:
             t0 = time.perf_counter()
             entry["results"][cond] = evaluate(policy, rnd, args.obstacles, args.episodes, pol_cfg, args.seed0)

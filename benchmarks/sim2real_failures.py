@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED  # noqa: E402
-from sim2real import _env_config, conditions, env_note, load_policy  # noqa: E402
+from sim2real import _env_config, conditions, env_note, load_policy, model_env_config  # noqa: E402
 
 from ur5_sim_bridge.envs.config import state_contract  # noqa: E402
 from ur5_sim_bridge.envs.kinematics import gripper_centre  # noqa: E402
@@ -190,13 +190,10 @@ def main() -> int:
         env_cfg = _env_config(args.env_set)
     except (TypeError, ValueError) as err:
         ap.error(f"--env-set: {err}")
-    if Path(args.policy).is_dir():  # an exported model runs in the world its provenance records
-        from klsac_ros.model_env import model_env_config
-
-        try:
-            env_cfg = model_env_config(args.policy, env_cfg, given="--env-set")
-        except ValueError as err:
-            ap.error(str(err))
+    try:  # an exported model runs in the world its provenance records
+        env_cfg = model_env_config(args.policy, env_cfg, given="--env-set")
+    except ValueError as err:
+        ap.error(str(err))
     policy = load_policy(args.policy, args.obstacles)
     env = RandomizedEnv(UR5GraspEnv(env_cfg, obstacles=args.obstacles), conds[args.condition])
     try:

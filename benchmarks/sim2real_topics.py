@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_io import git_commit, machine, write_results  # noqa: E402
 from learning_success import EVAL_SEED  # noqa: E402
-from sim2real import evaluate, load_policy  # noqa: E402
+from sim2real import evaluate, load_policy, model_env_config  # noqa: E402
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -197,11 +197,10 @@ def main() -> int:
     from ur5_sim_bridge.envs.randomization import preset
 
     torch.set_num_threads(1)
-    from klsac_ros.model_env import model_env_config
     from ur5_sim_bridge.envs import EnvConfig
 
     # the world the model was trained in (its provenance's state contract), as the demo runs it
-    env_cfg = model_env_config(policy, EnvConfig()) if Path(policy).is_dir() else None
+    env_cfg = model_env_config(policy, EnvConfig())
     synthetic = evaluate(load_policy(str(policy), args.obstacles), preset("cell"), args.obstacles, args.episodes,
                          env_cfg)
     k = int(round(synthetic["place_success"] * args.episodes))

@@ -117,8 +117,10 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory, workspace: Path) -> Pat
     return write_random_checkpoint(tmp_path_factory.mktemp("ckpt") / "random")
 
 
-@pytest.fixture(scope="module")
-def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-untyped-def]
+def start_policy(ros: Any, launch_module: Any, checkpoint: Path,
+                 extra: list[tuple[str, str, Any]] | None = None) -> tuple[Feeder, Any]:
+    """policy_node alone (real time, no task status, forward-position commands, one message
+    per decision) on ``checkpoint`` with ``extra`` overrides, and a Feeder it has answered."""
     sup = launch_module(
         "sim_realtime",
         [
@@ -130,6 +132,7 @@ def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-unty
             ("policy_node", "input_timeout", TIMEOUT),
             ("policy_node", "object_hold", 0.0),
             ("policy_node", "log_throttle", 0.0),
+            *(extra or []),
         ],
         only=["policy_node"],
     )
@@ -143,6 +146,12 @@ def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-unty
         if spin_until(feeder.node, lambda: len(feeder.forward) > 0, 0.5):
             break
     assert feeder.forward, logs_of(sup)
+    return feeder, sup
+
+
+@pytest.fixture(scope="module")
+def policy(ros, launch_module, checkpoint: Path) -> Any:  # type: ignore[no-untyped-def]
+    feeder, sup = start_policy(ros, launch_module, checkpoint)
     yield feeder, sup
     feeder.node.destroy_node()
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 from ros_helpers import logs_of, spin_until, write_random_checkpoint
-from test_policy_node import TIMEOUT, Feeder
+from test_policy_node import start_policy
 
 from ur5_sim_bridge.envs import EnvConfig
 from ur5_sim_bridge.envs.kinematics import HOME_Q, gripper_centre
@@ -28,24 +28,7 @@ def sp_policy(ros, launch_module, tmp_path_factory: pytest.TempPathFactory,  # t
     env_yaml = tmp_path_factory.mktemp("env") / "env.yaml"
     env_yaml.write_text("action_reference: setpoint\nobserve_setpoint: true\n")
     ckpt = write_random_checkpoint(tmp_path_factory.mktemp("ckpt") / "random15", seed=2)
-    sup = launch_module(
-        "sim_realtime",
-        [("policy_node", "checkpoint", str(ckpt)), ("policy_node", "env_config", str(env_yaml)),
-         ("policy_node", "use_sim_time", False), ("policy_node", "use_status", False),
-         ("policy_node", "command_interface", "forward_position"), ("policy_node", "forward_rate", 0.0),
-         ("policy_node", "input_timeout", TIMEOUT), ("policy_node", "object_hold", 0.0),
-         ("policy_node", "log_throttle", 0.0)],
-        only=["policy_node"],
-    )
-    feeder = Feeder(ros)
-    ok = spin_until(feeder.node, lambda: feeder.node.count_subscribers("/joint_states") > 0
-                    and feeder.node.count_publishers("/forward_position_controller/commands") > 0, 60.0)
-    assert ok, logs_of(sup)
-    for _ in range(40):
-        feeder.step()
-        if spin_until(feeder.node, lambda: len(feeder.forward) > 0, 0.5):
-            break
-    assert feeder.forward, logs_of(sup)
+    feeder, sup = start_policy(ros, launch_module, ckpt, [("policy_node", "env_config", str(env_yaml))])
     yield feeder, sup
     feeder.node.destroy_node()
 
@@ -118,7 +101,7 @@ def test_the_model_brings_its_state_contract_and_refuses_another(ros: Any, tmp_p
     node = PolicyNode(parameter_overrides=[Parameter("checkpoint", value=str(model))])
     try:
         assert node.cfg.action_reference == "setpoint" and node.cfg.observe_setpoint
-        assert node.cfg.observe_measured_gripper and node._setpoint_reference and node._observe_setpoint
+        assert node.cfg.observe_measured_gripper and node._setpoint_reference
     finally:
         node.destroy_node()
     old = write_random_checkpoint(tmp_path / "old_model", provenance={"summary": "before the contract"})

@@ -155,6 +155,7 @@ from ur5_sim_bridge.envs.task import (
     OBS_DIM_OBSTACLES,
     build_observation,
     observation_bounds,
+    state_arm,
 )
 from ur5_sim_bridge.ratelimit import RateLimiter
 from ur5_sim_bridge.ur_io import GripperIO
@@ -351,7 +352,6 @@ class PolicyNode(LifecycleNode):
         self._prev_increment = np.zeros(6)  # in action units; zero at an episode start
         # EnvConfig.action_reference / observe_setpoint (issue 17): the previous target sent
         self._setpoint_reference = self.cfg.action_reference == "setpoint"
-        self._observe_setpoint = bool(self.cfg.observe_setpoint)
         self._setpoint: np.ndarray | None = None  # None: start from the measured joints
         self._n_obstacles = 2 if self._obstacles else 0
         self._obs_low, self._obs_high = observation_bounds(self.cfg, self._obstacles)
@@ -819,7 +819,9 @@ class PolicyNode(LifecycleNode):
         if result.verdict is Pairing.WAIT:
             return
         if self._training is not None and result.verdict is Pairing.READY and result.values is not None:
-            todo = self._training.step(self._observation(joints.value, result.values, stamp_ns), stamp_ns)
+            obs = self._observation(joints.value, result.values, stamp_ns,
+                                    setpoint=self._valid_setpoint(joints.value))
+            todo = self._training.step(obs, stamp_ns)
             if todo == "wait":
                 return  # lock-step training: stays pending until the trainer caught up
             if todo == "skip":
@@ -886,35 +888,27 @@ class PolicyNode(LifecycleNode):
             fresh = sample is not None and stamp_ns - sample.stamp_ns <= int(float(self._p["decision_period"]) * 1e9)
         return self._held.position(grasped, g, values["object"], fresh)
 
-    def _reference(self, q: np.ndarray) -> np.ndarray:
-        """What the next increment is added to (``EnvConfig.action_reference``): the measured
-        joints ``q``, or the previous target sent while the arm is within twice
+    def _valid_setpoint(self, q: np.ndarray) -> np.ndarray | None:
+        """The previous target sent, what the next increment is added to with
+        ``EnvConfig.action_reference: setpoint``, while the measured arm ``q`` is within twice
         ``max_joint_step`` of it (the env's wind-up bound; further, something else moved the
-        arm and the set-point is stale)."""
+        arm and it is stale: dropped). None: the increment goes on the measured joints."""
         sp = self._setpoint
-        if not self._setpoint_reference or sp is None:
-            return q
-        if float(np.max(np.abs(sp - q))) > 2 * self._max_step + 1e-9:
+        if sp is not None and float(np.max(np.abs(sp - q))) > 2 * self._max_step + 1e-9:
             self._log.warning("the arm is more than 2 * max_joint_step from the last target sent: "
                               "starting the set-point from the measured joints", throttle_duration_sec=self._throttle)
-            self._setpoint = None
-            return q
+            self._setpoint = sp = None
         return sp
 
-    def _state_joints(self, q: np.ndarray, values: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The state's joints and gripper centre: the measured ones (the gripper from the
-        TCP pose topic when it is used), or with ``observe_setpoint`` the set-point and its
-        forward kinematics (the measured gripper centre with ``observe_measured_gripper``)."""
-        g = values["gripper"] if "gripper" in values else gripper_centre(q)
-        if self._observe_setpoint:
-            ref = self._reference(q)
-            return ref, g if self.cfg.observe_measured_gripper else gripper_centre(ref)
-        return q, g
-
-    def _observation(self, q: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
-        """The state vector of a paired set of inputs, as ``_decide`` builds it."""
-        g = values["gripper"] if "gripper" in values else gripper_centre(q)
-        q_s, g_s = self._state_joints(q, values)
+    def _observation(self, q: np.ndarray, values: Any, stamp_ns: int, g: np.ndarray | None = None,
+                     setpoint: np.ndarray | None = None) -> np.ndarray:
+        """The state vector of a paired set of inputs (``g``: the measured gripper centre,
+        default from the TCP pose topic or the forward kinematics; ``setpoint``:
+        ``_valid_setpoint``'s), as ``_decide`` builds it. The arm's part is
+        ``task.state_arm``'s, as the env's."""
+        if g is None:
+            g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        q_s, g_s = state_arm(self.cfg, q, g, setpoint)
         obstacles = values.get("obstacles") if self._obstacles else None
         return build_observation(q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
                                  low=self._obs_low, high=self._obs_high, last_action=self._last_action())
@@ -936,14 +930,9 @@ class PolicyNode(LifecycleNode):
                 return
         g_fk = gripper_centre(q)
         g = values["gripper"] if "gripper" in values else g_fk
-        obstacles = values.get("obstacles") if self._obstacles else None
-        ref = self._reference(q)
-        q_s, g_s = self._state_joints(q, values)
+        sp = self._valid_setpoint(q)
         try:
-            obs = build_observation(
-                q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
-                low=self._obs_low, high=self._obs_high, last_action=self._last_action(),
-            )
+            obs = self._observation(q, values, stamp_ns, g, sp)
             action = np.asarray(self.policy.predict(obs, deterministic=bool(self._p["deterministic"])), dtype=np.float64)
             action = action.reshape(6)
             raw_action = action  # what a training transition stores (as klsac_core.training does)
@@ -952,9 +941,11 @@ class PolicyNode(LifecycleNode):
             # exactly the in-process mapping (klsac_core.training: scale_action -> env.step)
             action = np.clip(scale_action(action, self._action_space).astype(np.float64), -1.0, 1.0)
             delta = action * self._max_step
-            if ref is not q:  # set-point reference: no wind-up past the measured arm (as the env)
-                delta = np.clip(ref + delta, q - 2 * self._max_step, q + 2 * self._max_step) - ref
-            result = clamp_increment(ref, delta, self._limits, gripper_centre, g_fk if ref is q else None)
+            if sp is None:
+                result = clamp_increment(q, delta, self._limits, gripper_centre, g_fk)
+            else:  # on the set-point, with no wind-up past the measured arm (as the env)
+                delta = np.clip(sp + delta, q - 2 * self._max_step, q + 2 * self._max_step) - sp
+                result = clamp_increment(sp, delta, self._limits, gripper_centre)
         except StateOutsideLimitsError as err:
             self._log.error(str(err), throttle_duration_sec=self._throttle)
             self._block("state_outside_joint_limits")

@@ -183,8 +183,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         d_bg, d_by = task.distances(b, g, self._target)
         self._success = task.success_from_distance(d_by, self.cfg)
         self._last_distances = (d_bg, d_by)
-        qo = self.observed_joints()
-        return self._observation(qo, self.observed_gripper(qo, g), b), self._info(d_bg, d_by)
+        return self._observation(q, g, b), self._info(d_bg, d_by)
 
     def step(
         self, action: ArrayLike
@@ -259,20 +258,10 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Measured joint angles [rad], shape (6,), order ``JOINT_NAMES``."""
         return self._scene.joint_positions()
 
-    def observed_joints(self) -> NDArray[np.float64]:
-        """The joints the state shows [rad], shape (6,): the previous command's set-point with
-        ``EnvConfig.observe_setpoint`` (``home_q`` after a reset), else the measured joints."""
-        return self._last_target.copy() if self.cfg.observe_setpoint else self._scene.joint_positions()
-
     def joint_setpoint(self) -> NDArray[np.float64]:
         """The previous control step's target [rad] (``home_q`` after a reset): the set-point
         the arm's controller moves to, ahead of the measured joints under a latency."""
         return self._last_target.copy()
-
-    def observed_gripper(self, q_observed: NDArray[np.float64], g_measured: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The gripper centre the state shows: ``g_measured`` with ``observe_measured_gripper``,
-        else the forward kinematics of the state's joints ``q_observed``."""
-        return g_measured if self.cfg.observe_measured_gripper else gripper_centre(q_observed)
 
     def joint_velocities(self) -> NDArray[np.float64]:
         """Measured joint velocities [rad/s], shape (6,), order ``JOINT_NAMES``."""
@@ -486,8 +475,7 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if cfg.observe_held_object:  # what a cell estimates while the marker is hidden
             b_seen = self._held.position(self._grasped, g, b_before_close if self._grasped else b,
                                          fresh=not self._grasped)
-        qo = self.observed_joints()
-        return self._observation(qo, self.observed_gripper(qo, g), b_seen), r, bool(terminated), bool(truncated), info
+        return self._observation(q, g, b_seen), r, bool(terminated), bool(truncated), info
 
     def _hold(self, n: int) -> bool:
         """Run ``n`` physics steps with the current motor targets; True on collision."""
@@ -542,6 +530,8 @@ class UR5GraspEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _observation(
         self, q: NDArray[np.float64], g: NDArray[np.float64], b: NDArray[np.float64]
     ) -> NDArray[np.float32]:
+        """The state from the measured joints ``q``, gripper centre ``g`` and cube ``b``."""
+        q, g = task.state_arm(self.cfg, q, g, self._last_target)
         return task.build_observation(
             q, g, b, self._target, self._obstacle_centres if self.obstacles else None,
             low=self._obs_low, high=self._obs_high, last_action=self.last_action(),

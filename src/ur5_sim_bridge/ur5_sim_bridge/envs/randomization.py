@@ -343,7 +343,8 @@ class RandomizedEnv(gym.Wrapper):
         if not (cfg.joint_offset or cfg.object_position_noise or cfg.object_position_bias or M is not None):
             return obs
         base = self.base
-        q = base.observed_joints() + self._episode.joint_offset  # a set-point is in the encoders' frame too
+        offset = self._episode.joint_offset
+        q = base.joint_positions() + offset
         ts = base.task_state()
         b = np.asarray(base.object_pose()[0], dtype=np.float64)
         if M is not None:
@@ -353,7 +354,8 @@ class RandomizedEnv(gym.Wrapper):
             b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
-        g = base.observed_gripper(q, gripper_centre(base.joint_positions() + self._episode.joint_offset))
+        # a set-point is in the encoders' frame too
+        q, g = task.state_arm(base.cfg, q, gripper_centre(q), base.joint_setpoint() + offset)
         return task.build_observation(q, g, b, ts.target, obstacles, low=low, high=high,
                                       last_action=base.last_action())
 

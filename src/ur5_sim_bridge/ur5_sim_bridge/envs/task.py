@@ -30,6 +30,7 @@ from .kinematics import (
     JOINT_LOWER,
     JOINT_UPPER,
     TCP_OFFSET,
+    gripper_centre,
     gripper_centre_torch,
 )
 
@@ -44,6 +45,7 @@ __all__ = [
     "RewardParams",
     "SuccessParams",
     "build_observation",
+    "state_arm",
     "distances",
     "is_success",
     "observation_bounds",
@@ -182,6 +184,30 @@ def is_success(object_pos: ArrayLike, target_pos: ArrayLike, cfg: SuccessParams)
     b = _vec3("object_pos", object_pos)
     y = _vec3("target_pos", target_pos)
     return success_from_distance(_norm3(b - y), cfg)
+
+
+class StateArmParams(Protocol):
+    """Attributes ``state_arm`` reads (satisfied by ``EnvConfig``)."""
+
+    @property
+    def observe_setpoint(self) -> bool: ...
+    @property
+    def observe_measured_gripper(self) -> bool: ...
+
+
+def state_arm(
+    cfg: StateArmParams, joints: NDArray[np.float64], gripper: NDArray[np.float64],
+    setpoint: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The joints and gripper centre the state shows (issue 17): the measured ``joints`` and
+    ``gripper`` (their forward kinematics, or the TCP pose a node reads), or with
+    ``cfg.observe_setpoint`` the previous command's ``setpoint`` and its forward kinematics
+    (the measured ``gripper`` with ``cfg.observe_measured_gripper``). ``setpoint`` None (no
+    command yet on a node): the measured ones. The env, ``RandomizedEnv`` and
+    ``policy_node`` all build the state's arm here."""
+    if not cfg.observe_setpoint or setpoint is None:
+        return joints, gripper
+    return setpoint, gripper if cfg.observe_measured_gripper else gripper_centre(setpoint)
 
 
 def build_observation(
