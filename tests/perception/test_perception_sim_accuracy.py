@@ -148,3 +148,51 @@ def test_camera_pose_error_is_what_the_localiser_sees(sim: Any) -> None:
     assert seen >= 10
     assert np.median(to_obs) <= 1.5, to_obs  # the perception's own accuracy
     assert np.median(to_true) >= 6.0, to_true  # the camera error moved it
+
+
+def test_the_gripper_marker_gives_the_gripper_centre() -> None:
+    """``EnvConfig.observe_camera_gripper``: the scene renders the gripper's marker at its mount
+    on the flange, and the marker's localised pose plus ``kinematics.gripper_centre_in_marker``
+    is the gripper centre (reference: the DH forward kinematics of the simulated joints; the
+    camera on its true extrinsic). Along the scripted expert's approach the marker is found in
+    most frames and within 2 mm; the default scene has no such marker."""
+    import dataclasses
+
+    from ur5_sim_bridge.envs.kinematics import gripper_centre, gripper_centre_in_marker
+
+    base = envs.EnvConfig()
+    cfg = dataclasses.replace(base, action_reference="setpoint", observe_setpoint=True,
+                              observe_measured_gripper=True, observe_camera_gripper=True)
+    loc = ObjectLocalizer(object_marker_id=cfg.gripper_marker_id, object_marker_size_m=cfg.gripper_marker_size,
+                          object_centre_offset_m=0.0, orientation="full", dictionary=cfg.aruco_dictionary)
+    offset = gripper_centre_in_marker(cfg.gripper_marker_mount)
+    env = envs.UR5GraspEnv(cfg)
+    errors, frames = [], 0
+    try:
+        for seed in (0, 1):
+            obs, info = env.reset(seed=seed)
+            expert = envs.ScriptedExpert(cfg)
+            for _ in range(10):  # the approach, until the grasp
+                frame = env.unwrapped.render_rgbd()
+                intr = CameraIntrinsics(K=np.asarray(frame.K, dtype=np.float64), width=frame.width, height=frame.height)
+                frames += 1
+                try:
+                    pose = loc.locate_object(loc.detect(to_bgr(frame.rgb, "rgb8")), depth_to_metres(frame.depth_mm, "16UC1"),
+                                             intr, frame.T_base_camera)
+                except PerceptionError:
+                    pass
+                else:
+                    g = pose.T_base_object[:3, :3] @ offset + pose.position
+                    errors.append(float(np.linalg.norm(g - gripper_centre(env.unwrapped.joint_positions()))))
+                obs, *_ = env.step(expert.act(obs, info))
+    finally:
+        env.close()
+    assert len(errors) >= 0.6 * frames, f"gripper marker found in {len(errors)} of {frames} frames"
+    assert np.median(errors) < 0.001 and max(errors) < 0.002, errors
+    plain = envs.UR5GraspEnv(base)
+    try:
+        plain.reset(seed=0)
+        frame = plain.unwrapped.render_rgbd()
+        assert cfg.gripper_marker_id not in loc.detect(to_bgr(frame.rgb, "rgb8"))
+    finally:
+        plain.close()

@@ -118,7 +118,8 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory, workspace: Path) -> Pat
 
 
 def start_policy(ros: Any, launch_module: Any, checkpoint: Path,
-                 extra: list[tuple[str, str, Any]] | None = None) -> tuple[Feeder, Any]:
+                 extra: list[tuple[str, str, Any]] | None = None, feeder_cls: type[Feeder] | None = None,
+                 ) -> tuple[Feeder, Any]:
     """policy_node alone (real time, no task status, forward-position commands, one message
     per decision) on ``checkpoint`` with ``extra`` overrides, and a Feeder it has answered."""
     sup = launch_module(
@@ -136,7 +137,7 @@ def start_policy(ros: Any, launch_module: Any, checkpoint: Path,
         ],
         only=["policy_node"],
     )
-    feeder = Feeder(ros)
+    feeder = (feeder_cls or Feeder)(ros)
     ok = spin_until(feeder.node, lambda: feeder.node.count_subscribers("/joint_states") > 0
                     and feeder.node.count_publishers("/forward_position_controller/commands") > 0, 60.0)
     assert ok, logs_of(sup)

@@ -79,7 +79,10 @@ def test_state_contract_is_adopted_where_left_default_and_refused_where_set_othe
     sp = {"action_reference": "setpoint", "observe_setpoint": True, "observe_measured_gripper": False,
           "observe_last_action": False}
     cfg = with_state_contract(EnvConfig(grasp_radius=0.03), sp)
-    assert state_contract(cfg) == sp and cfg.grasp_radius == 0.03  # the rest of the config stays
+    # a record written before observe_camera_gripper existed: that field is the default's
+    assert state_contract(cfg) == {**sp, "observe_camera_gripper": False} and cfg.grasp_radius == 0.03
+    with pytest.raises(ValueError, match=r"observe_camera_gripper: False \(trained\) vs True"):
+        with_state_contract(EnvConfig(observe_camera_gripper=True), sp)
     assert with_state_contract(cfg, sp) == cfg  # the same values set: agreed
     with pytest.raises(ValueError, match=r"observe_last_action: False \(trained\) vs True \(the env config\)"):
         with_state_contract(EnvConfig(observe_last_action=True), sp)
@@ -88,4 +91,4 @@ def test_state_contract_is_adopted_where_left_default_and_refused_where_set_othe
     assert with_state_contract(EnvConfig(), None) == EnvConfig()
     with pytest.raises(ValueError, match="unknown state-contract field.*grasp_radius"):
         with_state_contract(EnvConfig(), {"grasp_radius": 0.01})
-    assert set(sp) == set(STATE_CONTRACT)
+    assert set(sp) | {"observe_camera_gripper"} == set(STATE_CONTRACT)

@@ -193,3 +193,25 @@ def test_predicted_gripper_offsets_is_where_the_commanded_target_puts_the_grippe
     out = predicted_gripper_offsets(torch.as_tensor(np.stack(obs), dtype=torch.float64),
                                     torch.as_tensor(np.stack(acts)))
     np.testing.assert_allclose(out.numpy(), np.stack(want), atol=2e-6)  # the state is float32
+
+
+def test_rpy_transform_is_pybullets_euler_convention() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        pose = rng.uniform(-3.0, 3.0, size=6)
+        T = kin.rpy_transform(pose)
+        R = np.asarray(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(pose[3:].tolist()))).reshape(3, 3)
+        np.testing.assert_allclose(T[:3, :3], R, atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], pose[:3])
+
+
+def test_gripper_centre_in_marker_lands_on_the_tcp() -> None:
+    """The marker frame on the flange at the mount, plus the offset in that frame, is the
+    gripper centre (reference: ``fk_tcp``, the DH chain with the TCP offset)."""
+    from ur5_sim_bridge.envs.config import EnvConfig
+
+    mount = EnvConfig().gripper_marker_mount
+    off = kin.gripper_centre_in_marker(mount)
+    for q in (kin.HOME_Q, kin.HOME_Q + np.array([0.3, -0.2, 0.4, 0.5, -0.6, 1.1])):
+        T_marker = kin.fk_flange(q) @ kin.rpy_transform(mount)
+        np.testing.assert_allclose(T_marker[:3, :3] @ off + T_marker[:3, 3], kin.fk_tcp(q)[:3, 3], atol=1e-12)

@@ -419,3 +419,72 @@ def test_observe_measured_gripper_keeps_the_arm_where_it_is() -> None:
         env.close()
     with pytest.raises(ValueError, match="observe_measured_gripper"):
         EnvConfig(action_reference="setpoint", observe_measured_gripper=True)
+
+
+def _camera_gripper_cfg() -> EnvConfig:
+    return dataclasses.replace(EnvConfig(), action_reference="setpoint", observe_setpoint=True,
+                               observe_measured_gripper=True, observe_camera_gripper=True)
+
+
+def test_observe_camera_gripper_sees_the_gripper_as_the_cube() -> None:
+    """``EnvConfig.observe_camera_gripper``: the state's gripper centre is the true one seen
+    through the episode's camera error and bias (reference: the forward kinematics of the true
+    joints and the camera-error map), so the gripper-to-cube vector carries no joint offset and
+    no bias; the joints still carry the offset."""
+    from ur5_sim_bridge.envs.randomization import observed_through_camera_error
+
+    rnd = RandomizationConfig(joint_offset=0.01, object_position_bias=0.005, camera_pose_error=(0.003, 0.004))
+    env = RandomizedEnv(UR5GraspEnv(_camera_gripper_cfg()), rnd, seed=0)
+    try:
+        obs, info = env.reset(seed=4)
+        d = info["randomization"]
+        offset, bias = np.asarray(d["joint_offset"]), np.asarray(d["object_position_bias"])
+        T, delta = env.unwrapped.camera_pose(), d["camera_delta"]
+        assert np.abs(offset).max() > 1e-3 and np.abs(bias).max() > 1e-3
+        for a in np.random.default_rng(3).uniform(-0.6, 0.6, size=(4, 6)):
+            obs = env.step(a)[0]
+            q = env.unwrapped.joint_positions()
+            g_true, b_true = gripper_centre(q), np.asarray(env.unwrapped.object_pose()[0])
+            np.testing.assert_allclose(obs[6:9], observed_through_camera_error(g_true, T, delta) + bias, atol=1e-5)
+            np.testing.assert_allclose(obs[9:12], observed_through_camera_error(b_true, T, delta) + bias, atol=1e-5)
+            # a rigid camera error: the seen vector has the true vector's length
+            assert np.linalg.norm(obs[6:9] - obs[9:12]) == pytest.approx(np.linalg.norm(g_true - b_true), abs=1e-5)
+            assert np.linalg.norm(obs[6:9] - gripper_centre(q + offset)) > 1e-3  # not the offset kinematics
+    finally:
+        env.close()
+
+
+def test_observe_camera_gripper_noise_is_its_own_draw() -> None:
+    """The marker jitter of the gripper is ``object_position_noise`` too, drawn apart from the
+    cube's (uncorrelated), around the true gripper centre."""
+    env = RandomizedEnv(UR5GraspEnv(_camera_gripper_cfg()), RandomizationConfig(object_position_noise=0.004), seed=0)
+    try:
+        eg, eb = [], []
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            for _ in range(30):
+                obs = env.step(np.zeros(6))[0]
+                eg.append(obs[6:9] - gripper_centre(env.unwrapped.joint_positions()))
+                eb.append(obs[9:12] - env.unwrapped.object_pose()[0])
+        g, b = np.asarray(eg).ravel(), np.asarray(eb).ravel()
+        assert g.std() == pytest.approx(0.004, rel=0.15) and abs(g.mean()) < 0.001
+        assert abs(np.corrcoef(g, b)[0, 1]) < 0.2
+    finally:
+        env.close()
+
+
+def test_observe_camera_gripper_nominal_is_the_measured_gripper() -> None:
+    """Without randomisation the camera sees the true gripper: the episode is bit-identical
+    to the measured-gripper one; the field needs the measured gripper with a set-point state."""
+    base = dataclasses.replace(_camera_gripper_cfg(), observe_camera_gripper=False)
+    runs = []
+    for cfg in (base, _camera_gripper_cfg()):
+        env = RandomizedEnv(UR5GraspEnv(cfg), RandomizationConfig(), seed=0)
+        try:
+            runs.append(_episode(env, seed=3))
+        finally:
+            env.close()
+    assert _same(*runs)
+    with pytest.raises(ValueError, match="observe_camera_gripper"):
+        EnvConfig(action_reference="setpoint", observe_setpoint=True, observe_camera_gripper=True)
+    EnvConfig(observe_camera_gripper=True)  # the measured state: its gripper is the measured one

@@ -17,6 +17,19 @@ nodes:
     package: perception
     executable: object_localizer
     params_files: [package://perception/config/perception.yaml]   # the workcell file (sim and real)
+  gripper_localizer:                  # the gripper's marker (EnvConfig.observe_camera_gripper): a second localiser
+    package: perception
+    executable: object_localizer
+    name: gripper_localizer
+    params_files: [package://perception/config/perception.yaml]
+    parameters:
+      object_marker_id: 3               # EnvConfig.gripper_marker_id / gripper_marker_size
+      object_marker_size_m: 0.03
+      object_centre_offset_m: 0.0       # the marker's own frame: policy_node adds gripper_marker_offset
+      orientation_mode: full
+      pose_topic: klsac/gripper_pose
+      marker_topic: klsac/gripper_marker
+      publish_tf: false                 # object_localizer publishes the camera's extrinsic
   policy_node:
     package: klsac_ros
     executable: policy_node
@@ -102,6 +115,28 @@ profiles:
         object_max_lag: 1.0
         # the gripper hides the cube's marker when it is near it: act on the last pose (the
         # cube only moves when pushed or grasped) instead of stopping the episode
+        object_hold: 30.0
+  sim_camera_gripper:
+    description: >-
+      The sim profile for a policy whose state has the gripper centre the camera sees
+      (EnvConfig.observe_camera_gripper): a second object_localizer on the gripper's marker,
+      policy_node on gripper_source camera. sim_node renders the marker only with an
+      env_config that sets observe_camera_gripper (the demo writes it from the model).
+    nodes: [sim_node, object_localizer, gripper_localizer, policy_node]
+    parameters:
+      sim_node: {lockstep: true, publish_camera: true,
+                 camera_frame_prefix: sim_camera}   # object_localizer publishes camera_color_optical_frame
+      object_localizer: {use_sim_time: true}
+      gripper_localizer: {use_sim_time: true}
+      policy_node:
+        use_sim_time: true
+        mode: lockstep
+        object_source: perception
+        gripper_source: camera
+        use_status: true
+        input_timeout: 2.0
+        object_wait: 1.0
+        object_max_lag: 1.0
         object_hold: 30.0
   sim_ground_truth:
     description: >-

@@ -23,10 +23,12 @@
     gripper_io_pin: 16
     gripper_close_state: 1.0
     object_source: perception         # perception | ground_truth
-    gripper_source: fk                # fk | tcp_pose
+    gripper_source: fk                # fk | tcp_pose | camera (a model with observe_camera_gripper needs camera)
     use_status: false                 # real robot: there is no /klsac/task/status
     joint_states_topic: joint_states
     tcp_pose_topic: tcp_pose_broadcaster/pose
+    gripper_pose_topic: klsac/gripper_pose   # camera: the gripper marker's localizer
+    # gripper_marker_offset: [x, y, z]   # camera: gripper centre in the marker pose's frame [m] (unset: env_config's mount)
     object_pose_topic: klsac/object_pose
     ground_truth_topic: klsac/sim/object_pose
     target_topic: klsac/task/target_pose

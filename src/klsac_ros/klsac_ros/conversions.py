@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from klsac_ros.state import gripper_from_tool_pose, to_base_link
+from klsac_ros.state import gripper_from_tool_pose, point_in_pose, to_base_link
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
     float64_array,
@@ -32,6 +32,7 @@ __all__ = [
     "STATUS_FIELDS",
     "forward_command_msg",
     "joint_increment_msg",
+    "marker_pose_to_gripper",
     "obstacles_from_msg",
     "position_from_pose_msg",
     "status_to_array",
@@ -70,6 +71,14 @@ def tool_pose_to_gripper(msg: Any, tcp_offset: float) -> tuple[NDArray[np.float6
     o = msg.pose.orientation
     g = gripper_from_tool_pose(pose_position(msg), (o.x, o.y, o.z, o.w), msg.header.frame_id, tcp_offset)
     return g, stamp_to_ns(msg.header.stamp)
+
+
+def marker_pose_to_gripper(msg: Any, offset: Any) -> tuple[NDArray[np.float64], int]:
+    """Gripper centre (base_link) and stamp from the pose of the gripper's marker
+    (``object_localizer`` with its id): the point ``offset`` of the pose's frame."""
+    o = msg.pose.orientation
+    return point_in_pose(pose_position(msg), (o.x, o.y, o.z, o.w), msg.header.frame_id, offset), \
+        stamp_to_ns(msg.header.stamp)
 
 
 def status_to_array(msg: Any) -> NDArray[np.float64]:

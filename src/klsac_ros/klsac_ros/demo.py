@@ -159,7 +159,8 @@ def evaluate_in_process(
     return out
 
 
-def fixed_extrinsic_overrides(env_config: Path | None = None) -> list[tuple[str, str, Any]]:
+def fixed_extrinsic_overrides(env_config: Path | None = None,
+                              node: str = "object_localizer") -> list[tuple[str, str, Any]]:
     """``object_localizer`` on the simulated camera's true extrinsic (``calibration_mode:
     fixed``), for randomised worlds: the calibration marker lies on the table, so a
     perturbed table height would shift a marker calibration; a cell's hand-eye calibration
@@ -170,8 +171,7 @@ def fixed_extrinsic_overrides(env_config: Path | None = None) -> list[tuple[str,
 
     cfg = load_env_config(str(env_config)) if env_config else EnvConfig()
     pose = transform_to_pose(look_at(cfg.camera_eye, cfg.camera_target, cfg.camera_up))
-    return [("object_localizer", "calibration_mode", "fixed"),
-            ("object_localizer", "camera_extrinsic", [float(v) for v in pose])]
+    return [(node, "calibration_mode", "fixed"), (node, "camera_extrinsic", [float(v) for v in pose])]
 
 
 def plot_trajectory(result: EpisodeResult, path: Path, title: str = "") -> Path:
@@ -294,6 +294,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if env_cfg != given:
         args.env_config = write_env_config(env_cfg, out / "env_config.yaml")
         print(f"env from the model's provenance -> {args.env_config}", flush=True)
+    if env_cfg.observe_camera_gripper and args.profile == "sim":
+        # the state's gripper centre is the camera's: the graph localises the gripper's marker too
+        args.profile = "sim_camera_gripper"
+        print("the model observes the gripper through the camera -> profile sim_camera_gripper", flush=True)
+        report["profile"] = args.profile
     seeds = [args.seed + i for i in range(args.episodes)]
     from ur5_sim_bridge.envs.randomization import PRESETS, load_randomization
 
@@ -319,8 +324,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides += [("sim_node", "env_config", str(args.env_config)), ("policy_node", "env_config", str(args.env_config))]
     if rnd.enabled:
         overrides.append(("sim_node", "randomization", randomize))
-        if "object_localizer" in profile_nodes(args.config or default_config_path(), args.profile):
-            overrides += fixed_extrinsic_overrides(args.env_config)
+        graph = profile_nodes(args.config or default_config_path(), args.profile)
+        for localizer in ("object_localizer", "gripper_localizer"):
+            if localizer in graph:
+                overrides += fixed_extrinsic_overrides(args.env_config, localizer)
     overrides += [parse_override(o) for o in args.override]
     profile = load_profile(args.config or default_config_path(), args.profile, overrides)
     keys = [n.key for n in profile.nodes]

@@ -118,11 +118,18 @@ POLICY_PARAMETERS: tuple[ParamSpec, ...] = (
     ),
     # inputs
     ParamSpec("object_source", "perception", "object pose from", choices=("perception", "ground_truth")),
-    ParamSpec("gripper_source", "fk", "gripper centre from", choices=("fk", "tcp_pose")),
+    ParamSpec("gripper_source", "fk", "gripper centre from: fk (of the joints), tcp_pose (the UR driver's flange "
+              "pose), camera (the gripper's marker, object_localizer with its id on gripper_pose_topic)",
+              choices=("fk", "tcp_pose", "camera")),
     ParamSpec("tcp_offset", math.nan, "tcp_pose: flange -> gripper centre along tool z [m] (NaN: URDF)"),
     ParamSpec("use_status", True, "wait for /klsac/task/status and send nothing once an episode ended"),
     ParamSpec("joint_states_topic", "joint_states", "sensor_msgs/JointState input"),
     ParamSpec("tcp_pose_topic", "tcp_pose_broadcaster/pose", "geometry_msgs/PoseStamped input"),
+    ParamSpec("gripper_pose_topic", "klsac/gripper_pose",
+              "camera: geometry_msgs/PoseStamped of the gripper's marker (object_localizer, orientation: full)"),
+    ParamSpec("gripper_marker_offset", [math.nan, math.nan, math.nan],
+              "camera: the gripper centre in the frame of the reported marker pose [m] (NaN: from env_config's "
+              "gripper_marker_mount and tcp_offset)"),
     ParamSpec("object_pose_topic", "klsac/object_pose", "perception object pose input"),
     ParamSpec("ground_truth_topic", "klsac/sim/object_pose", "simulator ground-truth object pose"),
     ParamSpec("target_topic", "klsac/task/target_pose", "geometry_msgs/PoseStamped target input"),

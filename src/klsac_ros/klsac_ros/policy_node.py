@@ -7,7 +7,9 @@ input                           topic (parameter)                 used for
 ==============================  ================================  ========================
 joints ``theta``                ``/joint_states`` (by name)       state, trigger
 gripper centre ``g``            FK of theta, or                   state
-                                ``/tcp_pose_broadcaster/pose``
+                                ``/tcp_pose_broadcaster/pose``,
+                                or ``/klsac/gripper_pose`` (the
+                                gripper's marker, ``camera``)
 object ``b``                    ``/klsac/object_pose`` (perception) state
                                 or ``/klsac/sim/object_pose``
 target ``y``                    ``/klsac/task/target_pose``       state
@@ -122,6 +124,7 @@ from klsac_interfaces.msg import JointIncrement, TaskStatus
 from klsac_ros.conversions import (
     forward_command_msg,
     joint_increment_msg,
+    marker_pose_to_gripper,
     obstacles_from_msg,
     position_from_pose_msg,
     status_to_array,
@@ -138,7 +141,7 @@ from klsac_ros.safety import (
     clamp_increment,
     trajectory_duration,
 )
-from klsac_ros.state import HeldObject, InputCache, InputRule, Pairing, pair_inputs
+from klsac_ros.state import CameraGripper, HeldObject, InputCache, InputRule, Pairing, pair_inputs
 from klsac_ros.training.conversions import diagnostics_msg
 from ur5_sim_bridge.conversions import (
     JOINT_NAMES,
@@ -149,7 +152,13 @@ from ur5_sim_bridge.conversions import (
     stamp_to_ns,
 )
 from ur5_sim_bridge.envs.config import EnvConfig, load_env_config, state_contract
-from ur5_sim_bridge.envs.kinematics import JOINT_LOWER, JOINT_UPPER, TCP_OFFSET, gripper_centre
+from ur5_sim_bridge.envs.kinematics import (
+    JOINT_LOWER,
+    JOINT_UPPER,
+    TCP_OFFSET,
+    gripper_centre,
+    gripper_centre_in_marker,
+)
 from ur5_sim_bridge.envs.task import (
     OBS_DIM,
     OBS_DIM_OBSTACLES,
@@ -163,6 +172,9 @@ from ur_msgs.msg import IOStates
 
 __all__ = ["PolicyNode", "load_policy", "main"]
 
+#: gripper_source camera: a marker sighting pairs with the joint state nearest its stamp
+#: within this (a UR driver publishes /joint_states at 125-500 Hz; lock-step: the same stamp)
+_CAMERA_GRIPPER_TOLERANCE_NS = 20_000_000
 _INPUTS = ("joints", "gripper", "object", "target", "obstacles", "status", "io_states")
 
 
@@ -243,6 +255,16 @@ class PolicyNode(LifecycleNode):
         step = float(p["max_joint_step"])
         self._max_step = cfg.max_joint_step if math.isnan(step) else step
         self._tcp_offset = TCP_OFFSET if math.isnan(float(p["tcp_offset"])) else float(p["tcp_offset"])
+        off = [float(v) for v in p["gripper_marker_offset"]]
+        if len(off) == 3 and all(math.isnan(v) for v in off):  # from the env config's marker mount
+            off = [float(v) for v in gripper_centre_in_marker(self.cfg.gripper_marker_mount, self._tcp_offset)]
+        if len(off) != 3 or not all(math.isfinite(v) for v in off):
+            raise ValueError(f"parameter 'gripper_marker_offset' must be 3 finite numbers [m] (or 3 NaN: from "
+                             f"env_config's gripper_marker_mount), got {off!r}")
+        self._gripper_marker_offset = np.array(off)
+        # gripper_source camera: the camera's gripper centre corrects the forward kinematics
+        self._camera_gripper = (CameraGripper(gripper_centre, _CAMERA_GRIPPER_TOLERANCE_NS)
+                                if p["gripper_source"] == "camera" else None)
         self._limits = SafetyLimits(
             max_delta=np.full(6, self._max_step),
             lower=JOINT_LOWER,
@@ -318,6 +340,11 @@ class PolicyNode(LifecycleNode):
         cfg = model_env_config(str(p["checkpoint"]), self.cfg)
         if cfg != self.cfg:
             self._log.info(f"env from the model's provenance: {state_contract(cfg)}")
+        if cfg.observe_camera_gripper and p["gripper_source"] != "camera":
+            raise ValueError(
+                f"parameter 'gripper_source' is {p['gripper_source']!r}, but the policy was trained on the gripper "
+                f"centre the camera sees (observe_camera_gripper): set gripper_source: camera and run an "
+                f"object_localizer on the gripper's marker publishing {p['gripper_pose_topic']!r}")
         self.cfg = cfg
         return policy
 
@@ -328,6 +355,9 @@ class PolicyNode(LifecycleNode):
         self._last_decided_stamp = -1
         self._episode = -1
         self._held = HeldObject()
+        camera_gripper = getattr(self, "_camera_gripper", None)
+        if camera_gripper is not None:
+            camera_gripper.reset()
         self._program_running: bool | None = None
         self._speed_scaling: float | None = None
 
@@ -379,6 +409,8 @@ class PolicyNode(LifecycleNode):
         sub(JointState, p["joint_states_topic"], self._on_joint_state, reliable)
         if p["gripper_source"] == "tcp_pose":
             sub(PoseStamped, p["tcp_pose_topic"], self._on_tcp_pose, reliable)
+        elif p["gripper_source"] == "camera":
+            sub(PoseStamped, p["gripper_pose_topic"], self._on_gripper_pose, reliable)
         self._object_topic = p["object_pose_topic"] if p["object_source"] == "perception" else p["ground_truth_topic"]
         sub(PoseStamped, self._object_topic, self._on_object, reliable)
         sub(PoseStamped, p["target_topic"], self._on_target, reliable)
@@ -515,16 +547,19 @@ class PolicyNode(LifecycleNode):
         timeout_ns = int(float(p["input_timeout"]) * 1e9)
         exact = self._lockstep
         rules: dict[str, InputRule] = {}
+        hold_ns = int(float(p["object_hold"]) * 1e9)  # occlusion: the last pose stays usable
+        camera = InputRule(  # a pose from a camera's frames: later than the joint state, maybe hidden
+            exact=False,
+            timeout_ns=max(timeout_ns, hold_ns),
+            max_lag_ns=max(int(float(p["object_max_lag"]) * 1e9), hold_ns),
+            prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
+        )
         if p["gripper_source"] == "tcp_pose":
             rules["gripper"] = InputRule(exact=exact, timeout_ns=timeout_ns)
+        elif p["gripper_source"] == "camera":
+            rules["gripper"] = camera
         if p["object_source"] == "perception":
-            hold_ns = int(float(p["object_hold"]) * 1e9)  # occlusion: the last pose stays usable
-            rules["object"] = InputRule(
-                exact=False,
-                timeout_ns=max(timeout_ns, hold_ns),
-                max_lag_ns=max(int(float(p["object_max_lag"]) * 1e9), hold_ns),
-                prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
-            )
+            rules["object"] = camera
         else:
             rules["object"] = InputRule(exact=exact, timeout_ns=timeout_ns)
         rules["target"] = InputRule(exact=exact, timeout_ns=timeout_ns)
@@ -604,6 +639,8 @@ class PolicyNode(LifecycleNode):
             self._drop("joint_states", err)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._camera_gripper is not None:
+            self._camera_gripper.add_joints(stamp_ns, q)
         if not self._active:  # managed, inactive: kept (its age is in /diagnostics), nothing decided
             self._store("joints", q, stamp_ns, now_ns)
             return
@@ -723,6 +760,16 @@ class PolicyNode(LifecycleNode):
         if self._store("gripper", g, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
 
+    def _on_gripper_pose(self, msg: PoseStamped) -> None:
+        now_ns = time.perf_counter_ns()
+        try:
+            g, stamp_ns = marker_pose_to_gripper(msg, self._gripper_marker_offset)
+        except Exception as err:  # noqa: BLE001
+            self._drop("gripper_pose", err, "gripper")
+            return
+        if self._store("gripper", g, stamp_ns, now_ns):
+            self._maybe_retry(now_ns)
+
     def _on_object(self, msg: PoseStamped) -> None:
         now_ns = time.perf_counter_ns()
         try:
@@ -765,6 +812,9 @@ class PolicyNode(LifecycleNode):
                 # A new episode: an object pose seen before it belongs to the old layout.
                 self._episode = int(msg.episode)
                 self._cache.forget_older("object", stamp_ns)
+                if self._camera_gripper is not None:  # the sim draws a new calibration error per episode
+                    self._cache.forget_older("gripper", stamp_ns)
+                    self._camera_gripper.forget_correction()
                 self._held.reset()
                 self._prev_increment = np.zeros(6)
                 self._setpoint = None
@@ -861,7 +911,9 @@ class PolicyNode(LifecycleNode):
         grasped = self._grasped(values)
         if grasped is None:
             return False
-        g = values["gripper"] if "gripper" in values else gripper_centre(q)
+        g = self._measured_gripper(q, values)
+        if g is None:
+            return False
         before = self._grasp_wait.timeouts
         wait = self._grasp_wait.update(g, values["object"], values["target"], grasped, now_ns * 1e-9)
         if self._grasp_wait.timeouts > before:
@@ -870,6 +922,19 @@ class PolicyNode(LifecycleNode):
         if wait:
             self._block("waiting:grasp")
         return wait
+
+    def _measured_gripper(self, q: np.ndarray, values: Any) -> np.ndarray | None:
+        """The measured gripper centre of a paired set of inputs: the TCP pose's, the forward
+        kinematics of ``q``, or with ``gripper_source: camera`` the forward kinematics
+        corrected by the camera (:class:`~klsac_ros.state.CameraGripper`; None before a
+        sighting could be paired with a joint state)."""
+        if "gripper" not in values:
+            return gripper_centre(q)
+        if self._camera_gripper is None:
+            return np.asarray(values["gripper"], dtype=np.float64)
+        sample = self._cache.get("gripper")
+        stamp = sample.stamp_ns if sample is not None else -1
+        return self._camera_gripper.gripper(q, values["gripper"], stamp)
 
     def _object_position(self, g: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The object position of the state: the perceived pose, or with ``held_object`` and
@@ -907,7 +972,9 @@ class PolicyNode(LifecycleNode):
         ``_valid_setpoint``'s), as ``_decide`` builds it. The arm's part is
         ``task.state_arm``'s, as the env's."""
         if g is None:
-            g = values["gripper"] if "gripper" in values else gripper_centre(q)
+            g = self._measured_gripper(q, values)
+            if g is None:
+                raise ValueError("gripper_source camera: no joint state near the gripper marker's stamp yet")
         q_s, g_s = state_arm(self.cfg, q, g, setpoint)
         obstacles = values.get("obstacles") if self._obstacles else None
         return build_observation(q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
@@ -929,7 +996,10 @@ class PolicyNode(LifecycleNode):
                 self._last_decided_stamp = -1
                 return
         g_fk = gripper_centre(q)
-        g = values["gripper"] if "gripper" in values else g_fk
+        g = self._measured_gripper(q, values)
+        if g is None:
+            self._block("no_joint_state_at:gripper")
+            return
         sp = self._valid_setpoint(q)
         try:
             obs = self._observation(q, values, stamp_ns, g, sp)

@@ -126,6 +126,15 @@ class EnvConfig:
     #: show what the next increment is added to, the gripper where the arm is, so an arm
     #: held back (by the cube it pushes, by the latency) shows in the state. Issue 17.
     observe_measured_gripper: bool = False
+    #: The state's gripper centre is the one the camera sees (a marker on the gripper,
+    #: localised like the cube: ``object_localizer`` with the gripper marker's id, published
+    #: on ``gripper_pose``), not the forward kinematics of the measured joints. The same
+    #: camera sees the cube, so its calibration residual (``object_position_bias``,
+    #: ``camera_pose_error``) moves both alike and a joint calibration error (``joint_offset``)
+    #: does not enter the gripper-to-cube vector the grasp depends on. In the nominal world the
+    #: two are the same number. Requires ``observe_measured_gripper`` with
+    #: ``observe_setpoint`` (else the gripper centre is the set-point's kinematics). Issue 17.
+    observe_camera_gripper: bool = False
     #: The gripper closes when the gripper centre is within this distance of the cube centre.
     grasp_radius: float = 0.02
     #: Success (and automatic release of a held cube) when the cube centre is within this
@@ -198,6 +207,16 @@ class EnvConfig:
     calibration_marker_position: Vec3 = (0.68, 0.11, 0.001)
     #: Rotation of the calibration marker about z; marker x = base x at 0.
     calibration_marker_yaw: float = 0.0
+    #: The gripper's marker (rendered only with ``observe_camera_gripper``): id, black-square
+    #: side, and its mount: the marker frame (x right, y up in the print, z out of it) in the
+    #: flange frame tool0 as ``(x, y, z, roll, pitch, yaw)`` [m, rad; R = Rz Ry Rx]. The
+    #: default is a 30 mm marker on a bracket at the RG2 body's -y face (the side that faces
+    #: the camera at the home pose), tilted 45 deg up towards it. A cell measures its own mount
+    #: (``kinematics.gripper_centre_in_marker`` gives policy_node's ``gripper_marker_offset``).
+    gripper_marker_id: int = 3
+    gripper_marker_size: float = 0.03
+    gripper_marker_mount: tuple[float, float, float, float, float, float] = (0.0, -0.062, 0.06, 2.356194490192345,
+                                                                           0.0, 0.0)
 
     def __post_init__(self) -> None:
         self._validate()
@@ -246,7 +265,8 @@ class EnvConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
                 fail(name, f"must be a positive integer, got {v!r}")
-        for name in ("grasp_substeps", "settle_substeps", "release_substeps", "object_marker_id", "calibration_marker_id"):
+        for name in ("grasp_substeps", "settle_substeps", "release_substeps", "object_marker_id", "calibration_marker_id",
+                     "gripper_marker_id"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 fail(name, f"must be a non-negative integer, got {v!r}")
@@ -255,7 +275,7 @@ class EnvConfig:
             "success_tolerance", "gripper_open_width", "gripper_force", "gripper_speed",
             "finger_friction", "object_friction", "object_size", "object_mass",
             "table_half_extent", "obstacle_clearance", "camera_fov_y_deg", "camera_near",
-            "camera_far", "object_marker_size", "calibration_marker_size",
+            "camera_far", "object_marker_size", "calibration_marker_size", "gripper_marker_size",
         )
         for name in positive:
             v = getattr(self, name)
@@ -279,7 +299,7 @@ class EnvConfig:
                 fail(name, f"must be a finite number, got {v!r}")
         for name in ("terminate_on_collision", "terminate_on_success", "render_in_step",
                      "e3_without_obstacles", "observe_held_object", "observe_last_action", "observe_setpoint",
-                     "observe_measured_gripper"):
+                     "observe_measured_gripper", "observe_camera_gripper"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, f"must be a bool, got {getattr(self, name)!r}")
         if self.observe_setpoint and self.action_reference != "setpoint":
@@ -288,6 +308,9 @@ class EnvConfig:
         if self.observe_measured_gripper and not self.observe_setpoint:
             fail("observe_measured_gripper", "requires observe_setpoint: true (without it the gripper centre is the "
                  "measured one already)")
+        if self.observe_camera_gripper and self.observe_setpoint and not self.observe_measured_gripper:
+            fail("observe_camera_gripper", "with observe_setpoint requires observe_measured_gripper: true (else the "
+                 "state's gripper centre is the set-point's forward kinematics, which no camera sees)")
 
         max_vel_step = JOINT_VELOCITY_LIMIT * self.control_period
         if self.max_joint_step > max_vel_step + 1e-12:
@@ -332,6 +355,11 @@ class EnvConfig:
             fail("aruco_dictionary", f"not an OpenCV predefined dictionary name: {self.aruco_dictionary!r}")
         if self.object_marker_id == self.calibration_marker_id:
             fail("calibration_marker_id", "must differ from object_marker_id")
+        if self.gripper_marker_id in (self.object_marker_id, self.calibration_marker_id):
+            fail("gripper_marker_id", "must differ from object_marker_id and calibration_marker_id")
+        mount = self.gripper_marker_mount
+        if len(mount) != 6 or not all(_is_real(v) and math.isfinite(v) for v in mount):
+            fail("gripper_marker_mount", f"must be 6 finite numbers (x, y, z, roll, pitch, yaw), got {mount!r}")
         if self.calibration_marker_position[2] < self.table_top_z:
             fail("calibration_marker_position", "z is below the table top")
 
@@ -401,7 +429,8 @@ def load_env_config(path: str | Path) -> EnvConfig:
 #: to: a trained policy runs only in a world whose values equal its training env's. An
 #: exported model records them (``provenance.json`` key ``env_config``), and
 #: :func:`with_state_contract` puts them into the config a node or a benchmark runs it with.
-STATE_CONTRACT = ("action_reference", "observe_setpoint", "observe_measured_gripper", "observe_last_action")
+STATE_CONTRACT = ("action_reference", "observe_setpoint", "observe_measured_gripper", "observe_last_action",
+                  "observe_camera_gripper")
 
 
 def state_contract(cfg: EnvConfig) -> dict[str, Any]:
@@ -420,7 +449,8 @@ def with_state_contract(cfg: EnvConfig, contract: dict[str, Any] | None, source:
         ValueError: a field set in ``cfg`` disagrees with the policy's, or ``contract`` names
             an unknown field (the message names each field, ``source`` and ``given``).
     """
-    want = state_contract(EnvConfig()) if contract is None else dict(contract)
+    # a field missing from a model's record (exported before the field existed) is the default's
+    want = {**state_contract(EnvConfig()), **({} if contract is None else dict(contract))}
     unknown = sorted(set(want) - set(STATE_CONTRACT))
     if unknown:
         raise ValueError(f"{source}: unknown state-contract field(s) {', '.join(unknown)} (known: "

@@ -43,9 +43,11 @@ __all__ = [
     "fk_flange",
     "fk_tcp",
     "gripper_centre",
+    "gripper_centre_in_marker",
     "gripper_centre_torch",
     "ik_tcp",
     "jacobian_tcp",
+    "rpy_transform",
     "tool_down_rotation",
 ]
 
@@ -206,6 +208,28 @@ def jacobian_tcp(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.flo
         jac[:3, i] = np.cross(z, tip - frames[i][:3, 3])
         jac[3:, i] = z
     return jac
+
+
+def rpy_transform(pose: ArrayLike) -> NDArray[np.float64]:
+    """4x4 transform of ``(x, y, z, roll, pitch, yaw)``: rotation ``Rz(yaw) Ry(pitch) Rx(roll)``
+    (the URDF / pybullet convention), then the translation."""
+    x, y, z, roll, pitch, yaw = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(6))
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), \
+        math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                 [-sp, cp * sr, cp * cr]]
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def gripper_centre_in_marker(mount: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.float64]:
+    """The gripper centre in the frame of a marker mounted on the gripper at ``mount``
+    (``EnvConfig.gripper_marker_mount``: the marker frame in tool0, :func:`rpy_transform`):
+    what ``policy_node``'s ``gripper_marker_offset`` adds to the marker's pose."""
+    T = rpy_transform(mount)
+    return T[:3, :3].T @ (np.array([0.0, 0.0, tcp_offset]) - T[:3, 3])
 
 
 def tool_down_rotation(yaw: float) -> NDArray[np.float64]:

@@ -39,7 +39,9 @@ field                              what changes                                 
 
 The observation noise, bias and joint offset change only what the policy observes; reward,
 grasp, success and contacts are the simulator's truth, as on a real cell where success is
-what happens to the cube. The camera pose error also moves the rendered camera
+what happens to the cube. With ``EnvConfig.observe_camera_gripper`` the state's gripper
+centre is seen by the camera as the cube is (a marker on the gripper): the camera error, the
+bias and a noise draw of its own apply to it, the joint offset does not. The camera pose error also moves the rendered camera
 (``EpisodePhysics.camera_delta``), so a localiser on the rendered frames over topics
 (``sim_node randomization:=...``, ``benchmarks/sim2real_topics.py``) meets the same error the
 in-process observation applies in closed form.
@@ -355,7 +357,16 @@ class RandomizedEnv(gym.Wrapper):
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
         # a set-point is in the encoders' frame too
-        q, g = task.state_arm(base.cfg, q, gripper_centre(q), base.joint_setpoint() + offset)
+        if base.cfg.observe_camera_gripper:  # the gripper's marker, seen as the cube is
+            g = gripper_centre(base.joint_positions())
+            if M is not None:
+                g = M[:3, :3] @ g + M[:3, 3]
+            g = g + self._episode.object_position_bias
+            if cfg.object_position_noise:
+                g = g + self._rng.normal(0.0, cfg.object_position_noise, size=3)
+        else:
+            g = gripper_centre(q)
+        q, g = task.state_arm(base.cfg, q, g, base.joint_setpoint() + offset)
         return task.build_observation(q, g, b, ts.target, obstacles, low=low, high=high,
                                       last_action=base.last_action())
 

@@ -22,6 +22,8 @@ import numpy as np
 import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
+from klsac_common.geometry import rotation_to_quaternion
+
 from . import assets
 from .camera import (
     RGBDFrame,
@@ -32,7 +34,7 @@ from .camera import (
     opengl_view,
 )
 from .config import EnvConfig
-from .kinematics import JOINT_NAMES
+from .kinematics import JOINT_NAMES, rpy_transform
 from .randomization import camera_delta_transform
 
 __all__ = ["Scene"]
@@ -205,6 +207,29 @@ class Scene:
         c.changeVisualShape(self.calibration_tile, -1, textureUniqueId=c.loadTexture(str(calib_tex)),
                             rgbaColor=[1, 1, 1, 1])
 
+        # The gripper's marker (EnvConfig.observe_camera_gripper): a thin visual-only tile on
+        # a bracket of the gripper body, moved with the flange before every rendering.
+        self.gripper_tile = -1
+        if cfg.observe_camera_gripper:
+            gtile = cfg.gripper_marker_size / _CALIB_MARKER_FRACTION
+            gtex = assets.write_png(
+                tmp / "gripper_marker.png",
+                assets.marker_texture(cfg.aruco_dictionary, cfg.gripper_marker_id,
+                                      _CALIB_MARKER_FRACTION, (255, 255, 255)),
+            )
+            self.gripper_tile = c.createMultiBody(
+                baseMass=0.0, baseCollisionShapeIndex=-1,
+                baseVisualShapeIndex=c.createVisualShape(
+                    p.GEOM_MESH, fileName=str(assets.MARKER_CUBE_OBJ),
+                    meshScale=[gtile, gtile, _CALIB_TILE_THICKNESS]),
+                basePosition=list(_PARKED),
+            )
+            c.changeVisualShape(self.gripper_tile, -1, textureUniqueId=c.loadTexture(str(gtex)),
+                                rgbaColor=[1, 1, 1, 1])
+            # tile body frame: the marker frame moved half the tile thickness into the bracket
+            self._T_tool0_gripper_tile = rpy_transform(cfg.gripper_marker_mount) @ np.array(
+                [[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -_CALIB_TILE_THICKNESS / 2], [0, 0, 0, 1.0]])
+
         # Obstacles: static boxes.
         self._obstacle_shapes: list[tuple[int, int]] = []
         if obstacles:
@@ -373,6 +398,16 @@ class Scene:
         """tool0 pose from pybullet's wrist_3_link frame and the URDF's fixed tool0 joint."""
         return self.link_pose(self.wrist_3_link) @ _T_WRIST3_TOOL0
 
+    def gripper_marker_pose(self) -> NDArray[np.float64]:
+        """4x4 pose in base_link of the gripper's marker frame (its face centre; the mount
+        ``EnvConfig.gripper_marker_mount`` on the flange pybullet simulates)."""
+        return self.flange_pose() @ rpy_transform(self.cfg.gripper_marker_mount)
+
+    def _place_gripper_tile(self) -> None:
+        T = self.flange_pose() @ self._T_tool0_gripper_tile
+        self.client.resetBasePositionAndOrientation(self.gripper_tile, T[:3, 3].tolist(),
+                                                    [float(v) for v in rotation_to_quaternion(T[:3, :3])])
+
     def link_pose(self, link: int) -> NDArray[np.float64]:
         """4x4 pose of a robot link frame in base_link (pybullet forward kinematics)."""
         st = self.client.getLinkState(self.robot, link, computeForwardKinematics=True)
@@ -435,6 +470,8 @@ class Scene:
         h = cfg.camera_height if height is None else int(height)
         if w <= 0 or h <= 0:
             raise ValueError(f"image size must be positive, got {w}x{h}")
+        if self.gripper_tile >= 0:
+            self._place_gripper_tile()
         proj = opengl_projection(w, h, cfg.camera_fov_y_deg, cfg.camera_near, cfg.camera_far)
         _, _, rgba, depth, _ = self.client.getCameraImage(
             w, h, viewMatrix=self._view, projectionMatrix=proj,
