@@ -331,26 +331,25 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
                  env_sets: list[str] | None = None, randomize: str = "") -> list[dict[str, Any]]:
     """SB3 ``algo`` (sac, td3, ddpg) with the config's training aids (``benchmarks/sb3_aids.py``),
     same protocol."""
-    if env_sets:
-        raise ValueError("--env-set: KLSAC only (the SB3 runs use the default env)")
     import torch
     from sb3_aids import DemoSink, make_aided
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from klsac_core.training import demonstrate
-    from ur5_sim_bridge.envs import EnvConfig, UR5GraspEnv
+    from ur5_sim_bridge.envs import UR5GraspEnv
 
     torch.set_num_threads(threads)
     cfg = _config(config, sets)
-    demo_env = _training_env(EnvConfig(), obstacles, randomize, seed)
-    eval_env = UR5GraspEnv(obstacles=obstacles)
-    venv = DummyVecEnv([lambda: _training_env(EnvConfig(), obstacles, randomize, seed + 1)])
+    env_cfg = _env_config(env_sets or [])  # the same world as KLSAC's (e.g. the state contract)
+    demo_env = _training_env(env_cfg, obstacles, randomize, seed)
+    eval_env = UR5GraspEnv(env_cfg, obstacles=obstacles)
+    venv = DummyVecEnv([lambda: _training_env(env_cfg, obstacles, randomize, seed + 1)])
     model = make_aided(algo, venv, seed + 500_000)  # its own training stream, disjoint from the evaluation
     sink = DemoSink(model, seed)
     t0 = time.perf_counter()
     n_demo = cfg.agent.demo_episodes
-    demonstrate(demo_env, sink, _demonstrator(EnvConfig(), obstacles, randomize), n_demo,  # type: ignore[arg-type]
+    demonstrate(demo_env, sink, _demonstrator(env_cfg, obstacles, randomize), n_demo,  # type: ignore[arg-type]
                 cfg.agent.demo_noise, seed=seed)
     if n_demo:
         model.set_aids(np.stack(sink.obs), np.stack(sink.labels), q_weight=cfg.actor.q_weight,
@@ -397,7 +396,7 @@ def run_seed_sb3(algo: str, config: str, sets: list[str], seed: int, episodes: i
 
     checkpoint()
     if episodes:
-        model.learn(total_timesteps=episodes * EnvConfig().max_episode_steps + 1, callback=Episodes())
+        model.learn(total_timesteps=episodes * env_cfg.max_episode_steps + 1, callback=Episodes())
     for e in (demo_env, eval_env):
         e.close()
     venv.close()
@@ -521,7 +520,7 @@ def main() -> int:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. actor.bc_weight=0 (repeatable)")
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one EnvConfig value of the training and evaluation envs (KLSAC), e.g. "
+                   help="override one EnvConfig value of the training and evaluation envs (KLSAC and SB3), e.g. "
                         "reward_mode=progress (repeatable)")
     p.add_argument("--out", type=Path, default=RESULTS / "learning_success")
     p.add_argument("--save-dir", default=None, help="write the agent checkpoint at every evaluation to "

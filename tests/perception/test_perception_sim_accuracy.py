@@ -155,10 +155,18 @@ def test_the_gripper_marker_gives_the_gripper_centre() -> None:
     on the flange, and the marker's localised pose plus ``kinematics.gripper_centre_in_marker``
     is the gripper centre (reference: the DH forward kinematics of the simulated joints; the
     camera on its true extrinsic). Along the scripted expert's approach the marker is found in
-    most frames and within 2 mm; the default scene has no such marker."""
+    most frames and within 2 mm, and ``task.marker_visible`` (the in-process model of when it
+    is found) calls every frame it is found in visible and agrees on >= 85 % of all; the
+    default scene has no such marker."""
     import dataclasses
 
-    from ur5_sim_bridge.envs.kinematics import gripper_centre, gripper_centre_in_marker
+    from ur5_sim_bridge.envs.kinematics import (
+        fk_flange,
+        gripper_centre,
+        gripper_centre_in_marker,
+        rpy_transform,
+    )
+    from ur5_sim_bridge.envs.task import marker_visible
 
     base = envs.EnvConfig()
     cfg = dataclasses.replace(base, action_reference="setpoint", observe_setpoint=True,
@@ -167,7 +175,7 @@ def test_the_gripper_marker_gives_the_gripper_centre() -> None:
                           object_centre_offset_m=0.0, orientation="full", dictionary=cfg.aruco_dictionary)
     offset = gripper_centre_in_marker(cfg.gripper_marker_mount)
     env = envs.UR5GraspEnv(cfg)
-    errors, frames = [], 0
+    errors, frames, agree = [], 0, 0
     try:
         for seed in (0, 1):
             obs, info = env.reset(seed=seed)
@@ -176,8 +184,16 @@ def test_the_gripper_marker_gives_the_gripper_centre() -> None:
                 frame = env.unwrapped.render_rgbd()
                 intr = CameraIntrinsics(K=np.asarray(frame.K, dtype=np.float64), width=frame.width, height=frame.height)
                 frames += 1
+                sim = env.unwrapped
+                T = fk_flange(sim.joint_positions()) @ rpy_transform(cfg.gripper_marker_mount)
+                predicted = marker_visible(T, sim.camera_pose(), sim.camera_intrinsics(), cfg.camera_width,
+                                           cfg.camera_height, cfg.gripper_marker_size)
+                detections = loc.detect(to_bgr(frame.rgb, "rgb8"))
+                found = cfg.gripper_marker_id in detections
+                assert predicted or not found
+                agree += int(predicted == found)
                 try:
-                    pose = loc.locate_object(loc.detect(to_bgr(frame.rgb, "rgb8")), depth_to_metres(frame.depth_mm, "16UC1"),
+                    pose = loc.locate_object(detections, depth_to_metres(frame.depth_mm, "16UC1"),
                                              intr, frame.T_base_camera)
                 except PerceptionError:
                     pass
@@ -189,6 +205,7 @@ def test_the_gripper_marker_gives_the_gripper_centre() -> None:
         env.close()
     assert len(errors) >= 0.6 * frames, f"gripper marker found in {len(errors)} of {frames} frames"
     assert np.median(errors) < 0.001 and max(errors) < 0.002, errors
+    assert agree >= 0.85 * frames, f"marker_visible agrees on {agree} of {frames} frames"
     plain = envs.UR5GraspEnv(base)
     try:
         plain.reset(seed=0)

@@ -114,6 +114,29 @@ def _load_real_launch(monkeypatch: pytest.MonkeyPatch) -> tuple[types.ModuleType
     return module, classes
 
 
+def test_camera_gripper_profiles_add_the_gripper_localizer_to_their_base_profile() -> None:
+    """``sim_camera_gripper`` / ``real_camera_gripper`` (EnvConfig.observe_camera_gripper): the
+    base profile's nodes and parameters plus ``gripper_localizer`` (object_localizer on the
+    gripper's marker, as EnvConfig places it) and ``gripper_source: camera``."""
+    from ur5_sim_bridge.envs import EnvConfig
+
+    config = ROOT / "src" / "klsac_ros" / "config" / "nodes.yaml"
+    cfg = EnvConfig()
+    for base, cam in (("sim", "sim_camera_gripper"), ("real", "real_camera_gripper")):
+        b = {n.key: n for n in load_profile(config, base).nodes}
+        c = {n.key: n for n in load_profile(config, cam).nodes}
+        assert set(c) == set(b) | {"gripper_localizer"}
+        assert dict(c["policy_node"].parameters) == {**dict(b["policy_node"].parameters), "gripper_source": "camera"}
+        for key in set(b) - {"policy_node"}:
+            assert dict(c[key].parameters) == dict(b[key].parameters), key
+        g = dict(c["gripper_localizer"].parameters)
+        assert c["gripper_localizer"].executable == "object_localizer" and c["gripper_localizer"].name
+        assert g["object_marker_id"] == cfg.gripper_marker_id and g["object_marker_size_m"] == cfg.gripper_marker_size
+        assert g["object_centre_offset_m"] == 0.0 and g["orientation_mode"] == "full"
+        assert g["pose_topic"] == "klsac/gripper_pose" and g["publish_tf"] is False
+        assert g.get("input_reliability") == dict(c["object_localizer"].parameters).get("input_reliability")
+
+
 def test_real_launch_managed_argument_reaches_policy_node(monkeypatch: pytest.MonkeyPatch) -> None:
     """``managed:=true|false`` (default false) sets policy_node's ``managed`` parameter and
     nothing else; the nodes get exactly the parameters of the documented bring-up command

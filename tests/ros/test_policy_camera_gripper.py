@@ -2,8 +2,9 @@
 the state's gripper centre is the point ``gripper_marker_offset`` of the gripper marker's pose
 on ``/klsac/gripper_pose`` (an ``object_localizer`` with the gripper marker's id); while the
 marker is hidden it is the forward kinematics corrected by the last sighting; a marker
-pose in an unknown frame is dropped and the gripper forgotten (no command on it), the next
-good one is used; a model trained on the camera's gripper refuses any other gripper source.
+pose in an unknown frame is dropped and the correction forgotten (the kinematics until the
+next good one), the node goes on; a model trained on the camera's gripper refuses any other
+gripper source.
 
 References: the rotation of an axis and an angle (Rodrigues' formula, written here) applied to
 the offset, and the node's command record (the state it decided on)."""
@@ -102,18 +103,37 @@ def test_a_hidden_marker_moves_the_last_sighting_with_the_joints(cam_policy: Any
     assert np.linalg.norm(want - sighting) > 0.01  # not the stale sighting itself
 
 
+def _decision(feeder: Any, sup: Any, q: Any = None) -> Any:
+    """The sent decision on the next state (its stamp)."""
+    from ur5_sim_bridge.conversions import stamp_to_ns
+    from ur5_sim_bridge.envs.kinematics import HOME_Q
+
+    n = len(feeder.decisions)
+    feeder.step(q=HOME_Q if q is None else q)
+    stamp = feeder.stamp_ns
+
+    def mine() -> list[Any]:
+        return [d for d in _decisions_after(feeder, n) if stamp_to_ns(d.header.stamp) == stamp and d.sent]
+
+    assert spin_until(feeder.node, lambda: bool(mine()), 3.0), logs_of(sup)
+    return mine()[0]
+
+
 @pytest.mark.ros
 def test_a_marker_pose_in_an_unknown_frame_is_dropped_and_the_node_goes_on(cam_policy: Any) -> None:
+    from ur5_sim_bridge.envs.kinematics import HOME_Q, gripper_centre
+
     feeder, sup = cam_policy
+    sighting = MARKER + _rodrigues(AXIS, ANGLE) @ np.asarray(OFFSET)
+    np.testing.assert_allclose(np.asarray(_decision(feeder, sup).observation)[6:9], sighting, atol=1e-6)
     feeder.gripper_frame = "no_such_frame"
     try:
-        feeder.step()
-        feeder.expect_silence()
+        d = _decision(feeder, sup)
         assert "dropped gripper_pose message" in logs_of(sup)
+        np.testing.assert_allclose(np.asarray(d.observation)[6:9], gripper_centre(np.asarray(HOME_Q)), atol=1e-6)
     finally:
         feeder.gripper_frame = "base_link"
-    feeder.step()
-    feeder.expect_command()
+    np.testing.assert_allclose(np.asarray(_decision(feeder, sup).observation)[6:9], sighting, atol=1e-6)
 
 
 @pytest.mark.ros

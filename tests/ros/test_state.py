@@ -117,33 +117,3 @@ def test_held_object_moves_with_the_gripper_while_hidden() -> None:
     held.reset()
     assert held.offset is None and held.released_at is None
 
-
-def test_camera_gripper_corrects_the_kinematics_by_the_last_sighting() -> None:
-    """``CameraGripper``: a sighting pairs with the joint state nearest its stamp (within the
-    tolerance), the gripper centre is ``fk(q) + (sighting - fk(q_sighting))``; a sighting with
-    no joint state near it keeps the previous correction; none before the first pairing.
-    Reference: a linear map as ``fk`` (the correction's arithmetic written out)."""
-    import numpy as np
-
-    from klsac_ros.state import CameraGripper
-
-    A = np.arange(18.0).reshape(3, 6) / 10.0
-
-    def fk(q: np.ndarray) -> np.ndarray:
-        return A @ q
-
-    cam = CameraGripper(fk, tolerance_ns=5)
-    q10, q20, q30 = np.full(6, 0.1), np.full(6, 0.2), np.full(6, 0.3)
-    cam.add_joints(10, q10)
-    cam.add_joints(20, q20)
-    assert cam.gripper(q20, np.zeros(3), 100) is None  # no joint state within 5 ns of 100
-    seen = np.array([1.0, 2.0, 3.0])
-    np.testing.assert_allclose(cam.gripper(q20, seen, 11), fk(q20) + seen - fk(q10))  # nearest: 10
-    cam.add_joints(30, q30)
-    np.testing.assert_allclose(cam.gripper(q30, seen, 11), fk(q30) + seen - fk(q10))  # hidden: moves with q
-    np.testing.assert_allclose(cam.gripper(q30, seen + 1.0, 200), fk(q30) + seen - fk(q10))  # unpaired: kept
-    np.testing.assert_allclose(cam.gripper(q30, seen + 1.0, 29), seen + 1.0)  # seen with the state: itself
-    cam.forget_correction()
-    assert cam.gripper(q30, seen, 200) is None
-    with pytest.raises(ValueError, match="tolerance_ns"):
-        CameraGripper(fk, tolerance_ns=-1)

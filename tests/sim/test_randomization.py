@@ -426,11 +426,23 @@ def _camera_gripper_cfg() -> EnvConfig:
                                observe_measured_gripper=True, observe_camera_gripper=True)
 
 
+def _marker_in_view(env) -> bool:  # type: ignore[no-untyped-def]
+    from ur5_sim_bridge.envs.kinematics import fk_flange, rpy_transform
+    from ur5_sim_bridge.envs.task import marker_visible
+
+    base, cfg = env.unwrapped, env.unwrapped.cfg
+    T = fk_flange(base.joint_positions()) @ rpy_transform(cfg.gripper_marker_mount)
+    return marker_visible(T, base.camera_pose(), base.camera_intrinsics(), cfg.camera_width, cfg.camera_height,
+                          cfg.gripper_marker_size)
+
+
 def test_observe_camera_gripper_sees_the_gripper_as_the_cube() -> None:
-    """``EnvConfig.observe_camera_gripper``: the state's gripper centre is the true one seen
-    through the episode's camera error and bias (reference: the forward kinematics of the true
-    joints and the camera-error map), so the gripper-to-cube vector carries no joint offset and
-    no bias; the joints still carry the offset."""
+    """``EnvConfig.observe_camera_gripper``: with the gripper's marker in view the state's
+    gripper centre is the true one seen through the episode's camera error and bias
+    (reference: the forward kinematics of the true joints and the camera-error map), so the
+    gripper-to-cube vector carries no joint offset and no bias; before the first sighting
+    (out of view at the home pose) it is the kinematics of the measured joints, and while the
+    marker is out of view it moves with them by the last sighting's correction."""
     from ur5_sim_bridge.envs.randomization import observed_through_camera_error
 
     rnd = RandomizationConfig(joint_offset=0.01, object_position_bias=0.005, camera_pose_error=(0.003, 0.004))
@@ -441,29 +453,46 @@ def test_observe_camera_gripper_sees_the_gripper_as_the_cube() -> None:
         offset, bias = np.asarray(d["joint_offset"]), np.asarray(d["object_position_bias"])
         T, delta = env.unwrapped.camera_pose(), d["camera_delta"]
         assert np.abs(offset).max() > 1e-3 and np.abs(bias).max() > 1e-3
-        for a in np.random.default_rng(3).uniform(-0.6, 0.6, size=(4, 6)):
-            obs = env.step(a)[0]
+        assert not _marker_in_view(env)  # the home pose: the gripper at the image's edge
+        np.testing.assert_allclose(obs[6:9], gripper_centre(env.unwrapped.joint_positions() + offset), atol=1e-5)
+        expert, kinds, correction = ScriptedExpert(EnvConfig()), set(), None
+        for _ in range(12):
+            obs, _, te, tr, info = env.step(expert.act(info["true_obs"], info))
             q = env.unwrapped.joint_positions()
             g_true, b_true = gripper_centre(q), np.asarray(env.unwrapped.object_pose()[0])
-            np.testing.assert_allclose(obs[6:9], observed_through_camera_error(g_true, T, delta) + bias, atol=1e-5)
-            np.testing.assert_allclose(obs[9:12], observed_through_camera_error(b_true, T, delta) + bias, atol=1e-5)
-            # a rigid camera error: the seen vector has the true vector's length
-            assert np.linalg.norm(obs[6:9] - obs[9:12]) == pytest.approx(np.linalg.norm(g_true - b_true), abs=1e-5)
-            assert np.linalg.norm(obs[6:9] - gripper_centre(q + offset)) > 1e-3  # not the offset kinematics
+            if _marker_in_view(env):
+                kinds.add("seen")
+                seen = observed_through_camera_error(g_true, T, delta) + bias
+                np.testing.assert_allclose(obs[6:9], seen, atol=1e-5)
+                np.testing.assert_allclose(obs[9:12], observed_through_camera_error(b_true, T, delta) + bias, atol=1e-5)
+                # a rigid camera error: the seen vector has the true vector's length
+                assert np.linalg.norm(obs[6:9] - obs[9:12]) == pytest.approx(np.linalg.norm(g_true - b_true), abs=1e-5)
+                assert np.linalg.norm(obs[6:9] - gripper_centre(q + offset)) > 1e-3  # not the offset kinematics
+                correction = seen - gripper_centre(q + offset)
+            elif correction is not None:
+                kinds.add("hidden after a sighting")
+                np.testing.assert_allclose(obs[6:9], gripper_centre(q + offset) + correction, atol=1e-5)
+            if te or tr:
+                break
+        assert "seen" in kinds
     finally:
         env.close()
 
 
 def test_observe_camera_gripper_noise_is_its_own_draw() -> None:
     """The marker jitter of the gripper is ``object_position_noise`` too, drawn apart from the
-    cube's (uncorrelated), around the true gripper centre."""
+    cube's (uncorrelated), around the true gripper centre (the arm held in view)."""
     env = RandomizedEnv(UR5GraspEnv(_camera_gripper_cfg()), RandomizationConfig(object_position_noise=0.004), seed=0)
     try:
         eg, eb = [], []
         for seed in range(3):
-            obs, _ = env.reset(seed=seed)
+            obs, info = env.reset(seed=seed)
+            expert = ScriptedExpert(EnvConfig())
+            while not _marker_in_view(env):
+                obs, *_, info = env.step(expert.act(info["true_obs"], info))
             for _ in range(30):
                 obs = env.step(np.zeros(6))[0]
+                assert _marker_in_view(env)
                 eg.append(obs[6:9] - gripper_centre(env.unwrapped.joint_positions()))
                 eb.append(obs[9:12] - env.unwrapped.object_pose()[0])
         g, b = np.asarray(eg).ravel(), np.asarray(eb).ravel()

@@ -279,3 +279,68 @@ def test_lookahead_model_contact_sees_the_obstacle_boxes() -> None:
     a = torch.full((1, 6), 0.05, dtype=torch.float64, requires_grad=True)
     grad = _assert_reward_gradient_is_central_differences(task.lookahead_model_contact, o, a, 1e-7, rel=1e-4, abs_=1e-4)
     assert float(grad.abs().max()) > 1.0
+
+
+def test_camera_gripper_corrects_the_kinematics_by_the_last_sighting() -> None:
+    """``task.CameraGripper``: the kinematics alone before a sighting; a sighting pairs with the
+    joint state nearest its stamp (within the tolerance) and the gripper centre is then
+    ``fk(q) + (seen - fk(q_sighting))``; a sighting with no joint state near it keeps the
+    previous correction. Reference: a linear map as ``fk`` (the arithmetic written out)."""
+    import numpy as np
+
+    from ur5_sim_bridge.envs.task import CameraGripper
+
+    A = np.arange(18.0).reshape(3, 6) / 10.0
+
+    def fk(q: np.ndarray) -> np.ndarray:
+        return A @ q
+
+    cam = CameraGripper(fk, tolerance_ns=5)
+    q10, q20, q30 = np.full(6, 0.1), np.full(6, 0.2), np.full(6, 0.3)
+    cam.add_joints(10, q10)
+    cam.add_joints(20, q20)
+    np.testing.assert_allclose(cam.gripper(q20), fk(q20))  # nothing seen yet: the kinematics
+    assert not cam.sighting(np.zeros(3), 100) and not cam.seen  # no joint state within 5 ns of 100
+    seen = np.array([1.0, 2.0, 3.0])
+    assert cam.sighting(seen, 11) and cam.seen  # nearest: 10
+    np.testing.assert_allclose(cam.gripper(q20), fk(q20) + seen - fk(q10))
+    cam.add_joints(30, q30)
+    np.testing.assert_allclose(cam.gripper(q30), fk(q30) + seen - fk(q10))  # hidden: moves with q
+    assert not cam.sighting(seen + 1.0, 200)
+    np.testing.assert_allclose(cam.gripper(q30), fk(q30) + seen - fk(q10))  # unpaired: kept
+    assert cam.sighting(seen + 1.0, 29)
+    np.testing.assert_allclose(cam.gripper(q30), seen + 1.0)  # seen with the state: itself
+    cam.forget_correction()
+    np.testing.assert_allclose(cam.gripper(q30), fk(q30))
+    with pytest.raises(ValueError, match="tolerance_ns"):
+        CameraGripper(fk, tolerance_ns=-1)
+
+
+def test_marker_visible_is_the_pinhole_view_of_its_corners() -> None:
+    """``task.marker_visible``: facing the camera and inside the image: seen; turned past the
+    view angle, behind the camera, or a corner outside the image: not. Reference: a camera at
+    the origin looking along +z with K of f = 500 px, 640 x 480 (a corner's pixel by hand)."""
+    import math
+
+    import numpy as np
+
+    from ur5_sim_bridge.envs.task import marker_visible
+
+    K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
+    cam = np.eye(4)
+
+    def marker(x: float, y: float, z: float, tilt: float = 0.0) -> np.ndarray:
+        T = np.eye(4)  # face towards the camera (marker z = -camera z), tilted about x
+        c, s = math.cos(tilt), math.sin(tilt)
+        T[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]) @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        T[:3, 3] = (x, y, z)
+        return T
+
+    assert marker_visible(marker(0, 0, 0.5), cam, K, 640, 480, 0.03)
+    assert marker_visible(marker(0, 0, 0.5, math.radians(60)), cam, K, 640, 480, 0.03)
+    assert not marker_visible(marker(0, 0, 0.5, math.radians(80)), cam, K, 640, 480, 0.03)
+    assert not marker_visible(marker(0, 0, -0.5), cam, K, 640, 480, 0.03)
+    # the right edge: u = 320 + 500 (x + 0.015) / 0.5 must stay <= 639
+    x_edge = (639 - 320) * 0.5 / 500 - 0.015
+    assert marker_visible(marker(x_edge - 1e-4, 0, 0.5), cam, K, 640, 480, 0.03)
+    assert not marker_visible(marker(x_edge + 1e-3, 0, 0.5), cam, K, 640, 480, 0.03)

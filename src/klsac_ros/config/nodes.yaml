@@ -188,6 +188,26 @@ profiles:
         min_trajectory_duration: 0.1
         sched_priority: 20            # SCHED_FIFO if permitted (p99 latency), else a warning
         workspace_min: [-0.9, -0.9, 0.005]
+  real_camera_gripper:
+    description: >-
+      The real profile for a model whose state has the gripper centre the camera sees
+      (EnvConfig.observe_camera_gripper): a second object_localizer on the gripper's marker
+      (print ArUco DICT_4X4_50 id 3, 30 mm, on a bracket; set env_config's
+      gripper_marker_mount, or policy_node's gripper_marker_offset, to the measured mount).
+    nodes: [object_localizer, gripper_localizer, policy_node, target_node, gripper_node]
+    parameters:
+      object_localizer: {input_reliability: reliable}
+      gripper_localizer: {input_reliability: reliable}
+      policy_node:
+        mode: realtime
+        object_source: perception
+        gripper_source: camera
+        use_status: false
+        object_hold: 30.0
+        velocity_scale: 0.5
+        min_trajectory_duration: 0.1
+        sched_priority: 20
+        workspace_min: [-0.9, -0.9, 0.005]
   sim_io:
     description: >-
       The simulator in real time with the gripper on I/O, as on a cell: sim_node closes and

@@ -548,18 +548,17 @@ class PolicyNode(LifecycleNode):
         exact = self._lockstep
         rules: dict[str, InputRule] = {}
         hold_ns = int(float(p["object_hold"]) * 1e9)  # occlusion: the last pose stays usable
-        camera = InputRule(  # a pose from a camera's frames: later than the joint state, maybe hidden
-            exact=False,
-            timeout_ns=max(timeout_ns, hold_ns),
-            max_lag_ns=max(int(float(p["object_max_lag"]) * 1e9), hold_ns),
-            prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
-        )
         if p["gripper_source"] == "tcp_pose":
             rules["gripper"] = InputRule(exact=exact, timeout_ns=timeout_ns)
-        elif p["gripper_source"] == "camera":
-            rules["gripper"] = camera
+        # gripper_source camera: no rule; a decision takes the latest sighting if any
+        # (CameraGripper: the kinematics before the first, out of view at the home pose)
         if p["object_source"] == "perception":
-            rules["object"] = camera
+            rules["object"] = InputRule(
+                exact=False,
+                timeout_ns=max(timeout_ns, hold_ns),
+                max_lag_ns=max(int(float(p["object_max_lag"]) * 1e9), hold_ns),
+                prefer_exact_wait_ns=int(float(p["object_wait"]) * 1e9),
+            )
         else:
             rules["object"] = InputRule(exact=exact, timeout_ns=timeout_ns)
         rules["target"] = InputRule(exact=exact, timeout_ns=timeout_ns)
@@ -766,6 +765,8 @@ class PolicyNode(LifecycleNode):
             g, stamp_ns = marker_pose_to_gripper(msg, self._gripper_marker_offset)
         except Exception as err:  # noqa: BLE001
             self._drop("gripper_pose", err, "gripper")
+            if self._camera_gripper is not None:  # the source is wrong now: the kinematics until a good one
+                self._camera_gripper.forget_correction()
             return
         if self._store("gripper", g, stamp_ns, now_ns):
             self._maybe_retry(now_ns)
@@ -912,8 +913,6 @@ class PolicyNode(LifecycleNode):
         if grasped is None:
             return False
         g = self._measured_gripper(q, values)
-        if g is None:
-            return False
         before = self._grasp_wait.timeouts
         wait = self._grasp_wait.update(g, values["object"], values["target"], grasped, now_ns * 1e-9)
         if self._grasp_wait.timeouts > before:
@@ -923,18 +922,23 @@ class PolicyNode(LifecycleNode):
             self._block("waiting:grasp")
         return wait
 
-    def _measured_gripper(self, q: np.ndarray, values: Any) -> np.ndarray | None:
+    def _measured_gripper(self, q: np.ndarray, values: Any) -> np.ndarray:
         """The measured gripper centre of a paired set of inputs: the TCP pose's, the forward
         kinematics of ``q``, or with ``gripper_source: camera`` the forward kinematics
-        corrected by the camera (:class:`~klsac_ros.state.CameraGripper`; None before a
-        sighting could be paired with a joint state)."""
-        if "gripper" not in values:
-            return gripper_centre(q)
-        if self._camera_gripper is None:
+        corrected by the latest sighting of the gripper's marker
+        (:class:`~klsac_ros.state.CameraGripper`; the kinematics alone before one)."""
+        cam = self._camera_gripper
+        if cam is not None:
+            sample = self._cache.get("gripper")
+            if sample is not None:
+                cam.sighting(sample.value, sample.stamp_ns)
+            if not cam.seen:
+                self._log.warning("gripper_source camera: the gripper's marker not seen yet this episode: the "
+                                  "kinematic gripper centre", throttle_duration_sec=max(self._throttle, 5.0))
+            return cam.gripper(q)
+        if "gripper" in values:
             return np.asarray(values["gripper"], dtype=np.float64)
-        sample = self._cache.get("gripper")
-        stamp = sample.stamp_ns if sample is not None else -1
-        return self._camera_gripper.gripper(q, values["gripper"], stamp)
+        return gripper_centre(q)
 
     def _object_position(self, g: np.ndarray, values: Any, stamp_ns: int) -> np.ndarray:
         """The object position of the state: the perceived pose, or with ``held_object`` and
@@ -973,8 +977,6 @@ class PolicyNode(LifecycleNode):
         ``task.state_arm``'s, as the env's."""
         if g is None:
             g = self._measured_gripper(q, values)
-            if g is None:
-                raise ValueError("gripper_source camera: no joint state near the gripper marker's stamp yet")
         q_s, g_s = state_arm(self.cfg, q, g, setpoint)
         obstacles = values.get("obstacles") if self._obstacles else None
         return build_observation(q_s, g_s, self._object_position(g, values, stamp_ns), values["target"], obstacles,
@@ -997,9 +999,6 @@ class PolicyNode(LifecycleNode):
                 return
         g_fk = gripper_centre(q)
         g = self._measured_gripper(q, values)
-        if g is None:
-            self._block("no_joint_state_at:gripper")
-            return
         sp = self._valid_setpoint(q)
         try:
             obs = self._observation(q, values, stamp_ns, g, sp)

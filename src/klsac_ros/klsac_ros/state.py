@@ -19,8 +19,7 @@ times from a monotonic clock. No wall-clock jump can fake freshness.
 from __future__ import annotations
 
 import enum
-from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from klsac_common.geometry import quaternion_to_rotation
 from ur5_sim_bridge.envs.kinematics import T_BASELINK_BASE, TCP_OFFSET
 from ur5_sim_bridge.envs.task import (
+    CameraGripper,  # one home, shared with the env (observe_camera_gripper)
     HeldObject,  # one home, shared with the env (observe_held_object)
 )
 
@@ -99,61 +99,6 @@ def point_in_pose(
     rot = quaternion_to_rotation(quat_xyzw)
     p = np.asarray(position, dtype=np.float64) + rot @ off
     return to_base_link(p, frame_id)
-
-
-class CameraGripper:
-    """The gripper centre the camera sees (``policy_node gripper_source: camera``, the state of
-    ``EnvConfig.observe_camera_gripper``), as a correction of the forward kinematics.
-
-    A sighting of the gripper's marker stamped ``t`` gives ``c = g_marker - fk(q(t))`` with the
-    joint state of that stamp (from a short history, nearest within ``tolerance_ns``); the
-    state's gripper centre is ``fk(q) + c`` of the latest sighting. With the marker seen at the
-    state's stamp that is the camera's point; while the marker is hidden (by the arm, the
-    cube, an obstacle) it moves with the measured joints, and the calibration error ``fk``
-    carries changes little over a few steps.
-    """
-
-    def __init__(self, fk: Callable[[NDArray[np.float64]], NDArray[np.float64]], tolerance_ns: int,
-                 history: int = 1024) -> None:
-        if tolerance_ns < 0 or history < 1:
-            raise ValueError(f"tolerance_ns must be >= 0 and history >= 1, got {tolerance_ns}, {history}")
-        self._fk = fk
-        self._tol = int(tolerance_ns)
-        self._joints: deque[tuple[int, NDArray[np.float64]]] = deque(maxlen=history)
-        self._correction: tuple[int, NDArray[np.float64]] | None = None
-
-    def reset(self) -> None:
-        """Forget the joint history and the correction (a new episode, a cleanup)."""
-        self._joints.clear()
-        self._correction = None
-
-    def forget_correction(self) -> None:
-        """Forget the correction only (an episode start: the joint states stay)."""
-        self._correction = None
-
-    def add_joints(self, stamp_ns: int, q: ArrayLike) -> None:
-        """Remember a measured joint state (every ``/joint_states`` message)."""
-        self._joints.append((int(stamp_ns), np.array(q, dtype=np.float64)))
-
-    def joints_at(self, stamp_ns: int) -> NDArray[np.float64] | None:
-        """The remembered joint state nearest ``stamp_ns`` if within the tolerance, else None."""
-        best: tuple[int, NDArray[np.float64]] | None = None
-        for t, q in self._joints:
-            if best is None or abs(t - stamp_ns) < abs(best[0] - stamp_ns):
-                best = (t, q)
-        return best[1] if best is not None and abs(best[0] - stamp_ns) <= self._tol else None
-
-    def gripper(self, q: ArrayLike, marker_gripper: ArrayLike, marker_stamp_ns: int) -> NDArray[np.float64] | None:
-        """``fk(q)`` corrected by the sighting ``marker_gripper`` (the gripper centre from the
-        marker's pose) of ``marker_stamp_ns``, or by the last sighting a joint state was found
-        for; None before any."""
-        if self._correction is None or self._correction[0] != marker_stamp_ns:
-            qm = self.joints_at(marker_stamp_ns)
-            if qm is not None:
-                self._correction = (int(marker_stamp_ns), np.asarray(marker_gripper, dtype=np.float64) - self._fk(qm))
-        if self._correction is None:
-            return None
-        return self._fk(np.asarray(q, dtype=np.float64)) + self._correction[1]
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,9 @@ Arguments:
     managed:=true|false        policy_node as a ROS 2 managed (lifecycle) node (default false)
     config:=PATH               nodes YAML (default: share/klsac_ros/config/nodes.yaml)
     launch_drivers:=true|false start the UR and RealSense drivers here (default true)
+    profile:=real | real_camera_gripper   the nodes.yaml profile (real_camera_gripper: a model
+                               whose state has the gripper the camera sees, with a second
+                               object_localizer on the gripper's marker; docs/real_cell.md)
 
 ``managed:=true`` starts policy_node unconfigured: nothing is loaded or sent until
 ``ros2 lifecycle set /policy_node configure`` (loads the checkpoint) and ``activate`` (arms);
@@ -56,7 +59,7 @@ def _nodes(context, *args, **kwargs):
         # a plain Node action: `ros2 lifecycle set` drives it (no transition is emitted here)
         ("policy_node", "managed", managed),
     ]
-    prof = load_profile(config, "real", overrides)
+    prof = load_profile(config, LaunchConfiguration("profile").perform(context), overrides)
     return [
         Node(
             package=spec.package,
@@ -124,6 +127,9 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument("config", default_value=default_config),
             DeclareLaunchArgument("launch_drivers", default_value="true"),
+            DeclareLaunchArgument("profile", default_value="real", choices=["real", "real_camera_gripper"],
+                                  description="nodes.yaml profile: real_camera_gripper for a model trained on "
+                                  "the gripper the camera sees (observe_camera_gripper)"),
             ur,
             camera,
             OpaqueFunction(function=_nodes),

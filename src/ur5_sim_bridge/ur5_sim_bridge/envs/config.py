@@ -131,8 +131,9 @@ class EnvConfig:
     #: on ``gripper_pose``), not the forward kinematics of the measured joints. The same
     #: camera sees the cube, so its calibration residual (``object_position_bias``,
     #: ``camera_pose_error``) moves both alike and a joint calibration error (``joint_offset``)
-    #: does not enter the gripper-to-cube vector the grasp depends on. In the nominal world the
-    #: two are the same number. Requires ``observe_measured_gripper`` with
+    #: does not enter the gripper-to-cube vector the grasp depends on. While the marker is out of
+    #: view the kinematics corrected by its last sighting (``task.CameraGripper``). In the
+    #: nominal world the two are the same number. Requires ``observe_measured_gripper`` with
     #: ``observe_setpoint`` (else the gripper centre is the set-point's kinematics). Issue 17.
     observe_camera_gripper: bool = False
     #: The gripper closes when the gripper centre is within this distance of the cube centre.

@@ -41,7 +41,10 @@ The observation noise, bias and joint offset change only what the policy observe
 grasp, success and contacts are the simulator's truth, as on a real cell where success is
 what happens to the cube. With ``EnvConfig.observe_camera_gripper`` the state's gripper
 centre is seen by the camera as the cube is (a marker on the gripper): the camera error, the
-bias and a noise draw of its own apply to it, the joint offset does not. The camera pose error also moves the rendered camera
+bias and a noise draw of its own apply to it, the joint offset does not; while the marker is
+out of view or turned away (``task.marker_visible``; at the home pose the gripper is at the
+image's edge) it is the kinematics of the measured joints corrected by the last sighting
+(``task.CameraGripper``, as ``policy_node`` builds it). The camera pose error also moves the rendered camera
 (``EpisodePhysics.camera_delta``), so a localiser on the rendered frames over topics
 (``sim_node randomization:=...``, ``benchmarks/sim2real_topics.py``) meets the same error the
 in-process observation applies in closed form.
@@ -60,7 +63,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import task
-from .kinematics import gripper_centre
+from .kinematics import fk_flange, gripper_centre, rpy_transform
 
 __all__ = [
     "PERTURBATIONS", "PRESETS", "EpisodeDraw", "EpisodePhysics", "PrivilegedExpert", "RandomizationConfig",
@@ -311,6 +314,8 @@ class RandomizedEnv(gym.Wrapper):
         self._rng = np.random.default_rng(seed)
         self._episode = EpisodeDraw(EpisodePhysics(0.0, 0.0, 0.0), np.zeros(6), np.zeros(3))
         self._camera_map: NDArray[np.float64] | None = None  # the episode's camera error, once per reset
+        self._camera_gripper = task.CameraGripper()  # EnvConfig.observe_camera_gripper
+        self._step_index = 0
 
     @property
     def base(self) -> Any:
@@ -331,6 +336,7 @@ class RandomizedEnv(gym.Wrapper):
         self._episode = draw
         self._camera_map = (camera_error_map(base.camera_pose(), draw.physics.camera_delta)
                             if any(self.config.camera_pose_error) else None)
+        self._camera_gripper.reset()
         obs, info = self.env.reset(seed=seed, options=options)
         info = {**info, "randomization": draw.to_dict(), "true_obs": obs}
         return self._observe(obs), info
@@ -357,18 +363,37 @@ class RandomizedEnv(gym.Wrapper):
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
         # a set-point is in the encoders' frame too
-        if base.cfg.observe_camera_gripper:  # the gripper's marker, seen as the cube is
-            g = gripper_centre(base.joint_positions())
-            if M is not None:
-                g = M[:3, :3] @ g + M[:3, 3]
-            g = g + self._episode.object_position_bias
-            if cfg.object_position_noise:
-                g = g + self._rng.normal(0.0, cfg.object_position_noise, size=3)
+        if base.cfg.observe_camera_gripper:
+            g = self._camera_seen_gripper(base, q)
         else:
             g = gripper_centre(q)
         q, g = task.state_arm(base.cfg, q, g, base.joint_setpoint() + offset)
         return task.build_observation(q, g, b, ts.target, obstacles, low=low, high=high,
                                       last_action=base.last_action())
+
+
+    def _camera_seen_gripper(self, base: Any, q_measured: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``EnvConfig.observe_camera_gripper``: the gripper's marker, seen as the cube is (the
+        camera error, the bias, a jitter draw of its own) when it is in view and turned to the
+        camera (``task.marker_visible``), corrects the kinematics of the measured joints
+        (``task.CameraGripper``, as ``policy_node`` does)."""
+        cfg, ecfg = self.config, base.cfg
+        cam = self._camera_gripper
+        q_true = base.joint_positions()
+        self._step_index += 1
+        cam.add_joints(self._step_index, q_measured)
+        T_marker = fk_flange(q_true) @ rpy_transform(ecfg.gripper_marker_mount)
+        if task.marker_visible(T_marker, base.camera_pose(), base.camera_intrinsics(), ecfg.camera_width,
+                               ecfg.camera_height, ecfg.gripper_marker_size):
+            g = gripper_centre(q_true)
+            M = self._camera_map
+            if M is not None:
+                g = M[:3, :3] @ g + M[:3, 3]
+            g = g + self._episode.object_position_bias
+            if cfg.object_position_noise:
+                g = g + self._rng.normal(0.0, cfg.object_position_noise, size=3)
+            cam.sighting(g, self._step_index)
+        return cam.gripper(q_measured)
 
 
 class PrivilegedExpert:

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import deque
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -35,7 +37,9 @@ from .kinematics import (
 )
 
 __all__ = [
+    "CameraGripper",
     "HeldObject",
+    "marker_visible",
     "predicted_gripper_offsets",
     "progress_reward",
     "OBS_DIM",
@@ -537,3 +541,104 @@ class HeldObject:
             self.offset = b - g
             self.released_at = None
         return g + self.offset
+
+
+#: A marker turned further than this from the camera is not found (ArUco's corners
+#: degenerate at grazing views; ``tests/perception/test_perception_sim_accuracy.py``).
+MARKER_MAX_VIEW_ANGLE = math.radians(70.0)
+
+
+def marker_visible(T_base_marker: ArrayLike, T_base_camera: ArrayLike, K: ArrayLike, width: int, height: int,
+                   size: float, max_view_angle: float = MARKER_MAX_VIEW_ANGLE) -> bool:
+    """Whether a camera finds a square marker of side ``size`` at ``T_base_marker`` (its frame:
+    z out of the face): its four corners project inside the ``width`` x ``height`` image of
+    intrinsics ``K`` from the optical frame ``T_base_camera`` (z forward), in front of the
+    camera, and its face is turned to the camera by at most ``max_view_angle``. A geometric
+    model of detection (no occlusion): ``RandomizedEnv``'s camera-seen gripper
+    (``EnvConfig.observe_camera_gripper``) is seen only when its marker is."""
+    Tm = np.asarray(T_base_marker, dtype=np.float64)
+    Tc = np.asarray(T_base_camera, dtype=np.float64)
+    k = np.asarray(K, dtype=np.float64)
+    to_cam = Tc[:3, 3] - Tm[:3, 3]
+    dist = float(np.linalg.norm(to_cam))
+    if dist < 1e-9 or float(Tm[:3, 2] @ to_cam) / dist < math.cos(max_view_angle):
+        return False
+    h = 0.5 * size
+    corners = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+    pts_base = corners @ Tm[:3, :3].T + Tm[:3, 3]
+    pts_cam = (pts_base - Tc[:3, 3]) @ Tc[:3, :3]
+    if np.any(pts_cam[:, 2] <= 1e-6):
+        return False
+    uv = pts_cam @ k.T
+    u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
+    return bool(np.all((u >= 0) & (u <= width - 1) & (v >= 0) & (v <= height - 1)))
+
+
+class CameraGripper:
+    """The gripper centre the camera sees (``EnvConfig.observe_camera_gripper``) as a
+    correction of the forward kinematics of the measured joints.
+
+    A sighting of the gripper's marker stamped ``t`` gives ``c = g_seen - fk(q(t))`` with the
+    measured joint state of that stamp (from a short history, the nearest within
+    ``tolerance_ns``); the state's gripper centre is ``fk(q) + c`` of the latest sighting, and
+    ``fk(q)`` before any (the kinematics alone, as a state without the camera). With the
+    marker seen at the state's stamp that is the camera's point; while it is hidden or out of
+    view the point moves with the measured joints, and the calibration error ``fk`` carries
+    changes little over a few steps. ``RandomizedEnv`` (the stamp: the step) and
+    ``policy_node gripper_source: camera`` (the marker pose's header stamp) both use it.
+    """
+
+    def __init__(self, fk: Callable[[NDArray[np.float64]], NDArray[np.float64]] = gripper_centre,
+                 tolerance_ns: int = 0, history: int = 1024) -> None:
+        if tolerance_ns < 0 or history < 1:
+            raise ValueError(f"tolerance_ns must be >= 0 and history >= 1, got {tolerance_ns}, {history}")
+        self._fk = fk
+        self._tol = int(tolerance_ns)
+        self._joints: deque[tuple[int, NDArray[np.float64]]] = deque(maxlen=history)
+        self._correction: NDArray[np.float64] | None = None
+        self._sighting_stamp: int | None = None
+
+    @property
+    def seen(self) -> bool:
+        """Whether a sighting has been paired since the last reset."""
+        return self._correction is not None
+
+    def reset(self) -> None:
+        """Forget the joint history and the correction."""
+        self._joints.clear()
+        self.forget_correction()
+
+    def forget_correction(self) -> None:
+        """Forget the correction only (an episode start, a bad marker message)."""
+        self._correction = None
+        self._sighting_stamp = None
+
+    def add_joints(self, stamp_ns: int, q: ArrayLike) -> None:
+        """Remember a measured joint state."""
+        self._joints.append((int(stamp_ns), np.array(q, dtype=np.float64)))
+
+    def joints_at(self, stamp_ns: int) -> NDArray[np.float64] | None:
+        """The remembered joint state nearest ``stamp_ns`` if within the tolerance, else None."""
+        best: tuple[int, NDArray[np.float64]] | None = None
+        for t, q in self._joints:
+            if best is None or abs(t - stamp_ns) < abs(best[0] - stamp_ns):
+                best = (t, q)
+        return best[1] if best is not None and abs(best[0] - stamp_ns) <= self._tol else None
+
+    def sighting(self, seen: ArrayLike, stamp_ns: int) -> bool:
+        """Take the gripper centre ``seen`` by the camera at ``stamp_ns``; False (the previous
+        correction kept) when no joint state of that stamp is remembered. The same sighting
+        twice is taken once."""
+        if self._sighting_stamp == int(stamp_ns):
+            return True
+        q = self.joints_at(int(stamp_ns))
+        if q is None:
+            return False
+        self._correction = np.asarray(seen, dtype=np.float64) - self._fk(q)
+        self._sighting_stamp = int(stamp_ns)
+        return True
+
+    def gripper(self, q: ArrayLike) -> NDArray[np.float64]:
+        """The state's gripper centre at the measured joints ``q``."""
+        g = self._fk(np.asarray(q, dtype=np.float64))
+        return g if self._correction is None else g + self._correction
