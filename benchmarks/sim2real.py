@@ -139,6 +139,12 @@ class MeanPolicy:
                        axis=0)
 
 
+def _script_path() -> str:
+    """The script of the recorded command: this one, or a diagnostic that runs this one with
+    ``runpy.run_path(..., init_globals={"RECORDED_SCRIPT": ...})``."""
+    return str(globals().get("RECORDED_SCRIPT") or "benchmarks/sim2real.py")
+
+
 def _paths_exist(path: str) -> bool:
     if path.startswith(MEAN):
         parts = path[len(MEAN):].split("+")
@@ -317,7 +323,7 @@ def main() -> int:
         "preset_camera": preset("cell_camera").to_dict(), "policies": [],
         "env_set": args.env_set, "seed0": args.seed0,
         "commit": git_commit(),
-        "machine": machine(), "command": " ".join([".venv/bin/python benchmarks/sim2real.py", *sys.argv[1:]]),
+        "machine": machine(), "command": " ".join([".venv/bin/python", _script_path(), *sys.argv[1:]]),
     }
     if not -1.0 <= args.compensate <= 1.0:
         ap.error("--compensate must be in [-1, 1]")

@@ -44,6 +44,14 @@ measured arm is more than twice ``max_joint_step`` from it (e.g. after a jog on 
 pendant). Under an actuation latency the state's joints then move by exactly what the node
 sent (issue 17).
 
+Gripper seen by the camera (``gripper_source: camera``; required by a model whose contract
+sets ``observe_camera_gripper``): the state's gripper centre is the forward kinematics of the
+measured joints corrected by the last sighting of the gripper's marker on
+``/klsac/gripper_pose`` (a second ``object_localizer``; the point ``gripper_marker_offset`` of
+the marker's pose), each sighting paired with the joint state of its stamp
+(``ur5_sim_bridge.envs.task.CameraGripper``, as the env builds it); the kinematics alone until
+the first sighting of an episode, and after a malformed marker message (issue 17).
+
 Training mode (``training:=true``, lock-step against ``sim_node``): the actor's weights
 come from ``trainer_node`` on ``/klsac/policy/weights`` and are swapped in between control
 steps, actions are sampled, every step is published as a ``klsac_interfaces/Transition``
