@@ -110,3 +110,35 @@ def test_the_model_brings_its_state_contract_and_refuses_another(ros: Any, tmp_p
     with pytest.raises(ValueError, match=r"observe_setpoint: False \(trained\) vs True \(parameter 'env_config'\)"):
         PolicyNode(parameter_overrides=[Parameter("checkpoint", value=str(old)),
                                         Parameter("env_config", value=str(env_yaml))])
+
+
+@pytest.mark.ros
+def test_a_decision_that_sent_nothing_restarts_the_setpoint_from_the_measured_arm(sp_policy: Any) -> None:
+    """The robot program stops (the driver's robot_program_running false): the decision on the
+    next state sends nothing; once it runs again the set-point starts from the measured joints
+    (the state's joints are the measured ones, the target is they plus the increment), not from
+    the last target sent, which the arm never reached."""
+    from ros_helpers import spin_for
+    from std_msgs.msg import Bool
+
+    from ur5_sim_bridge.conversions import stamp_to_ns
+
+    feeder, sup = sp_policy
+    q = np.array(HOME_Q, dtype=float)
+    prev = _decide(feeder, sup, q)
+    q_lag = q + 0.5 * (np.asarray(prev.position) - q)  # half-way to the target sent
+    feeder.running.publish(Bool(data=False))
+    spin_for(feeder.node, 0.3)
+    try:
+        feeder.step(q=q_lag)
+        stamp = feeder.stamp_ns
+        assert spin_until(feeder.node, lambda: any(stamp_to_ns(d.header.stamp) == stamp for d in feeder.decisions),
+                          3.0), logs_of(sup)
+        assert not next(d for d in feeder.decisions if stamp_to_ns(d.header.stamp) == stamp).sent
+    finally:
+        feeder.running.publish(Bool(data=True))
+        spin_for(feeder.node, 0.3)
+    d = _decide(feeder, sup, q_lag)
+    assert np.max(np.abs(np.asarray(prev.position) - q_lag)) > 1e-3  # the last target is not the arm
+    np.testing.assert_allclose(np.asarray(d.observation)[:6], q_lag, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(d.position) - q_lag, np.asarray(d.delta), atol=1e-12)
