@@ -36,14 +36,7 @@ _observe = randomization.RandomizedEnv._observe
 
 def _observe_camera_gripper(self: Any, obs: np.ndarray) -> np.ndarray:
     out = np.array(_observe(self, obs), copy=True)
-    g = gripper_centre(self.base.joint_positions())
-    M = self._camera_map
-    if M is not None:
-        g = M[:3, :3] @ g + M[:3, 3]
-    g = g + self._episode.object_position_bias
-    if self.config.object_position_noise:
-        g = g + self._rng.normal(0.0, self.config.object_position_noise, size=3)
-    out[6:9] = g
+    out[6:9] = self.seen_by_camera(gripper_centre(self.base.joint_positions()))
     return out
 
 

@@ -363,9 +363,8 @@ class PolicyNode(LifecycleNode):
         self._last_decided_stamp = -1
         self._episode = -1
         self._held = HeldObject()
-        camera_gripper = getattr(self, "_camera_gripper", None)
-        if camera_gripper is not None:
-            camera_gripper.reset()
+        if self._camera_gripper is not None:
+            self._camera_gripper.reset()
         self._program_running: bool | None = None
         self._speed_scaling: float | None = None
 

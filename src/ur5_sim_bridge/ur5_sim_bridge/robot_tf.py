@@ -34,6 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ur5_sim_bridge.envs.kinematics import (
+    rpy_matrix,  # one home (also EnvConfig.gripper_marker_mount)
+)
+
 __all__ = [
     "T_COLOR_OPTICAL",
     "Transform",
@@ -114,17 +118,6 @@ def robot_description(mesh_uri: str = "file", urdf_text: str | None = None) -> s
     if mesh_uri == "file":
         text = text.replace(_PACKAGE_URI, (example_robot_data_share() / "example-robot-data").as_uri() + "/")
     return text
-
-
-def rpy_matrix(rpy: ArrayLike) -> NDArray[np.float64]:
-    """URDF roll-pitch-yaw (fixed axes x, y, z) as a rotation: ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    r, p, y = (float(v) for v in np.asarray(rpy, dtype=np.float64).reshape(3))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
 
 
 def _floats(text: str | None, default: tuple[float, float, float]) -> NDArray[np.float64]:

@@ -47,6 +47,7 @@ __all__ = [
     "gripper_centre_torch",
     "ik_tcp",
     "jacobian_tcp",
+    "rpy_matrix",
     "rpy_transform",
     "tool_down_rotation",
 ]
@@ -210,17 +211,24 @@ def jacobian_tcp(q: ArrayLike, tcp_offset: float = TCP_OFFSET) -> NDArray[np.flo
     return jac
 
 
+def rpy_matrix(rpy: ArrayLike) -> NDArray[np.float64]:
+    """URDF roll-pitch-yaw (fixed axes x, y, z) as a rotation: ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    r, p, y = (float(v) for v in np.asarray(rpy, dtype=np.float64).reshape(3))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
 def rpy_transform(pose: ArrayLike) -> NDArray[np.float64]:
-    """4x4 transform of ``(x, y, z, roll, pitch, yaw)``: rotation ``Rz(yaw) Ry(pitch) Rx(roll)``
-    (the URDF / pybullet convention), then the translation."""
-    x, y, z, roll, pitch, yaw = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(6))
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), \
-        math.cos(yaw), math.sin(yaw)
+    """4x4 transform of ``(x, y, z, roll, pitch, yaw)``: rotation :func:`rpy_matrix` (the URDF /
+    pybullet convention), then the translation."""
+    v = np.asarray(pose, dtype=np.float64).reshape(6)
     T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = (x, y, z)
+    T[:3, :3] = rpy_matrix(v[3:])
+    T[:3, 3] = v[:3]
     return T
 
 

@@ -316,6 +316,7 @@ class RandomizedEnv(gym.Wrapper):
         self._camera_map: NDArray[np.float64] | None = None  # the episode's camera error, once per reset
         self._camera_gripper = task.CameraGripper()  # EnvConfig.observe_camera_gripper
         self._step_index = 0
+        self._marker_view: tuple[NDArray[np.float64], ...] | None = None  # mount, camera pose, K
 
     @property
     def base(self) -> Any:
@@ -352,47 +353,46 @@ class RandomizedEnv(gym.Wrapper):
             return obs
         base = self.base
         offset = self._episode.joint_offset
-        q = base.joint_positions() + offset
+        q_true = base.joint_positions()
+        q = q_true + offset
         ts = base.task_state()
-        b = np.asarray(base.object_pose()[0], dtype=np.float64)
-        if M is not None:
-            b = M[:3, :3] @ b + M[:3, 3]
-        b = b + self._episode.object_position_bias
-        if cfg.object_position_noise:
-            b = b + self._rng.normal(0.0, cfg.object_position_noise, size=3)
+        b = self.seen_by_camera(base.object_pose()[0])
         obstacles = ts.obstacles if base.obstacles else None
         low, high = base.observation_space.low, base.observation_space.high
+        g = self._camera_seen_gripper(q_true, q) if base.cfg.observe_camera_gripper else gripper_centre(q)
         # a set-point is in the encoders' frame too
-        if base.cfg.observe_camera_gripper:
-            g = self._camera_seen_gripper(base, q)
-        else:
-            g = gripper_centre(q)
         q, g = task.state_arm(base.cfg, q, g, base.joint_setpoint() + offset)
         return task.build_observation(q, g, b, ts.target, obstacles, low=low, high=high,
                                       last_action=base.last_action())
 
+    def seen_by_camera(self, point: Any) -> NDArray[np.float64]:
+        """Where the episode's camera sees ``point`` (base_link): through its pose error, plus
+        the calibration bias and a jitter draw (the cube's marker, and the gripper's)."""
+        p = np.asarray(point, dtype=np.float64)
+        M = self._camera_map
+        if M is not None:
+            p = M[:3, :3] @ p + M[:3, 3]
+        p = p + self._episode.object_position_bias
+        if self.config.object_position_noise:
+            p = p + self._rng.normal(0.0, self.config.object_position_noise, size=3)
+        return p
 
-    def _camera_seen_gripper(self, base: Any, q_measured: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``EnvConfig.observe_camera_gripper``: the gripper's marker, seen as the cube is (the
-        camera error, the bias, a jitter draw of its own) when it is in view and turned to the
-        camera (``task.marker_visible``), corrects the kinematics of the measured joints
+    def _camera_seen_gripper(self, q_true: NDArray[np.float64], q_measured: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``EnvConfig.observe_camera_gripper``: the gripper's marker, seen as the cube is
+        (:meth:`seen_by_camera`) when it is in view and turned to the camera
+        (``task.marker_visible``), corrects the kinematics of the measured joints
         (``task.CameraGripper``, as ``policy_node`` does)."""
-        cfg, ecfg = self.config, base.cfg
-        cam = self._camera_gripper
-        q_true = base.joint_positions()
+        base, cam = self.base, self._camera_gripper
+        ecfg = base.cfg
+        if self._marker_view is None:  # the configured camera and mount: fixed for the env's life
+            self._marker_view = (rpy_transform(ecfg.gripper_marker_mount), base.camera_pose(),
+                                 base.camera_intrinsics())
+        T_mount, T_camera, K = self._marker_view
         self._step_index += 1
         cam.add_joints(self._step_index, q_measured)
-        T_marker = fk_flange(q_true) @ rpy_transform(ecfg.gripper_marker_mount)
-        if task.marker_visible(T_marker, base.camera_pose(), base.camera_intrinsics(), ecfg.camera_width,
-                               ecfg.camera_height, ecfg.gripper_marker_size):
-            g = gripper_centre(q_true)
-            M = self._camera_map
-            if M is not None:
-                g = M[:3, :3] @ g + M[:3, 3]
-            g = g + self._episode.object_position_bias
-            if cfg.object_position_noise:
-                g = g + self._rng.normal(0.0, cfg.object_position_noise, size=3)
-            cam.sighting(g, self._step_index)
+        if task.marker_visible(fk_flange(q_true) @ T_mount, T_camera, K, ecfg.camera_width, ecfg.camera_height,
+                               ecfg.gripper_marker_size):
+            cam.sighting(self.seen_by_camera(gripper_centre(q_true)), self._step_index)
         return cam.gripper(q_measured)
 
 

@@ -618,11 +618,15 @@ class CameraGripper:
         self._joints.append((int(stamp_ns), np.array(q, dtype=np.float64)))
 
     def joints_at(self, stamp_ns: int) -> NDArray[np.float64] | None:
-        """The remembered joint state nearest ``stamp_ns`` if within the tolerance, else None."""
+        """The remembered joint state nearest ``stamp_ns`` if within the tolerance, else None
+        (newest first; the states arrive in stamp order, so the scan ends at the first one older
+        than the tolerance)."""
         best: tuple[int, NDArray[np.float64]] | None = None
-        for t, q in self._joints:
+        for t, q in reversed(self._joints):
             if best is None or abs(t - stamp_ns) < abs(best[0] - stamp_ns):
                 best = (t, q)
+            if t < stamp_ns - self._tol:
+                break
         return best[1] if best is not None and abs(best[0] - stamp_ns) <= self._tol else None
 
     def sighting(self, seen: ArrayLike, stamp_ns: int) -> bool:
